@@ -1,0 +1,28 @@
+# The two set-up commands of the README: `make up` runs the demo, `make test` runs the whole suite.
+# Both create .venv when it is missing and install the project into it first.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: up test lint typecheck unit
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+up: $(STAMP)
+	$(BIN)/dumbdrone up
+
+lint: $(STAMP)
+	$(BIN)/ruff check protocol app sim web tests
+
+typecheck: $(STAMP)
+	$(BIN)/mypy protocol app sim
+
+unit: $(STAMP)
+	$(BIN)/pytest -q
+
+test: lint typecheck unit

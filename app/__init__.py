@@ -1,0 +1,1 @@
+"""The dumbdrone control server."""

@@ -1,0 +1,1 @@
+"""Benchmarks behind `dumbdrone bench …`: they print figures, they are never timed tests."""

@@ -1,0 +1,60 @@
+"""The dumbdrone wire protocol: SPEC.md and its sans-I/O codec (no sockets, no clock)."""
+
+from protocol.codec import (
+    AUTH_RESERVE_BYTES,
+    MAX_DATAGRAM_BYTES,
+    MAX_PAYLOAD_BYTES,
+    MAX_SEQ,
+    decode,
+    encode,
+    format_number,
+)
+from protocol.errors import DecodeError, EncodeError, ProtocolError
+from protocol.messages import (
+    PROTOCOL_V1,
+    PROTOCOL_V2,
+    SUPPORTED_VERSIONS,
+    Accept,
+    Airframe,
+    Disconnect,
+    Echo,
+    LowBattery,
+    Message,
+    MotorCommand,
+    Register,
+    Reject,
+    RejectReason,
+    SensorReport,
+)
+from protocol.sensors import SENSOR_BY_LETTER, SENSORS, SensorSpec, quantize
+
+__all__ = [
+    "AUTH_RESERVE_BYTES",
+    "MAX_DATAGRAM_BYTES",
+    "MAX_PAYLOAD_BYTES",
+    "MAX_SEQ",
+    "PROTOCOL_V1",
+    "PROTOCOL_V2",
+    "SENSORS",
+    "SENSOR_BY_LETTER",
+    "SUPPORTED_VERSIONS",
+    "Accept",
+    "Airframe",
+    "DecodeError",
+    "Disconnect",
+    "Echo",
+    "EncodeError",
+    "LowBattery",
+    "Message",
+    "MotorCommand",
+    "ProtocolError",
+    "Register",
+    "Reject",
+    "RejectReason",
+    "SensorReport",
+    "SensorSpec",
+    "decode",
+    "encode",
+    "format_number",
+    "quantize",
+]

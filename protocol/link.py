@@ -1,0 +1,139 @@
+"""Pure link-state helpers: sequence numbering, stale/reordered detection, loss and RTT.
+
+Nothing here reads a clock: every method that needs the time takes ``now_s``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from protocol.codec import MAX_SEQ
+
+SEQ_MODULUS = MAX_SEQ + 1
+_HALF = SEQ_MODULUS // 2
+
+#: Timings of SPEC.md §6, all settings of the server or the firmware; these are the defaults.
+SENSOR_HZ = 20.0
+COMMAND_HZ = 50.0
+REGISTER_RETRY_S = 0.5
+LOST_AFTER_S = 1.0
+WATCHDOG_HOLD_S = 0.2
+WATCHDOG_RAMP_PCT_S = 20.0
+
+
+def seq_next(seq: int) -> int:
+    """The sequence number after ``seq`` (wrapping at 2^32)."""
+    return (seq + 1) % SEQ_MODULUS
+
+
+def seq_delta(newer: int, older: int) -> int:
+    """Signed distance from ``older`` to ``newer`` in serial-number arithmetic (RFC 1982)."""
+    diff = (newer - older) % SEQ_MODULUS
+    return diff - SEQ_MODULUS if diff >= _HALF else diff
+
+
+class Arrival(enum.Enum):
+    """How a received sequence number relates to the newest one seen."""
+
+    FIRST = "first"
+    IN_ORDER = "in_order"
+    GAP = "gap"
+    STALE = "stale"
+    DUPLICATE = "duplicate"
+
+    @property
+    def fresh(self) -> bool:
+        """Whether the receiver should act on the packet (it is newer than all before it)."""
+        return self in (Arrival.FIRST, Arrival.IN_ORDER, Arrival.GAP)
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStats:
+    received: int
+    stale: int
+    duplicates: int
+    lost: int
+
+    @property
+    def loss_pct(self) -> float:
+        """Loss estimated from sequence gaps: missing / expected, in percent."""
+        expected = self.received - self.stale - self.duplicates + self.lost
+        return 100.0 * self.lost / expected if expected > 0 else 0.0
+
+
+class SequenceTracker:
+    """Classifies incoming sequence numbers; newest-wins, loss from gaps.
+
+    A packet that arrives after a newer one is *stale*: it is counted, never acted on, and
+    it fills the gap it left so reordering is not reported as loss.
+    """
+
+    def __init__(self) -> None:
+        self._newest: int | None = None
+        self._received = 0
+        self._stale = 0
+        self._duplicates = 0
+        self._lost = 0
+
+    @property
+    def newest(self) -> int | None:
+        return self._newest
+
+    def observe(self, seq: int) -> Arrival:
+        self._received += 1
+        if self._newest is None:
+            self._newest = seq
+            return Arrival.FIRST
+        delta = seq_delta(seq, self._newest)
+        if delta == 0:
+            self._duplicates += 1
+            return Arrival.DUPLICATE
+        if delta < 0:
+            self._stale += 1
+            self._lost = max(0, self._lost - 1)
+            return Arrival.STALE
+        self._newest = seq
+        if delta == 1:
+            return Arrival.IN_ORDER
+        self._lost += delta - 1
+        return Arrival.GAP
+
+    def reset(self) -> None:
+        """Forget the stream (the peer rebooted or re-registered)."""
+        self._newest = None
+
+    def stats(self) -> LinkStats:
+        return LinkStats(self._received, self._stale, self._duplicates, self._lost)
+
+
+class RttEstimator:
+    """Round-trip time from echoed command sequence numbers (smoothed as TCP's SRTT).
+
+    The server calls :meth:`sent` for each motor command and :meth:`echoed` when a sensor
+    report echoes one; the drone's hold time is subtracted, so the estimate is the network's.
+    """
+
+    def __init__(self, history: int = 256, alpha: float = 0.125) -> None:
+        self._sent_at: dict[int, float] = {}
+        self._history = history
+        self._alpha = alpha
+        self.smoothed_ms: float | None = None
+        self.last_ms: float | None = None
+
+    def sent(self, seq: int, now_s: float) -> None:
+        self._sent_at[seq] = now_s
+        if len(self._sent_at) > self._history:
+            del self._sent_at[next(iter(self._sent_at))]
+
+    def echoed(self, seq: int, held_ms: int, now_s: float) -> float | None:
+        sent_s = self._sent_at.pop(seq, None)
+        if sent_s is None:
+            return None
+        sample_ms = max(0.0, (now_s - sent_s) * 1000.0 - held_ms)
+        self.last_ms = sample_ms
+        if self.smoothed_ms is None:
+            self.smoothed_ms = sample_ms
+        else:
+            self.smoothed_ms += self._alpha * (sample_ms - self.smoothed_ms)
+        return sample_ms

@@ -1,0 +1,1 @@
+"""The dumbdrone fleet simulator: pybullet physics, simulated sensors, battery and firmware."""
