@@ -1,0 +1,34 @@
+"""The server side's subcommands: serve, up, eval, export, keys and `bench protocol|server`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from app.cliutil import Subparsers, add_stub, positive_float
+
+
+def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
+    add_stub(subparsers, "serve", "run the control server")
+    add_stub(subparsers, "up", "run server and simulator together (the demo)")
+    add_stub(subparsers, "eval", "run the evaluation (Table 2)")
+    add_stub(subparsers, "export", "export recorded flights as CSV")
+    add_stub(subparsers, "keys", "manage pre-shared drone keys")
+    protocol = bench_targets.add_parser("protocol", help="codec decodes/s and encodes/s")
+    protocol.add_argument("--duration", type=positive_float, default=1.0,
+                          help="seconds per measured operation (default 1)")
+    protocol.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    protocol.set_defaults(handler=_bench_protocol)
+    add_stub(bench_targets, "server", "server control-rate benchmark", label="bench server")
+
+
+def _bench_protocol(args: argparse.Namespace) -> int:
+    from app.bench.protocol_bench import bench_dict, run_protocol_bench
+
+    result = bench_dict(run_protocol_bench(duration_s=args.duration))
+    for key, value in result.items():
+        print(f"{key:>22}: {value:,.0f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(result, handle, indent=2)
+    return 0

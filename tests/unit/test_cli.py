@@ -1,0 +1,31 @@
+"""The command line: unfinished subcommands fail loudly, bad arguments give one line and exit 2."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.cli import main
+
+
+@pytest.mark.parametrize("argv", [["keys"], ["export", "x.csv"]])
+def test_unfinished_subcommand_exits_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    assert "not available yet" in capsys.readouterr().err
+
+
+def test_bad_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        main(["bench", "protocol", "--duration", "-1"])
+    assert excinfo.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--duration" in err
+
+
+def test_bench_protocol_prints_rates(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bench.json"
+    assert main(["bench", "protocol", "--duration", "0.05", "--json", str(out)]) == 0
+    import json
+
+    figures = json.loads(out.read_text())
+    assert figures["decode_report_per_s"] > 0 and figures["report_bytes"] <= 180
+    assert "decode_report_per_s" in capsys.readouterr().out
