@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 Handler = Callable[[argparse.Namespace], int]
-Subparsers = argparse._SubParsersAction  # type: ignore[type-arg]
 
 EXIT_USAGE = 2
 
@@ -18,6 +17,12 @@ class CliParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+if TYPE_CHECKING:
+    Subparsers = argparse._SubParsersAction[CliParser]
+else:
+    Subparsers = argparse._SubParsersAction
 
 
 def not_available(name: str) -> Handler:

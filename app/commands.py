@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from app import serve_cli
 from app.cliutil import Subparsers, add_stub, positive_float
 
 
 def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
-    add_stub(subparsers, "serve", "run the control server")
+    serve_cli.register(subparsers)
     add_stub(subparsers, "up", "run server and simulator together (the demo)")
     add_stub(subparsers, "eval", "run the evaluation (Table 2)")
     add_stub(subparsers, "export", "export recorded flights as CSV")

@@ -1,0 +1,257 @@
+"""The control engine: datagrams in, fleet control at a fixed rate, motor commands out.
+
+Sans-I/O and clock-free: the caller passes ``now_s`` to every method and gives a
+:class:`Transport` that sends datagrams. The real-time shell (app/net/udp.py) and the evaluation's
+lockstep channel drive the same code.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from app.engine.commands import CommandMixin
+from app.engine.fleetevents import FleetEvent
+from app.engine.group import ControlGroup
+from app.engine.models import build_groups
+from app.engine.recording import record_tick
+from app.fleet.drone import Address, DroneRecord, format_address
+from app.fleet.modes import Event, Mode, TransitionError, next_mode
+from app.fleet.registry import Registry
+from app.recorder import Recorder
+from app.settings import ServerSettings
+from protocol import (
+    PROTOCOL_V1,
+    Accept,
+    Airframe,
+    DecodeError,
+    Disconnect,
+    LowBattery,
+    MotorCommand,
+    Register,
+    Reject,
+    RejectReason,
+    SensorReport,
+    decode,
+    encode,
+)
+from protocol.link import seq_next
+
+log = logging.getLogger(__name__)
+
+
+class Transport(Protocol):
+    def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None: ...
+
+
+@dataclass(slots=True)
+class EngineCounters:
+    datagrams_in: int = 0
+    malformed: int = 0
+    unexpected: int = 0
+    stale: int = 0
+    ticks: int = 0
+    commands_out: int = 0
+
+
+class Engine(CommandMixin):
+    """The server's brain, shared by the real-time server and the evaluation."""
+
+    def __init__(
+        self,
+        settings: ServerSettings,
+        transport: Transport,
+        recorder: Recorder | None = None,
+    ) -> None:
+        self.settings = settings
+        self.transport = transport
+        self.recorder = recorder
+        self.registry = Registry(settings.max_drones)
+        self.groups: dict[Airframe, ControlGroup] = build_groups(settings.max_drones)
+        self.counters = EngineCounters()
+        self._listeners: list[Callable[[FleetEvent], None]] = []
+
+    def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
+        self._listeners.append(listener)
+
+    def emit(self, kind: str, drone: DroneRecord | None, now_s: float, detail: str = "") -> None:
+        event = FleetEvent(kind, drone.drone_id if drone else None, now_s, detail)
+        if self.recorder is not None:
+            flight = drone.flight_id if drone else None
+            self.recorder.event(flight, now_s, kind, detail)
+        for listener in self._listeners:
+            listener(event)
+
+    def group(self, drone: DroneRecord) -> ControlGroup:
+        return self.groups[drone.airframe]
+
+    def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
+        """Handle one datagram from a drone; never raises on anything a peer can send."""
+        self.counters.datagrams_in += 1
+        drone = self.registry.by_address(address)
+        try:
+            msg = decode(data)
+        except DecodeError as exc:
+            self.counters.malformed += 1
+            if drone is not None:
+                drone.link.malformed += 1
+            log.debug("malformed datagram from %s: %s", address, exc)
+            return
+        if isinstance(msg, Register):
+            self._on_register(msg, address, now_s)
+        elif drone is None:
+            self.registry.counters.unregistered_dropped += 1
+        elif isinstance(msg, SensorReport):
+            self._on_report(drone, msg, now_s)
+        elif isinstance(msg, LowBattery):
+            self._touch(drone, now_s)
+            self._low_battery(drone, now_s, "drone reported low battery")
+        elif isinstance(msg, Disconnect):
+            self._disconnect(drone, now_s)
+        else:
+            self.counters.unexpected += 1
+
+    def _on_register(self, msg: Register, address: Address, now_s: float) -> None:
+        known = self.registry.by_address(address)
+        group = self.groups.get(msg.airframe)
+        slot = -1
+        if known is None:
+            allocated = group.allocate() if group is not None else None
+            if allocated is None:
+                reason = RejectReason.AIRFRAME if group is None else RejectReason.FULL
+                self._refuse(msg, address, reason, now_s)
+                return
+            slot = allocated
+        result = self.registry.register(address, msg, now_s, slot)
+        if result.drone is None:
+            if group is not None and slot >= 0:
+                group.release(slot)
+            self._refuse(msg, address, result.rejected or RejectReason.FULL, now_s)
+            return
+        drone = result.drone
+        self._start_flight(drone, now_s, rejoined=known is not None)
+        reply = Accept() if drone.version == PROTOCOL_V1 else Accept(drone.version, drone.drone_id)
+        self.transport.send(encode(reply), address, drone.drone_id, now_s)
+
+    def _refuse(self, msg: Register, address: Address, reason: RejectReason, now_s: float) -> None:
+        """v2 drones hear why; v1 drones hear nothing, as in the dissertation."""
+        self.emit("rejected", None, now_s, f"{format_address(address)}: {reason.value}")
+        if msg.version != PROTOCOL_V1:
+            self.transport.send(encode(Reject(reason)), address, None, now_s)
+
+    def _start_flight(self, drone: DroneRecord, now_s: float, rejoined: bool) -> None:
+        group = self.group(drone)
+        if not rejoined:
+            group.attach(drone.slot, drone)
+        else:
+            group.reset(drone.slot)
+        group.sync_mode(drone)
+        if self.recorder is not None:
+            if drone.flight_id is not None:
+                self.recorder.end_flight(drone.flight_id, now_s, "reregistered")
+            drone.flight_id = self.recorder.begin_flight(
+                drone.drone_id, format_address(drone.address), drone.airframe.value, drone.version, now_s
+            )
+        self.emit("rejoined" if rejoined else "joined", drone, now_s)
+
+    def _touch(self, drone: DroneRecord, now_s: float) -> None:
+        drone.last_seen_s = now_s
+        drone.link.packets_in += 1
+        if drone.mode is Mode.LOST:
+            drone.mode = next_mode(drone.mode, Event.RESUMED, drone.mode_before_lost)
+            self.group(drone).sync_mode(drone)
+            self.emit("resumed", drone, now_s)
+
+    def _on_report(self, drone: DroneRecord, report: SensorReport, now_s: float) -> None:
+        if report.seq is not None:
+            arrival = drone.inbound_seq.observe(report.seq)
+            if not arrival.fresh:
+                self.counters.stale += 1
+                drone.link.stale += 1
+                return
+        self._touch(drone, now_s)
+        if report.echo is not None:
+            drone.rtt.echoed(report.echo.command_seq, report.echo.held_ms, now_s)
+        group = self.group(drone)
+        group.estimator.update(drone.slot, now_s, report)
+        group.has_state[drone.slot] = True
+        rtt_ms = drone.rtt.smoothed_ms
+        group.delay_s[drone.slot] = rtt_ms / 1000.0 if rtt_ms is not None else 0.0
+        first = drone.reports == 0
+        drone.store_report(report, now_s)
+        if self.recorder is not None and drone.flight_id is not None:
+            self.recorder.sensor(drone.flight_id, now_s, report)
+        if first:
+            self._first_report(drone, now_s)
+        if drone.battery_pct is not None and drone.battery_pct < self.settings.low_battery_pct:
+            self._low_battery(drone, now_s, f"battery {drone.battery_pct:.0f} %")
+
+    def _first_report(self, drone: DroneRecord, now_s: float) -> None:
+        """A drone that (re)joins in the air is held where it is; one on the ground waits."""
+        altitude = drone.altitude_m
+        if altitude == altitude and altitude > self.settings.airborne_above_m and drone.mode in (
+            Mode.REGISTERED,
+            Mode.LANDED,
+        ):
+            self.hold_here(drone, altitude)
+            self._event(drone, Event.AIRBORNE, now_s)
+        elif altitude == altitude:
+            drone.ground_altitude_m = altitude
+            self.group(drone).sync_mode(drone)
+
+    def _low_battery(self, drone: DroneRecord, now_s: float, detail: str) -> None:
+        if drone.low_battery:
+            return
+        drone.low_battery = True
+        self.emit("low_battery", drone, now_s, detail)
+        if drone.mode in (Mode.FLYING, Mode.LANDING):
+            self.hold_here(drone, self.group(drone).target_altitude_m(drone.slot))
+        try:
+            self._event(drone, Event.LOW_BATTERY, now_s)
+        except TransitionError:
+            log.debug("low battery while %s", drone.mode.value)
+
+    def _disconnect(self, drone: DroneRecord, now_s: float) -> None:
+        self._event(drone, Event.DISCONNECT, now_s)
+        if self.recorder is not None and drone.flight_id is not None:
+            self.recorder.end_flight(drone.flight_id, now_s, "disconnected")
+
+    def tick(self, now_s: float) -> None:
+        """One control period: expire silent drones, control every group, send every command."""
+        self.counters.ticks += 1
+        for drone in self.registry.expire(now_s, self.settings.lost_after_s):
+            self.group(drone).sync_mode(drone)
+            self.emit("lost", drone, now_s)
+        for group in self.groups.values():
+            self._tick_group(group, now_s)
+
+    def _tick_group(self, group: ControlGroup, now_s: float) -> None:
+        result = group.tick(now_s, self.settings.landing_speed_m_s, self.settings.latency_compensation)
+        if result.slots.size == 0:
+            return
+        for slot in result.touchdowns:
+            drone = group.drones[slot]
+            if drone is not None:
+                self._event(drone, Event.TOUCHDOWN, now_s)
+        drones = group.drones
+        for row, slot in enumerate(result.slots.tolist()):
+            drone = drones[slot]
+            if drone is not None:
+                self._send_motors(drone, tuple(result.motors_pct[row].tolist()), now_s)
+        if self.recorder is not None and result.output is not None:
+            record_tick(self.recorder, group, result, now_s)
+
+    def _send_motors(self, drone: DroneRecord, motors_pct: tuple[float, ...], now_s: float) -> None:
+        if drone.version == PROTOCOL_V1:
+            datagram = encode(MotorCommand(motors_pct))
+        else:
+            drone.command_seq = seq_next(drone.command_seq)
+            drone.rtt.sent(drone.command_seq, now_s)
+            datagram = encode(MotorCommand(motors_pct, seq=drone.command_seq))
+        drone.link.packets_out += 1
+        self.counters.commands_out += 1
+        if self.recorder is not None and drone.flight_id is not None:
+            self.recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)
+        self.transport.send(datagram, drone.address, drone.drone_id, now_s)

@@ -1,0 +1,159 @@
+"""One airframe's share of the fleet: its drones' slots, targets, estimator and controller.
+
+Everything per tick is vectorised over the group's slots with numpy; Python loops run only over
+the drones whose mode changes (touchdown) and over the datagrams to send.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.control.estimator import FleetEstimator
+from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
+from app.control.predictor import predict_state
+from app.fleet.drone import DroneRecord, Setpoint
+from app.fleet.modes import CONTROLLED, IDLE, Mode
+
+TWO_PI = 2.0 * math.pi
+MAX_DT_S = 0.1
+MIN_DT_S = 1e-4
+TOUCHDOWN_HEIGHT_M = 0.12
+TOUCHDOWN_SPEED_M_S = 0.3
+LANDING_UNDERSHOOT_M = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class GroupTick:
+    """What one tick of a group produced: per row of ``slots`` a motor command."""
+
+    slots: NDArray[np.intp]
+    motors_pct: NDArray[np.float64]
+    output: ControlOutput | None
+    controlled: NDArray[np.intp]
+    touchdowns: tuple[int, ...]
+
+
+class ControlGroup:
+    """The drones of one airframe model, in fixed-capacity slots."""
+
+    def __init__(self, controller: FleetController, estimator: FleetEstimator, capacity: int) -> None:
+        self.controller = controller
+        self.estimator = estimator
+        self.capacity = capacity
+        self.drones: list[DroneRecord | None] = [None] * capacity
+        self._free = list(range(capacity - 1, -1, -1))
+        self.target_position_m = np.zeros((capacity, 3))
+        self.target_yaw_rad = np.zeros(capacity)
+        self.target_pitch_rad = np.zeros(capacity)
+        self.target_roll_rad = np.zeros(capacity)
+        self.hold_position = np.ones(capacity, dtype=bool)
+        self.controlled = np.zeros(capacity, dtype=bool)
+        self.idle = np.zeros(capacity, dtype=bool)
+        self.descending = np.zeros(capacity, dtype=bool)
+        self.has_state = np.zeros(capacity, dtype=bool)
+        self.ground_m = np.zeros(capacity)
+        self.delay_s = np.zeros(capacity)
+        self.last_tick_s = np.full(capacity, math.nan)
+
+    @property
+    def motor_count(self) -> int:
+        return self.controller.motor_count
+
+    def allocate(self) -> int | None:
+        return self._free.pop() if self._free else None
+
+    def attach(self, slot: int, drone: DroneRecord) -> None:
+        self.drones[slot] = drone
+        self.reset(slot)
+
+    def release(self, slot: int) -> None:
+        self.drones[slot] = None
+        self.reset(slot)
+        self.controlled[slot] = self.idle[slot] = False
+        self._free.append(slot)
+
+    def reset(self, slot: int) -> None:
+        """Forget estimator and controller state (new drone, re-registration, touchdown)."""
+        self.controller.reset(slot)
+        self.estimator.reset(slot)
+        self.has_state[slot] = False
+        self.last_tick_s[slot] = math.nan
+
+    def sync_mode(self, drone: DroneRecord) -> None:
+        """Mirror a drone's mode into the group's masks."""
+        slot = drone.slot
+        self.controlled[slot] = drone.mode in CONTROLLED
+        self.idle[slot] = drone.mode in IDLE
+        self.descending[slot] = drone.mode in (Mode.LANDING, Mode.EMERGENCY)
+        self.ground_m[slot] = drone.ground_altitude_m
+        if drone.mode not in CONTROLLED:
+            self.controller.reset(slot)
+            self.last_tick_s[slot] = math.nan
+
+    def set_target(self, slot: int, setpoint: Setpoint) -> None:
+        self.target_position_m[slot] = (setpoint.x_m, setpoint.altitude_m, setpoint.z_m)
+        self.target_yaw_rad[slot] = setpoint.yaw_rad % TWO_PI
+        self.target_pitch_rad[slot] = setpoint.pitch_rad
+        self.target_roll_rad[slot] = setpoint.roll_rad
+        self.hold_position[slot] = setpoint.hold_position
+
+    def target_altitude_m(self, slot: int) -> float:
+        return float(self.target_position_m[slot, 1])
+
+    def tick(self, now_s: float, landing_speed_m_s: float, compensate: bool) -> GroupTick:
+        controlled = np.flatnonzero(self.controlled & self.has_state)
+        idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
+        output = None
+        touchdowns: tuple[int, ...] = ()
+        motors_ctrl = np.zeros((0, self.motor_count))
+        if controlled.size:
+            dt_s = self._dt(controlled, now_s)
+            self._descend(controlled, dt_s, landing_speed_m_s)
+            state = self.estimator.state(controlled, now_s)
+            if compensate:
+                state = predict_state(state, self.delay_s[controlled])
+            output = self.controller.compute(controlled, state, self._targets(controlled), dt_s)
+            motors_ctrl = output.motors_pct
+            touchdowns = self._touchdowns(controlled, state)
+        slots = np.concatenate([controlled, idle]).astype(np.intp)
+        motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
+        return GroupTick(slots, motors, output, controlled, touchdowns)
+
+    def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
+        last = self.last_tick_s[slots]
+        dt_s = np.where(np.isnan(last), 1.0 / 50.0, now_s - last)
+        self.last_tick_s[slots] = now_s
+        return np.asarray(np.clip(dt_s, MIN_DT_S, MAX_DT_S), dtype=np.float64)
+
+    def _descend(self, slots: NDArray[np.intp], dt_s: NDArray[np.float64], speed_m_s: float) -> None:
+        down = self.descending[slots]
+        if not down.any():
+            return
+        rows = slots[down]
+        floor = self.ground_m[rows] - LANDING_UNDERSHOOT_M
+        lowered = self.target_position_m[rows, 1] - speed_m_s * dt_s[down]
+        self.target_position_m[rows, 1] = np.maximum(floor, lowered)
+
+    def _targets(self, slots: NDArray[np.intp]) -> TargetBatch:
+        return TargetBatch(
+            position_m=self.target_position_m[slots],
+            yaw_rad=self.target_yaw_rad[slots],
+            pitch_rad=self.target_pitch_rad[slots],
+            roll_rad=self.target_roll_rad[slots],
+            hold_position=self.hold_position[slots],
+            motors_on=np.ones(slots.size, dtype=bool),
+        )
+
+    def _touchdowns(self, slots: NDArray[np.intp], state: StateBatch) -> tuple[int, ...]:
+        down = self.descending[slots]
+        if not down.any():
+            return ()
+        height = state.position_m[:, 1] - self.ground_m[slots]
+        slow = np.abs(state.velocity_m_s[:, 1]) < TOUCHDOWN_SPEED_M_S
+        landed = down & (height < TOUCHDOWN_HEIGHT_M) & slow
+        landed &= self.target_position_m[slots, 1] < self.ground_m[slots] + TOUCHDOWN_HEIGHT_M
+        return tuple(int(slot) for slot in slots[landed])

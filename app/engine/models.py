@@ -1,0 +1,17 @@
+"""Build one control group per airframe from the controller's airframe models (app/airframes)."""
+
+from __future__ import annotations
+
+from app.airframes.catalog import model_for
+from app.control.estimator import FleetEstimator
+from app.control.fleet import FleetController
+from app.engine.group import ControlGroup
+from protocol import Airframe
+
+
+def build_groups(capacity: int) -> dict[Airframe, ControlGroup]:
+    groups = {}
+    for airframe in Airframe:
+        controller = FleetController(model_for(airframe), capacity)
+        groups[airframe] = ControlGroup(controller, FleetEstimator(capacity), capacity)
+    return groups

@@ -1,0 +1,123 @@
+"""The fleet registry: who is registered, under which id, from which address."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from app.fleet.drone import Address, DroneRecord
+from app.fleet.modes import Event, Mode, next_mode
+from protocol import PROTOCOL_V1, PROTOCOL_V2, Register, RejectReason
+
+
+class UnknownDrone(KeyError):
+    """No drone with that id is registered."""
+
+    def __str__(self) -> str:
+        return f"no drone with id {self.args[0]}"
+
+
+@dataclass(frozen=True, slots=True)
+class Registration:
+    """Outcome of an ``N``: the drone (new or known again) or the reason it was refused."""
+
+    drone: DroneRecord | None
+    is_new: bool = False
+    rejected: RejectReason | None = None
+
+
+@dataclass(slots=True)
+class RegistryCounters:
+    registrations: int = 0
+    reregistrations: int = 0
+    rejected: int = 0
+    unregistered_dropped: int = 0
+    lost: int = 0
+
+
+class Registry:
+    """Ids are unique and never reused within a run; a known address that registers again keeps its id."""
+
+    def __init__(self, max_drones: int, supported_airframes: frozenset[str] | None = None) -> None:
+        self._max_drones = max_drones
+        self._supported = supported_airframes
+        self._by_address: dict[Address, DroneRecord] = {}
+        self._by_id: dict[int, DroneRecord] = {}
+        self._next_id = 1
+        self.counters = RegistryCounters()
+
+    def __len__(self) -> int:
+        return len(self._by_id)
+
+    def drones(self) -> list[DroneRecord]:
+        return list(self._by_id.values())
+
+    def by_address(self, address: Address) -> DroneRecord | None:
+        return self._by_address.get(address)
+
+    def by_id(self, drone_id: int) -> DroneRecord:
+        try:
+            return self._by_id[drone_id]
+        except KeyError:
+            raise UnknownDrone(drone_id) from None
+
+    def active_count(self) -> int:
+        return sum(1 for drone in self._by_id.values() if drone.mode is not Mode.DISCONNECTED)
+
+    def register(self, address: Address, msg: Register, now_s: float, slot: int) -> Registration:
+        """Register ``address``; ``slot`` is the control slot a new drone gets (the engine's choice)."""
+        known = self._by_address.get(address)
+        if known is not None:
+            self._reregister(known, msg, now_s)
+            return Registration(known)
+        reason = self._refusal(msg)
+        if reason is not None:
+            self.counters.rejected += 1
+            return Registration(None, rejected=reason)
+        drone = DroneRecord(
+            drone_id=self._next_id,
+            address=address,
+            version=min(msg.version, PROTOCOL_V2),
+            airframe=msg.airframe,
+            motor_count=msg.motor_count,
+            slot=slot,
+            registered_s=now_s,
+            last_seen_s=now_s,
+        )
+        self._next_id += 1
+        self._by_address[address] = drone
+        self._by_id[drone.drone_id] = drone
+        self.counters.registrations += 1
+        return Registration(drone, is_new=True)
+
+    def _refusal(self, msg: Register) -> RejectReason | None:
+        if msg.version > PROTOCOL_V2:
+            return RejectReason.VERSION
+        if self._supported is not None and msg.airframe.value not in self._supported:
+            return RejectReason.AIRFRAME
+        if self.active_count() >= self._max_drones:
+            return RejectReason.FULL
+        return None
+
+    def _reregister(self, drone: DroneRecord, msg: Register, now_s: float) -> None:
+        drone.mode = next_mode(drone.mode, Event.REREGISTER)
+        drone.mode_before_lost = None
+        drone.version = PROTOCOL_V1 if msg.version == PROTOCOL_V1 else PROTOCOL_V2
+        drone.last_seen_s = now_s
+        drone.registered_s = now_s
+        drone.reports = 0
+        drone.low_battery = False
+        drone.inbound_seq.reset()
+        self.counters.reregistrations += 1
+
+    def expire(self, now_s: float, lost_after_s: float) -> list[DroneRecord]:
+        """Declare lost every live drone silent for longer than ``lost_after_s``; return them."""
+        newly_lost = []
+        for drone in self._by_id.values():
+            if drone.mode in (Mode.LOST, Mode.DISCONNECTED):
+                continue
+            if now_s - drone.last_seen_s > lost_after_s:
+                drone.mode_before_lost = drone.mode
+                drone.mode = next_mode(drone.mode, Event.TIMEOUT)
+                self.counters.lost += 1
+                newly_lost.append(drone)
+        return newly_lost

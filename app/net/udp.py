@@ -1,0 +1,140 @@
+"""The drone UDP endpoint: an asyncio datagram protocol on the server's loop, with impairment.
+
+The receive path does only what it must (impairment, then the engine's decode + registry update);
+sends go through the same impairment model in the other direction.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from app.fleet.drone import Address
+from app.net.impairment import Direction, Impairment
+
+log = logging.getLogger(__name__)
+
+SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
+
+DatagramHandler = Callable[[bytes, Address, float], None]
+DroneLookup = Callable[[Address], int | None]
+
+
+@dataclass(slots=True)
+class UdpCounters:
+    received: int = 0
+    sent: int = 0
+    send_errors: int = 0
+    receive_errors: int = 0
+    dropped_in: int = 0
+    dropped_out: int = 0
+
+
+class DroneEndpoint(asyncio.DatagramProtocol):
+    """Receives drone datagrams and sends the engine's replies, both through the impairment model."""
+
+    def __init__(
+        self,
+        impairment: Impairment,
+        clock: Callable[[], float],
+        lookup: DroneLookup,
+    ) -> None:
+        self._impairment = impairment
+        self._clock = clock
+        self._lookup = lookup
+        self._handler: DatagramHandler | None = None
+        self._transport: asyncio.DatagramTransport | None = None
+        self._loop = asyncio.get_running_loop()
+        self.counters = UdpCounters()
+
+    def set_handler(self, handler: DatagramHandler) -> None:
+        self._handler = handler
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.DatagramTransport)
+        self._transport = transport
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+                try:
+                    sock.setsockopt(socket.SOL_SOCKET, option, SOCKET_BUFFER_BYTES)
+                except OSError as exc:
+                    log.warning("could not enlarge UDP buffer: %s", exc)
+
+    def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
+        self.counters.received += 1
+        address: Address = (str(addr[0]), int(addr[1]))  # type: ignore[call-overload]
+        now_s = self._clock()
+        if self._impairment.all_clear:
+            self._deliver(data, address, now_s)
+            return
+        deliver_s = self._impairment.plan(Direction.TO_SERVER, self._lookup(address), now_s)
+        if deliver_s is None:
+            self.counters.dropped_in += 1
+        elif deliver_s <= now_s:
+            self._deliver(data, address, now_s)
+        else:
+            self._loop.call_at(deliver_s, self._deliver_later, data, address)
+
+    def _deliver_later(self, data: bytes, address: Address) -> None:
+        self._deliver(data, address, self._clock())
+
+    def _deliver(self, data: bytes, address: Address, now_s: float) -> None:
+        if self._handler is None:
+            return
+        try:
+            self._handler(data, address, now_s)
+        except Exception:
+            log.exception("engine failed on a datagram from %s", address)
+
+    def error_received(self, exc: Exception) -> None:
+        self.counters.receive_errors += 1
+        log.debug("UDP error: %s", exc)
+
+    def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
+        """The engine's transport: impair, then send (now or when the delay is over)."""
+        deliver_s = self._impairment.plan(Direction.TO_DRONE, drone_id, now_s)
+        if deliver_s is None:
+            self.counters.dropped_out += 1
+        elif deliver_s <= now_s:
+            self._sendto(datagram, address)
+        else:
+            self._loop.call_at(deliver_s, self._sendto, datagram, address)
+
+    def _sendto(self, datagram: bytes, address: Address) -> None:
+        if self._transport is None or self._transport.is_closing():
+            return
+        try:
+            self._transport.sendto(datagram, address)
+            self.counters.sent += 1
+        except OSError as exc:
+            self.counters.send_errors += 1
+            log.debug("send to %s failed: %s", address, exc)
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        sockname = self._transport.get_extra_info("sockname") if self._transport else None
+        return (str(sockname[0]), int(sockname[1])) if sockname else ("", 0)
+
+    def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+
+
+async def open_endpoint(
+    host: str, port: int, impairment: Impairment, lookup: DroneLookup
+) -> DroneEndpoint:
+    """Bind the drone endpoint on the running loop (the loop's clock is the engine's clock)."""
+    loop = asyncio.get_running_loop()
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    _, protocol = await loop.create_datagram_endpoint(
+        lambda: DroneEndpoint(impairment, loop.time, lookup),
+        local_addr=(host, port),
+        family=family,
+    )
+    return protocol
+
+

@@ -1,0 +1,98 @@
+"""The server's live resources — UDP endpoint, engine, control task, recorder, console — started and
+stopped by the FastAPI lifespan."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from app.console import OperatorConsole, start_stdin_reader
+from app.engine.core import Engine
+from app.net.impairment import Impairment
+from app.net.udp import DroneEndpoint, open_endpoint
+from app.recorder import Recorder
+from app.settings import ServerSettings
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(slots=True)
+class ControlLoopStats:
+    ticks: int = 0
+    missed_ticks: int = 0
+    last_tick_ms: float = 0.0
+    tick_ms_samples: list[float] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class Runtime:
+    settings: ServerSettings
+    engine: Engine
+    endpoint: DroneEndpoint
+    impairment: Impairment
+    recorder: Recorder | None
+    clock: Callable[[], float]
+    started_s: float
+    stats: ControlLoopStats
+    task: asyncio.Task[None] | None = None
+
+
+async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[], None]) -> Runtime:
+    loop = asyncio.get_running_loop()
+    impairment = Impairment(settings.impairment(), seed=settings.seed)
+    recorder = Recorder(settings.db) if settings.db is not None else None
+    if recorder is not None:
+        recorder.start()
+    holder: list[Engine] = []
+
+    def lookup(address: tuple[str, int]) -> int | None:
+        drone = holder[0].registry.by_address(address) if holder else None
+        return drone.drone_id if drone is not None else None
+
+    endpoint = await open_endpoint(settings.udp_host, settings.udp_port, impairment, lookup)
+    engine = Engine(settings, endpoint, recorder)
+    holder.append(engine)
+    endpoint.set_handler(engine.on_datagram)
+    runtime = Runtime(settings, engine, endpoint, impairment, recorder, loop.time, loop.time(),
+                      ControlLoopStats())
+    runtime.task = asyncio.create_task(control_loop(runtime), name="control-loop")
+    if settings.console:
+        console = OperatorConsole(engine, loop.time, request_shutdown)
+        start_stdin_reader(console, loop)
+    return runtime
+
+
+async def control_loop(runtime: Runtime) -> None:
+    """Tick the engine at the control rate on the loop's clock, counting ticks that came late."""
+    period_s = 1.0 / runtime.settings.control_hz
+    clock = runtime.clock
+    next_s = clock()
+    stats = runtime.stats
+    while True:
+        next_s += period_s
+        delay_s = next_s - clock()
+        if delay_s > 0:
+            await asyncio.sleep(delay_s)
+        elif -delay_s > period_s:
+            stats.missed_ticks += int(-delay_s / period_s)
+            next_s = clock()
+        start_s = clock()
+        try:
+            runtime.engine.tick(start_s)
+        except Exception:
+            log.exception("control tick failed")
+        stats.ticks += 1
+        stats.last_tick_ms = (clock() - start_s) * 1000.0
+
+
+async def stop_runtime(runtime: Runtime) -> None:
+    if runtime.task is not None:
+        runtime.task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await runtime.task
+    runtime.endpoint.close()
+    if runtime.recorder is not None:
+        runtime.recorder.close()

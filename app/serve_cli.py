@@ -1,0 +1,92 @@
+"""`dumbdrone serve`: the control server (HTTP API, drone UDP endpoint, operator console)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import sys
+from typing import TYPE_CHECKING
+
+from pydantic import ValidationError
+
+from app.cliutil import EXIT_USAGE, Subparsers
+from app.settings import ServerSettings
+
+if TYPE_CHECKING:
+    from app.runtime import Runtime
+
+FLAGS: tuple[tuple[str, type, str], ...] = (
+    ("udp_host", str, "address of the drone UDP endpoint (default 127.0.0.1)"),
+    ("udp_port", int, "drone UDP port (default 14444)"),
+    ("http_host", str, "address of the HTTP API (default 127.0.0.1)"),
+    ("http_port", int, "HTTP API port (default 8000)"),
+    ("viser_port", int, "3D view port (default 8080)"),
+    ("max_drones", int, "largest fleet accepted (default 4096)"),
+    ("control_hz", float, "control rate in Hz (default 50)"),
+    ("latency_ms", float, "artificial one-way latency, both directions (default 0)"),
+    ("jitter_ms", float, "artificial jitter, ± ms uniform (default 0)"),
+    ("loss_pct", float, "artificial packet loss per direction, % (default 0)"),
+    ("seed", int, "seed of the impairment's randomness (default 0)"),
+    ("db", str, "flight recorder SQLite file (default: no recording)"),
+)
+
+
+def register(subparsers: Subparsers) -> None:
+    serve = subparsers.add_parser("serve", help="run the control server",
+                                  description="Every option is also read from DUMBDRONE_<OPTION>.")
+    for name, kind, text in FLAGS:
+        serve.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None, help=text)
+    serve.add_argument("--no-console", dest="console", action="store_false", default=None,
+                       help="do not read operator commands from stdin")
+    serve.add_argument("--control-on-report", action="store_true", default=None,
+                       help="compute a drone's command on each of its sensor reports")
+    serve.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
+    serve.set_defaults(handler=run_serve)
+
+
+def settings_from_args(args: argparse.Namespace) -> ServerSettings:
+    """Flags given on the command line win over DUMBDRONE_* variables, which win over defaults."""
+    given = {name: getattr(args, name) for name, _, _ in FLAGS if getattr(args, name) is not None}
+    for name in ("console", "control_on_report"):
+        if getattr(args, name, None) is not None:
+            given[name] = getattr(args, name)
+    return ServerSettings(**given)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    try:
+        settings = settings_from_args(args)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(part) for part in first["loc"]) or "settings"
+        print(f"dumbdrone serve: error: {field}: {first['msg']}", file=sys.stderr)
+        return EXIT_USAGE
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    return serve(settings, args.log_level)
+
+
+def serve(settings: ServerSettings, log_level: str = "warning") -> int:
+    import uvicorn
+
+    from app.server import create_app
+
+    holder: list[uvicorn.Server] = []
+
+    def request_shutdown() -> None:
+        if holder:
+            holder[0].should_exit = True
+
+    def ready(runtime: Runtime) -> None:
+        host, port = runtime.endpoint.local_address
+        print(f"dumbdrone serve: drones on udp {host}:{port}, "
+              f"API on http://{settings.http_host}:{settings.http_port}/", file=sys.stderr, flush=True)
+
+    app = create_app(settings, request_shutdown, on_ready=ready)
+    config = uvicorn.Config(app, host=settings.http_host, port=settings.http_port, log_level=log_level,
+                            loop="uvloop", lifespan="on")
+    server = uvicorn.Server(config)
+    holder.append(server)
+    with contextlib.suppress(KeyboardInterrupt):
+        server.run()
+    return 0

@@ -1,0 +1,48 @@
+"""Server settings: every option of `dumbdrone serve`, also from ``DUMBDRONE_*`` environment variables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from app.net.impairment import ImpairmentConfig
+
+
+class ServerSettings(BaseSettings):
+    """Validated on construction; a bad value raises ``pydantic.ValidationError`` naming the field."""
+
+    model_config = SettingsConfigDict(env_prefix="DUMBDRONE_", frozen=True, extra="forbid")
+
+    udp_host: str = "127.0.0.1"
+    udp_port: int = Field(14444, ge=0, le=65535)
+    http_host: str = "127.0.0.1"
+    http_port: int = Field(8000, ge=0, le=65535)
+    viser_host: str = "127.0.0.1"
+    viser_port: int = Field(8080, ge=0, le=65535)
+    view: bool = True
+    max_drones: int = Field(4096, ge=1, le=100_000)
+    control_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    control_on_report: bool = False
+    latency_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    loss_pct: float = Field(0.0, ge=0.0, le=100.0)
+    seed: int = 0
+    db: Path | None = None
+    lost_after_s: float = Field(1.0, gt=0.0, le=60.0)
+    takeoff_altitude_m: float = Field(2.0, gt=0.0, le=500.0)
+    landing_speed_m_s: float = Field(0.6, gt=0.0, le=5.0)
+    low_battery_pct: float = Field(20.0, ge=0.0, le=100.0)
+    airborne_above_m: float = Field(0.4, ge=0.0, le=100.0)
+    latency_compensation: bool = True
+    console: bool = True
+
+    @model_validator(mode="after")
+    def _ports_differ(self) -> ServerSettings:
+        if self.http_port and self.http_port == self.viser_port:
+            raise ValueError("http_port and viser_port must differ")
+        return self
+
+    def impairment(self) -> ImpairmentConfig:
+        return ImpairmentConfig.symmetric(self.latency_ms, self.jitter_ms, self.loss_pct)
