@@ -7,13 +7,14 @@ import json
 
 from app import serve_cli
 from app.cliutil import Subparsers, add_stub, positive_float
+from app.recorder import export_cli
 
 
 def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     serve_cli.register(subparsers)
     add_stub(subparsers, "up", "run server and simulator together (the demo)")
     add_stub(subparsers, "eval", "run the evaluation (Table 2)")
-    add_stub(subparsers, "export", "export recorded flights as CSV")
+    export_cli.register(subparsers)
     add_stub(subparsers, "keys", "manage pre-shared drone keys")
     protocol = bench_targets.add_parser("protocol", help="codec decodes/s and encodes/s")
     protocol.add_argument("--duration", type=positive_float, default=1.0,

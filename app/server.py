@@ -1,14 +1,23 @@
-"""The FastAPI application: resources in the lifespan, thin routes."""
+"""The FastAPI application: resources in the lifespan, thin routes, the console at ``/``."""
 
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 
+import web
+from app.api import drone_routes, network_routes, status_routes, ws
+from app.api.errors import install_error_handlers
+from app.api.frames import snapshot_frame
+from app.api.hub import FleetHub
+from app.api.static import ConsoleFiles
+from app.api.status_routes import runtime_stats
 from app.runtime import Runtime, start_runtime, stop_runtime
 from app.settings import ServerSettings
+
+__all__ = ["create_app", "fleet_hub", "runtime_stats"]
 
 
 def create_app(
@@ -21,25 +30,32 @@ def create_app(
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         runtime = await start_runtime(settings, shutdown)
+        hub = fleet_hub(runtime)
         app.state.runtime = runtime
+        app.state.hub = hub
+        hub.start()
         if on_ready is not None:
             on_ready(runtime)
         try:
             yield
         finally:
+            await hub.stop()
             await stop_runtime(runtime)
 
-    app = FastAPI(title="dumbdrone", version="0.1.0", lifespan=lifespan)
-
-    @app.get("/api/health")
-    def health(request: Request) -> dict[str, object]:
-        runtime: Runtime = request.app.state.runtime
-        return {
-            "status": "ok",
-            "drones": len(runtime.engine.registry),
-            "uptime_s": round(runtime.clock() - runtime.started_s, 3),
-            "udp_port": runtime.settings.udp_port,
-            "control_hz": runtime.settings.control_hz,
-        }
-
+    app = FastAPI(title="dumbdrone", version="0.1.0", lifespan=lifespan,
+                  description="Operator API of the dumbdrone control server. The websocket "
+                              "`/api/ws` (fleet snapshots, events and commands) is described in docs/API.md.")
+    install_error_handlers(app)
+    for router in (status_routes.router, drone_routes.router, network_routes.router, ws.router):
+        app.include_router(router)
+    app.mount("/", ConsoleFiles(directory=web.static_dir(), html=True), name="console")
     return app
+
+
+def fleet_hub(runtime: Runtime) -> FleetHub:
+    """The websocket hub, fed by the engine's registry and its events."""
+    engine = runtime.engine
+    clock = runtime.clock
+    hub = FleetHub(lambda: snapshot_frame(engine.registry.drones(), clock()))
+    engine.add_listener(hub.on_event)
+    return hub

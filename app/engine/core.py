@@ -17,6 +17,7 @@ from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup
 from app.engine.models import build_groups
 from app.engine.recording import record_tick
+from app.engine.snapshot import DroneSnapshot, drone_snapshot
 from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, TransitionError, next_mode
 from app.fleet.registry import Registry
@@ -86,6 +87,12 @@ class Engine(CommandMixin):
 
     def group(self, drone: DroneRecord) -> ControlGroup:
         return self.groups[drone.airframe]
+
+    def snapshot(self, now_s: float) -> list[DroneSnapshot]:
+        return [drone_snapshot(drone, now_s) for drone in self.registry.drones()]
+
+    def drone_snapshot(self, drone_id: int, now_s: float) -> DroneSnapshot:
+        return drone_snapshot(self.registry.by_id(drone_id), now_s)
 
     def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
         """Handle one datagram from a drone; never raises on anything a peer can send."""
@@ -251,6 +258,7 @@ class Engine(CommandMixin):
             drone.rtt.sent(drone.command_seq, now_s)
             datagram = encode(MotorCommand(motors_pct, seq=drone.command_seq))
         drone.link.packets_out += 1
+        drone.last_motors_pct = motors_pct
         self.counters.commands_out += 1
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)

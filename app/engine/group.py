@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
-from app.control.predictor import predict_state
+from app.control.predictor import Predictor
 from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 
@@ -25,6 +25,12 @@ TOUCHDOWN_HEIGHT_M = 0.12
 TOUCHDOWN_SPEED_M_S = 0.3
 LANDING_UNDERSHOOT_M = 0.5
 
+_SLOT_ARRAYS = (
+    "target_position_m", "target_yaw_rad", "target_pitch_rad", "target_roll_rad", "hold_position",
+    "controlled", "idle", "descending", "has_state", "ground_m", "delay_s", "last_tick_s",
+)
+_FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
+
 
 @dataclass(frozen=True, slots=True)
 class GroupTick:
@@ -33,6 +39,7 @@ class GroupTick:
     slots: NDArray[np.intp]
     motors_pct: NDArray[np.float64]
     output: ControlOutput | None
+    state: StateBatch | None
     controlled: NDArray[np.intp]
     touchdowns: tuple[int, ...]
 
@@ -40,30 +47,56 @@ class GroupTick:
 class ControlGroup:
     """The drones of one airframe model, in fixed-capacity slots."""
 
-    def __init__(self, controller: FleetController, estimator: FleetEstimator, capacity: int) -> None:
+    def __init__(
+        self,
+        controller: FleetController,
+        estimator: FleetEstimator,
+        predictor: Predictor,
+        max_capacity: int,
+        initial_capacity: int = 16,
+    ) -> None:
         self.controller = controller
         self.estimator = estimator
+        self.predictor = predictor
+        self.max_capacity = max_capacity
+        self.capacity = 0
+        self.drones: list[DroneRecord | None] = []
+        self._free: list[int] = []
+        self.target_position_m = np.zeros((0, 3))
+        self.target_yaw_rad = np.zeros(0)
+        self.target_pitch_rad = np.zeros(0)
+        self.target_roll_rad = np.zeros(0)
+        self.hold_position = np.ones(0, dtype=bool)
+        self.controlled = np.zeros(0, dtype=bool)
+        self.idle = np.zeros(0, dtype=bool)
+        self.descending = np.zeros(0, dtype=bool)
+        self.has_state = np.zeros(0, dtype=bool)
+        self.ground_m = np.zeros(0)
+        self.delay_s = np.zeros(0)
+        self.last_tick_s = np.zeros(0)
+        self._grow(min(initial_capacity, max_capacity))
+
+    def _grow(self, capacity: int) -> None:
+        """Make room for ``capacity`` slots (arrays of every stage grow together)."""
+        old = self.capacity
+        for stage in (self.controller, self.estimator, self.predictor):
+            stage.grow(capacity)
+        for name in _SLOT_ARRAYS:
+            array = getattr(self, name)
+            grown = np.full((capacity, *array.shape[1:]), _FILL.get(name, 0), dtype=array.dtype)
+            grown[:old] = array
+            setattr(self, name, grown)
+        self.drones.extend([None] * (capacity - old))
+        self._free.extend(range(capacity - 1, old - 1, -1))
         self.capacity = capacity
-        self.drones: list[DroneRecord | None] = [None] * capacity
-        self._free = list(range(capacity - 1, -1, -1))
-        self.target_position_m = np.zeros((capacity, 3))
-        self.target_yaw_rad = np.zeros(capacity)
-        self.target_pitch_rad = np.zeros(capacity)
-        self.target_roll_rad = np.zeros(capacity)
-        self.hold_position = np.ones(capacity, dtype=bool)
-        self.controlled = np.zeros(capacity, dtype=bool)
-        self.idle = np.zeros(capacity, dtype=bool)
-        self.descending = np.zeros(capacity, dtype=bool)
-        self.has_state = np.zeros(capacity, dtype=bool)
-        self.ground_m = np.zeros(capacity)
-        self.delay_s = np.zeros(capacity)
-        self.last_tick_s = np.full(capacity, math.nan)
 
     @property
     def motor_count(self) -> int:
         return self.controller.motor_count
 
     def allocate(self) -> int | None:
+        if not self._free and self.capacity < self.max_capacity:
+            self._grow(min(2 * self.capacity, self.max_capacity))
         return self._free.pop() if self._free else None
 
     def attach(self, slot: int, drone: DroneRecord) -> None:
@@ -80,6 +113,7 @@ class ControlGroup:
         """Forget estimator and controller state (new drone, re-registration, touchdown)."""
         self.controller.reset(slot)
         self.estimator.reset(slot)
+        self.predictor.reset(slot)
         self.has_state[slot] = False
         self.last_tick_s[slot] = math.nan
 
@@ -108,20 +142,32 @@ class ControlGroup:
         controlled = np.flatnonzero(self.controlled & self.has_state)
         idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
         output = None
+        state = None
         touchdowns: tuple[int, ...] = ()
         motors_ctrl = np.zeros((0, self.motor_count))
         if controlled.size:
             dt_s = self._dt(controlled, now_s)
             self._descend(controlled, dt_s, landing_speed_m_s)
-            state = self.estimator.state(controlled, now_s)
-            if compensate:
-                state = predict_state(state, self.delay_s[controlled])
-            output = self.controller.compute(controlled, state, self._targets(controlled), dt_s)
+            state, delay_s = self._state(controlled, now_s, compensate)
+            output = self.controller.compute(controlled, state, self._targets(controlled), dt_s, delay_s=delay_s)
             motors_ctrl = output.motors_pct
+            self.predictor.record(controlled, now_s, motors_ctrl)
             touchdowns = self._touchdowns(controlled, state)
         slots = np.concatenate([controlled, idle]).astype(np.intp)
         motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
-        return GroupTick(slots, motors, output, controlled, touchdowns)
+        return GroupTick(slots, motors, output, state, controlled, touchdowns)
+
+    def _state(
+        self, slots: NDArray[np.intp], now_s: float, compensate: bool
+    ) -> tuple[StateBatch, NDArray[np.float64] | None]:
+        """The state to control from: the newest estimate carried to now, or — with latency
+        compensation — predicted to when the command lands, replaying the commands in flight."""
+        if not compensate:
+            return self.estimator.state(slots, now_s), None
+        reading, read_at_s = self.estimator.reading(slots)
+        age_s = np.clip(np.nan_to_num(now_s - read_at_s, nan=0.0), 0.0, None)
+        rtt_s = self.delay_s[slots]
+        return self.predictor.predict(slots, reading, age_s, rtt_s, now_s), age_s + rtt_s
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
         last = self.last_tick_s[slots]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from app.airframes.catalog import model_for
 from app.control.estimator import FleetEstimator
 from app.control.fleet import FleetController
+from app.control.predictor import Predictor
 from app.engine.group import ControlGroup
 from protocol import Airframe
 
@@ -12,6 +13,8 @@ from protocol import Airframe
 def build_groups(capacity: int) -> dict[Airframe, ControlGroup]:
     groups = {}
     for airframe in Airframe:
-        controller = FleetController(model_for(airframe), capacity)
-        groups[airframe] = ControlGroup(controller, FleetEstimator(capacity), capacity)
+        model = model_for(airframe)
+        groups[airframe] = ControlGroup(
+            FleetController(model, 0), FleetEstimator(0), Predictor(model, 0), capacity
+        )
     return groups

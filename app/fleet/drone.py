@@ -66,6 +66,7 @@ class DroneRecord:
     ground_altitude_m: float = 0.0
     reports: int = 0
     command_seq: int = 0
+    last_motors_pct: tuple[float, ...] = ()
     flight_id: int | None = None
     link: LinkCounters = field(default_factory=LinkCounters)
     inbound_seq: SequenceTracker = field(default_factory=SequenceTracker)

@@ -9,11 +9,13 @@ from __future__ import annotations
 import asyncio
 import logging
 import socket
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from app.fleet.drone import Address
 from app.net.impairment import Direction, Impairment
+from app.net.latency import LatencyWindow
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +50,9 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._handler: DatagramHandler | None = None
         self._transport: asyncio.DatagramTransport | None = None
         self._loop = asyncio.get_running_loop()
+        self._arrivals: dict[Address, float] = {}
         self.counters = UdpCounters()
+        self.latency = LatencyWindow()
 
     def set_handler(self, handler: DatagramHandler) -> None:
         self._handler = handler
@@ -67,6 +71,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
         self.counters.received += 1
         address: Address = (str(addr[0]), int(addr[1]))  # type: ignore[call-overload]
+        self._arrivals[address] = time.perf_counter()
         now_s = self._clock()
         if self._impairment.all_clear:
             self._deliver(data, address, now_s)
@@ -107,9 +112,12 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def _sendto(self, datagram: bytes, address: Address) -> None:
         if self._transport is None or self._transport.is_closing():
             return
+        arrived = self._arrivals.pop(address, None)
         try:
             self._transport.sendto(datagram, address)
             self.counters.sent += 1
+            if arrived is not None:
+                self.latency.add((time.perf_counter() - arrived) * 1000.0)
         except OSError as exc:
             self.counters.send_errors += 1
             log.debug("send to %s failed: %s", address, exc)

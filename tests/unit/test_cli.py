@@ -7,7 +7,7 @@ import pytest
 from app.cli import main
 
 
-@pytest.mark.parametrize("argv", [["keys"], ["export", "x.csv"]])
+@pytest.mark.parametrize("argv", [["keys"], ["keys", "new", "--drones", "3"]])
 def test_unfinished_subcommand_exits_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2
     assert "not available yet" in capsys.readouterr().err

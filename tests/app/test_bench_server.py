@@ -1,0 +1,195 @@
+"""`dumbdrone bench server`: the load generator, the naive baseline and a very short real bench run."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import threading
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+
+from app.bench import server_cli
+from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
+from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
+from app.bench.server_bench import http_json
+from app.cliutil import EXIT_USAGE, CliParser
+from protocol import DecodeError, Echo, SensorReport, decode
+
+RUN_FIELDS = ("drones", "control_hz", "achieved_hz", "p50_ms", "p99_ms", "server_cpu_pct", "dropped")
+
+
+class Responder:
+    """A minimal server: accepts every registration, answers every report with a numbered command."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.address = self.sock.getsockname()
+        self.registered: dict[tuple[str, int], int] = {}
+        self.reports: dict[tuple[str, int], list[SensorReport]] = defaultdict(list)
+        self.sent_seqs: dict[tuple[str, int], list[int]] = defaultdict(list)
+        self.undecodable = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self) -> Responder:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.sock.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(512)
+            except TimeoutError:
+                continue
+            try:
+                msg = decode(data)
+            except DecodeError:
+                self.undecodable += 1
+                continue
+            if data.startswith(b"N/2/quad/4"):
+                drone_id = self.registered.setdefault(addr, len(self.registered) + 1)
+                self.sock.sendto(b"OK/2/%d" % drone_id, addr)
+            elif isinstance(msg, SensorReport):
+                self.reports[addr].append(msg)
+                seq = 1000 + len(self.reports[addr])
+                self.sent_seqs[addr].append(seq)
+                self.sock.sendto(b"M50/50/50/50:q%d" % seq, addr)
+
+
+def test_report_datagram_is_a_valid_hovering_v2_report() -> None:
+    with_echo = decode(report_datagram(7, b"M1/2/3/4:q99", hover_tail(3)))
+    assert isinstance(with_echo, SensorReport)
+    assert with_echo.seq == 7 and with_echo.echo == Echo(99, 0) and with_echo.battery_pct == 90
+    assert with_echo.position_m == (9.0, 2.0, 0.0) and with_echo.rotation_rad == (0.0, 0.0, 0.0)
+    assert with_echo.gyro_rad_s == (0.0, 0.0, 0.0) and with_echo.accel_m_s2 == (0.0, 9.81, 0.0)
+    first = decode(report_datagram(1, None, hover_tail(0)))
+    assert isinstance(first, SensorReport) and first.echo is None and first.seq == 1
+    assert len(report_datagram(4_000_000_000, b"M1/2/3/4:q4000000000", hover_tail(4095))) <= 180
+
+
+def test_loadgen_registers_every_drone_and_keeps_the_sensor_rate() -> None:
+    drones, duration_s, sensor_hz = 40, 1.5, 20.0
+    with Responder() as responder:
+        result = run_loadgen(LoadGenConfig(responder.address, drones, duration_s, sensor_hz))
+    assert result.registered == drones == len(responder.registered)
+    expected = drones * duration_s * sensor_hz
+    assert result.reports_sent == pytest.approx(expected, rel=0.1)
+    assert result.achieved_hz == pytest.approx(sensor_hz, rel=0.1) and result.kept_rate
+    received = sum(len(reports) for reports in responder.reports.values())
+    assert received >= 0.98 * result.reports_sent and responder.undecodable == 0
+    assert result.commands_received >= 0.95 * received
+    for addr, reports in responder.reports.items():
+        seqs = [report.seq for report in reports]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+        echoes = [report.echo.command_seq for report in reports if report.echo is not None]
+        assert len(echoes) >= len(reports) - 3
+        assert set(echoes) <= set(responder.sent_seqs[addr])
+
+
+def test_dissertation_pid_wraps_yaw_the_short_way_and_mixer_signs() -> None:
+    pid = PidController(1.0, 0.0, 0.0, 0.1, 1e9, -10.0, 10.0, True, 0.0, 2 * math.pi)
+    assert pid.compute(2 * math.pi - 0.1) == pytest.approx(0.2, abs=1e-6)
+    clamped = PidController(100.0, 0.0, 0.0, 15.0, 1e9, -200.0, 200.0)
+    assert clamped.compute(0.0) == 200.0
+    assert typr_to_motors(50.0, 0.0, 1.0, 0.0) == [49.0, 49.0, 51.0, 51.0]
+    assert typr_to_motors(50.0, 1.0, 0.0, 0.0) == [51.0, 49.0, 49.0, 51.0]
+
+
+def _recv(sock: socket.socket, prefix: bytes, attempts: int = 50) -> bytes:
+    for _ in range(attempts):
+        data = sock.recv(512)
+        if data.startswith(prefix):
+            return data
+    raise AssertionError(f"no {prefix!r} datagram")
+
+
+def test_naive_baseline_answers_registration_and_sends_motor_commands() -> None:
+    server = NaiveServer(control_hz=50.0, max_drones=2)
+    http = make_http_server(server, "127.0.0.1", 0)
+    threading.Thread(target=http.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True).start()
+    server.start()
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
+    try:
+        for sock in socks:
+            sock.settimeout(2.0)
+            sock.connect(server.address)
+        v2, v1, extra = socks
+        v2.send(b"N/2/quad/4")
+        assert v2.recv(64) == b"OK/2/1"
+        v1.send(b"N")
+        assert v1.recv(64) == b"OK"
+        extra.send(b"N/2/quad/4")
+        assert extra.recv(64) == b"NO/full"
+        v2.send(b"")
+        v2.send(b"S:::")
+        v2.send(report_datagram(1, None, hover_tail(0)))
+        motors = _recv(v2, b"M")[1:].decode().split("/")
+        assert len(motors) == 4 and all(math.isfinite(float(value)) for value in motors)
+        stats = http_json(f"http://127.0.0.1:{http.server_address[1]}/api/stats")
+        assert stats["drones"] == 2 and int(stats["ticks"]) > 0
+        assert stats["udp"]["malformed"] == 2 and stats["latency"]["count"] >= 1
+        assert stats["latency"]["p50_ms"] >= 0.0
+    finally:
+        for sock in socks:
+            sock.close()
+        http.shutdown()
+        http.server_close()
+        server.stop()
+
+
+def _parser() -> CliParser:
+    parser = CliParser(prog="dumbdrone bench")
+    server_cli.register(parser.add_subparsers(dest="target", required=True, parser_class=CliParser))
+    return parser
+
+
+def test_bad_sweep_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        _parser().parse_args(["server", "--sweep", "250,lots"])
+    assert exc.value.code == EXIT_USAGE
+    assert capsys.readouterr().err.strip().count("\n") == 0
+    assert _parser().parse_args(["server", "--sweep"]).sweep == [250, 500, 1000, 2000]
+
+
+def _children() -> list[int]:
+    mine = os.getpid()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat[stat.rindex(")") + 2:].split()[1]) == mine:
+                found.append(int(entry.name))
+    return found
+
+
+def test_short_bench_run_writes_sane_figures_and_leaves_no_process(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    args = _parser().parse_args(["server", "--drones", "20", "--duration", "1.5", "--warmup", "0.5",
+                                 "--json", str(out), "--baseline", "naive"])
+    assert args.handler(args) == 0
+    body = json.loads(out.read_text())
+    for run in (body, body["baseline"]):
+        assert all(field in run for field in RUN_FIELDS)
+        assert run["drones"] == 20 and run["control_hz"] == 50.0
+        assert 25.0 < run["achieved_hz"] < 55.0
+        assert run["p99_ms"] >= run["p50_ms"] >= 0.0 and run["latency_samples"] > 0
+        assert 0.0 < run["server_cpu_pct"] < 200.0
+        assert run["dropped"] == run["reports_lost"] + run["missed_ticks"] >= 0
+    assert body["server"] == "dumbdrone" and body["baseline"]["server"] == "naive"
+    assert body["gain"]["server_cpu_pct"] is not None and body["gain"]["server_cpu_pct"] > 0
+    assert _children() == []
