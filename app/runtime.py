@@ -8,6 +8,7 @@ import contextlib
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from app.console import OperatorConsole, start_stdin_reader
 from app.engine.core import Engine
@@ -15,6 +16,9 @@ from app.net.impairment import Impairment
 from app.net.udp import DroneEndpoint, open_endpoint
 from app.recorder import Recorder
 from app.settings import ServerSettings
+
+if TYPE_CHECKING:
+    from app.view import FleetView
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +42,7 @@ class Runtime:
     started_s: float
     stats: ControlLoopStats
     task: asyncio.Task[None] | None = None
+    view: FleetView | None = None
 
 
 async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[], None]) -> Runtime:
@@ -59,6 +64,10 @@ async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[],
     runtime = Runtime(settings, engine, endpoint, impairment, recorder, loop.time, loop.time(),
                       ControlLoopStats())
     runtime.task = asyncio.create_task(control_loop(runtime), name="control-loop")
+    if settings.view:
+        from app.view import start_view
+
+        runtime.view = start_view(runtime)
     if settings.console:
         console = OperatorConsole(engine, loop.time, request_shutdown)
         start_stdin_reader(console, loop)
@@ -89,6 +98,9 @@ async def control_loop(runtime: Runtime) -> None:
 
 
 async def stop_runtime(runtime: Runtime) -> None:
+    if runtime.view is not None:
+        runtime.view.close()
+        await runtime.view.wait_closed()
     if runtime.task is not None:
         runtime.task.cancel()
         with contextlib.suppress(asyncio.CancelledError):

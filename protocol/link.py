@@ -13,7 +13,7 @@ from protocol.codec import MAX_SEQ
 SEQ_MODULUS = MAX_SEQ + 1
 _HALF = SEQ_MODULUS // 2
 
-#: Timings of SPEC.md §6, all settings of the server or the firmware; these are the defaults.
+#: Timings of SPEC.md §4, all settings of the server or the firmware; these are the defaults.
 SENSOR_HZ = 20.0
 COMMAND_HZ = 50.0
 REGISTER_RETRY_S = 0.5
@@ -50,15 +50,19 @@ class Arrival(enum.Enum):
 
 @dataclass(frozen=True, slots=True)
 class LinkStats:
+    """Counts of one direction of a link, as seen by its receiver."""
+
     received: int
     stale: int
     duplicates: int
     lost: int
+    #: Stale packets that arrived late into a gap (reordered, not lost after all).
+    recovered: int = 0
 
     @property
     def loss_pct(self) -> float:
         """Loss estimated from sequence gaps: missing / expected, in percent."""
-        expected = self.received - self.stale - self.duplicates + self.lost
+        expected = self.received - self.stale - self.duplicates + self.recovered + self.lost
         return 100.0 * self.lost / expected if expected > 0 else 0.0
 
 
@@ -75,6 +79,7 @@ class SequenceTracker:
         self._stale = 0
         self._duplicates = 0
         self._lost = 0
+        self._recovered = 0
 
     @property
     def newest(self) -> int | None:
@@ -91,7 +96,9 @@ class SequenceTracker:
             return Arrival.DUPLICATE
         if delta < 0:
             self._stale += 1
-            self._lost = max(0, self._lost - 1)
+            if self._lost > 0:
+                self._lost -= 1
+                self._recovered += 1
             return Arrival.STALE
         self._newest = seq
         if delta == 1:
@@ -104,7 +111,7 @@ class SequenceTracker:
         self._newest = None
 
     def stats(self) -> LinkStats:
-        return LinkStats(self._received, self._stale, self._duplicates, self._lost)
+        return LinkStats(self._received, self._stale, self._duplicates, self._lost, self._recovered)
 
 
 class RttEstimator:

@@ -1,4 +1,4 @@
-"""The operator command-line language of SPEC.md §8 (what `dumbdrone serve` reads on stdin).
+"""The operator command-line language of SPEC.md §6 (what `dumbdrone serve` reads on stdin).
 
 ``parse_command(line)`` returns a typed command or raises :class:`CommandError` naming what is
 wrong. Pure: no I/O.
@@ -111,9 +111,9 @@ def parse_command(line: str) -> OperatorCommand:
 
 
 def _target(word: str) -> Target:
-    if word in ("*", "all"):
+    if word.lower() in ("*", "all"):
         return None
-    if not word.isdigit():
+    if not (word.isascii() and word.isdigit()) or int(word) == 0:
         raise CommandError(f"drone id must be a positive integer, '*' or 'all', got {word!r}")
     return int(word)
 

@@ -1,6 +1,6 @@
 """The one table of sensor letters: arity, unit, frame, field name and valid range.
 
-Both directions of the codec are driven by :data:`SENSORS`; SPEC.md §4 describes the same table.
+Both directions of the codec are driven by :data:`SENSORS`; SPEC.md §2.4 describes the same table.
 """
 
 from __future__ import annotations
@@ -9,6 +9,9 @@ import math
 from dataclasses import dataclass
 
 TWO_PI = 2.0 * math.pi
+#: Largest |angle| on the wire: 2π rounded *up* to the 0.0001 rad resolution, so that an angle
+#: within ±2π rounded to the resolution (6.28316 → 6.2832) never leaves the valid range.
+ANGLE_LIMIT_RAD = 6.2832
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,7 +53,7 @@ SENSORS: tuple[SensorSpec, ...] = (
     ),
     SensorSpec(
         "R", "rotation_rad", (3,), "rad", "world, intrinsic yaw-pitch-roll",
-        ((-TWO_PI, TWO_PI),) * 3, (0.0001,) * 3,
+        ((-ANGLE_LIMIT_RAD, ANGLE_LIMIT_RAD),) * 3, (0.0001,) * 3,
     ),
 )
 

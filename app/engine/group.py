@@ -149,7 +149,8 @@ class ControlGroup:
             dt_s = self._dt(controlled, now_s)
             self._descend(controlled, dt_s, landing_speed_m_s)
             state, delay_s = self._state(controlled, now_s, compensate)
-            output = self.controller.compute(controlled, state, self._targets(controlled), dt_s, delay_s=delay_s)
+            targets = self._targets(controlled)
+            output = self.controller.compute(controlled, state, targets, dt_s, delay_s=delay_s)
             motors_ctrl = output.motors_pct
             self.predictor.record(controlled, now_s, motors_ctrl)
             touchdowns = self._touchdowns(controlled, state)

@@ -12,6 +12,7 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from app.fleet.drone import Address
 from app.net.impairment import Direction, Impairment
@@ -68,9 +69,9 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                 except OSError as exc:
                     log.warning("could not enlarge UDP buffer: %s", exc)
 
-    def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
         self.counters.received += 1
-        address: Address = (str(addr[0]), int(addr[1]))  # type: ignore[call-overload]
+        address: Address = (str(addr[0]), int(addr[1]))
         self._arrivals[address] = time.perf_counter()
         now_s = self._clock()
         if self._impairment.all_clear:

@@ -10,11 +10,10 @@ from collections.abc import Iterator
 
 import pytest
 
-from sim.lockstep import SimConfig
-
 from app.fleet.modes import Mode
 from app.lockstep import LockstepHarness
 from app.settings import ServerSettings
+from sim.lockstep import SimConfig
 
 SETTINGS = ServerSettings(console=False, view=False)
 

@@ -6,14 +6,13 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from protocol import MotorCommand, SensorReport, decode, encode
-
 from app.engine.commands import CommandRejected
 from app.engine.core import Engine
 from app.fleet.drone import Address
 from app.fleet.modes import Mode
 from app.fleet.registry import UnknownDrone
 from app.settings import ServerSettings
+from protocol import MotorCommand, SensorReport, decode, encode
 
 DRONE: Address = ("127.0.0.1", 50001)
 OTHER: Address = ("::1", 50002)
