@@ -114,13 +114,13 @@ def _usage_error(message: str) -> int:
 
 
 def _run_sim(args: argparse.Namespace) -> int:
-    from sim.runner import RealtimeRunner, RunnerOptions
-
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         config = _sim_config(args)
     except ValueError as exc:
         return _usage_error(str(exc))
+    from sim.runner import RealtimeRunner, RunnerOptions
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     options = RunnerOptions(server=args.server, duration_s=args.duration, status_json=args.status_json)
     try:
         runner = RealtimeRunner(config, options)
@@ -148,7 +148,7 @@ def _bench_sim(args: argparse.Namespace) -> int:
 
     result = bench_dict(run_sim_bench(args.drones, args.duration, args.physics_hz))
     for key, value in result.items():
-        print(f"{key:>22}: {value:,.2f}")
+        print(f"{key:>22}: {value}" if isinstance(value, int) else f"{key:>22}: {value:,.2f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(result, handle, indent=2)
