@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from app import serve_cli
+from app import eval_cli, serve_cli
 from app.cliutil import Subparsers, add_stub, positive_float
 from app.recorder import export_cli
 
@@ -13,7 +13,7 @@ from app.recorder import export_cli
 def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     serve_cli.register(subparsers)
     add_stub(subparsers, "up", "run server and simulator together (the demo)")
-    add_stub(subparsers, "eval", "run the evaluation (Table 2)")
+    eval_cli.register(subparsers)
     export_cli.register(subparsers)
     add_stub(subparsers, "keys", "manage pre-shared drone keys")
     protocol = bench_targets.add_parser("protocol", help="codec decodes/s and encodes/s")

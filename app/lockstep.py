@@ -37,7 +37,7 @@ class ChannelTransport:
         self._harness = harness
 
     def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
-        self._harness.schedule(Direction.TO_DRONE, address, drone_id, datagram, now_s)
+        self._harness.schedule(Direction.TO_DRONE, address, datagram, now_s)
 
 
 class LockstepHarness:
@@ -52,6 +52,7 @@ class LockstepHarness:
     ) -> None:
         self.settings = settings or ServerSettings(console=False, view=False)
         self.sim = LockstepSim(sim_config)
+        # Per-drone overrides of this impairment are keyed by drone index (0…), not by server id.
         self.impairment = Impairment(impairment, seed=seed)
         self.engine = Engine(self.settings, ChannelTransport(self))
         self._queue: list[_Pending] = []
@@ -71,14 +72,13 @@ class LockstepHarness:
         record = self.engine.registry.by_address(self.address(drone))
         return record.drone_id if record is not None else None
 
-    def schedule(
-        self, direction: Direction, address: Address, drone_id: int | None, datagram: bytes, now_s: float
-    ) -> None:
-        at_s = self.impairment.plan(direction, drone_id, now_s)
-        if at_s is None:
-            return
+    def schedule(self, direction: Direction, address: Address, datagram: bytes, now_s: float) -> None:
+        """Put a datagram on the simulated network; per-drone impairment is keyed by drone index."""
         drone = self._ports.get(address[1])
         if drone is None:
+            return
+        at_s = self.impairment.plan(direction, drone, now_s)
+        if at_s is None:
             return
         to_server = direction is Direction.TO_SERVER
         heapq.heappush(self._queue, _Pending(at_s, next(self._order), to_server, drone, datagram))
@@ -89,8 +89,7 @@ class LockstepHarness:
         while self.now_s < end_s:
             self._process_due(self.now_s)
             for out in self.sim.advance(self.sim.physics_dt_s):
-                self.schedule(Direction.TO_SERVER, self.address(out.drone), self.drone_id(out.drone),
-                              out.datagram, out.sent_at_s)
+                self.schedule(Direction.TO_SERVER, self.address(out.drone), out.datagram, out.sent_at_s)
 
     def _process_due(self, now_s: float) -> None:
         """Deliver everything due by ``now_s`` and run the ticks due, in time order."""

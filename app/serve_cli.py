@@ -39,6 +39,8 @@ def register(subparsers: Subparsers) -> None:
         serve.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None, help=text)
     serve.add_argument("--no-console", dest="console", action="store_false", default=None,
                        help="do not read operator commands from stdin")
+    serve.add_argument("--no-view", dest="view", action="store_false", default=None,
+                       help="do not start the 3D view")
     serve.add_argument("--control-on-report", action="store_true", default=None,
                        help="compute a drone's command on each of its sensor reports")
     serve.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
@@ -48,7 +50,7 @@ def register(subparsers: Subparsers) -> None:
 def settings_from_args(args: argparse.Namespace) -> ServerSettings:
     """Flags given on the command line win over DUMBDRONE_* variables, which win over defaults."""
     given = {name: getattr(args, name) for name, _, _ in FLAGS if getattr(args, name) is not None}
-    for name in ("console", "control_on_report"):
+    for name in ("console", "view", "control_on_report"):
         if getattr(args, name, None) is not None:
             given[name] = getattr(args, name)
     return ServerSettings(**given)

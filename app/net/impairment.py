@@ -90,6 +90,7 @@ class Impairment:
         self._global = config or ImpairmentConfig()
         self._per_drone: dict[int, ImpairmentConfig] = {}
         self._rng = np.random.default_rng(seed)
+        self._drone_rngs: dict[int, np.random.Generator] = {}
         self._last_delivery_s: dict[tuple[Direction, int | None], float] = {}
         self.counters = ImpairmentCounters()
 
@@ -109,12 +110,16 @@ class Impairment:
     def set_global(self, config: ImpairmentConfig) -> None:
         self._global = config
 
-    def set_drone(self, drone_id: int, config: ImpairmentConfig | None) -> None:
-        """Override one drone's links (``None`` removes the override)."""
+    def set_drone(self, drone_id: int, config: ImpairmentConfig | None, seed: int | None = None) -> None:
+        """Override one drone's links (``None`` removes the override). With ``seed`` the drone's
+        links draw from a generator of their own, so they do not depend on the other drones' traffic."""
         if config is None:
             self._per_drone.pop(drone_id, None)
-        else:
-            self._per_drone[drone_id] = config
+            self._drone_rngs.pop(drone_id, None)
+            return
+        self._per_drone[drone_id] = config
+        if seed is not None:
+            self._drone_rngs[drone_id] = np.random.default_rng(seed)
 
     def config_for(self, drone_id: int | None) -> ImpairmentConfig:
         if drone_id is None:
@@ -130,14 +135,15 @@ class Impairment:
         self.counters.planned += 1
         if link.is_clear:
             return now_s
-        if link.loss_pct > 0.0 and self._rng.random() * 100.0 < link.loss_pct:
+        rng = self._drone_rngs.get(drone_id, self._rng) if drone_id is not None else self._rng
+        if link.loss_pct > 0.0 and rng.random() * 100.0 < link.loss_pct:
             self.counters.dropped += 1
             key = direction.value
             self.counters.per_direction_dropped[key] = self.counters.per_direction_dropped.get(key, 0) + 1
             return None
         delay_ms = link.latency_ms
         if link.jitter_ms > 0.0:
-            delay_ms += self._rng.uniform(-link.jitter_ms, link.jitter_ms)
+            delay_ms += rng.uniform(-link.jitter_ms, link.jitter_ms)
         deliver_s = now_s + max(0.0, delay_ms) / 1000.0
         if not link.reorder:
             queue = (direction, drone_id)
