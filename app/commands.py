@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
-from app import eval_cli, serve_cli
+from app import eval_cli, serve_cli, up_cli
 from app.cliutil import Subparsers, add_stub, positive_float
 from app.recorder import export_cli
 
 
 def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     serve_cli.register(subparsers)
-    add_stub(subparsers, "up", "run server and simulator together (the demo)")
+    up_cli.register(subparsers)
     eval_cli.register(subparsers)
     export_cli.register(subparsers)
     add_stub(subparsers, "keys", "manage pre-shared drone keys")
