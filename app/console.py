@@ -1,4 +1,4 @@
-"""The stdin operator console of `dumbdrone serve` (SPEC.md §8): "2 r 0.2", "1 a 5", "q".
+"""The stdin operator console of `dumbdrone serve` (SPEC.md §6): "2 r 0.2", "1 a 5", "q".
 
 Lines are parsed by :func:`protocol.operator.parse_command` and applied to the engine on the
 event loop. A bad line gets one line of error on stderr; end of input leaves the server running.

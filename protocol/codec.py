@@ -4,10 +4,10 @@
 :class:`EncodeError` for a local bug (a value out of range, a datagram over the size limit).
 
 Decoding has two paths. :mod:`protocol.fastpath` decodes a sensor report or a motor command
-written in the canonical field order with a handful of C-level calls; anything it does not
-recognise goes to the general path here (:func:`decode_general`), which accepts every valid
-datagram and names what is wrong with an invalid one. Both apply the same checks; the tests
-run them side by side on fuzzed input.
+written in the canonical field order with a handful of C-level calls (a report in another
+order is sorted into it first); anything it does not accept goes to the general path here
+(:func:`decode_general`), which accepts every valid datagram and names what is wrong with an
+invalid one. Both apply the same checks; the tests run them side by side on fuzzed input.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import re
 
 from protocol.encoding import encode, format_number
 from protocol.errors import DecodeError
-from protocol.fastpath import decode_motors_fast, decode_report_fast
+from protocol.fastpath import decode_motors_fast, decode_report_fast, decode_report_reordered
 from protocol.limits import (
     AUTH_RESERVE_BYTES,
     MAX_BATTERY_PCT,
@@ -64,7 +64,7 @@ _FIELDS_RE = re.compile(_FIELD + rb"(?::" + _FIELD + rb")*\Z")
 _MOTOR = rb"[0-9]{1,3}(?:\.[0-9]{1,4})?"
 _MOTORS_RE = re.compile(rb"M(" + _MOTOR + rb"(?:/" + _MOTOR + rb")*)(?::q([0-9]+))?\Z")
 _REGISTER_RE = re.compile(rb"N/([0-9]{1,3})(/[\x21-\x7e]*)?\Z")
-_REGISTER_V2_RE = re.compile(rb"/([a-z0-9_-]{1,16})/([0-9]{1,2})\Z")
+_REGISTER_V2_RE = re.compile(rb"/([\x21-\x2e\x30-\x7e]{1,16})/([0-9]{1,2})\Z")
 _ACCEPT_RE = re.compile(rb"OK/([0-9]{1,3})/([0-9]+)\Z")
 _REJECT_RE = re.compile(rb"NO/([a-z]{1,16})\Z")
 _META_LETTERS = frozenset("qeb")
@@ -79,7 +79,7 @@ def decode(data: bytes) -> Message:
     if 0 < len(data) <= MAX_DATAGRAM_BYTES:
         kind = data[0]
         if kind == 0x53:  # S
-            return decode_report_fast(data) or _decode_sensor_report(data)
+            return decode_report_fast(data) or decode_report_reordered(data) or _decode_sensor_report(data)
         if kind == 0x4D:  # M
             return decode_motors_fast(data) or _decode_motors(data)
     return decode_general(data)
@@ -172,7 +172,7 @@ def _sensor_values(spec: SensorSpec, raw: list[bytes]) -> tuple[float, ...]:
         want = " or ".join(str(n) for n in spec.arities)
         noun = "value" if spec.arities == (1,) else "values"
         raise DecodeError(f"sensor '{spec.letter}' expects {want} {noun}, got {len(raw)}")
-    out = tuple(float(item) for item in raw)
+    out = tuple(map(float, raw))
     for index, value in enumerate(out):
         low, high = spec.bounds[index]
         if not low <= value <= high:

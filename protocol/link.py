@@ -17,6 +17,8 @@ _HALF = SEQ_MODULUS // 2
 SENSOR_HZ = 20.0
 COMMAND_HZ = 50.0
 REGISTER_RETRY_S = 0.5
+#: A drone with nothing new to report still sends a report this often.
+KEEPALIVE_S = 1.0
 LOST_AFTER_S = 1.0
 WATCHDOG_HOLD_S = 0.2
 WATCHDOG_RAMP_PCT_S = 20.0

@@ -1,4 +1,10 @@
-"""`dumbdrone bench protocol`: decodes/s and encodes/s of the codec on one core."""
+"""`dumbdrone bench protocol`: decodes/s and encodes/s of the codec on one core.
+
+Rates are per second of this thread's CPU time (``time.thread_time``), so they measure what one
+core does and hold steady when other processes share the machine. The full report is a
+six-sensor version-2 report in canonical field order (the codec's fast path); the reordered
+one carries the same fields in reverse order and takes the general path.
+"""
 
 from __future__ import annotations
 
@@ -30,25 +36,32 @@ class ProtocolBench:
     encode_report_per_s: float
     decode_motor_per_s: float
     encode_motor_per_s: float
+    decode_reordered_per_s: float
 
 
 def _rate(func: Callable[[], object], duration_s: float) -> float:
     count = 0
     batch = 2000
-    start = time.perf_counter()
+    start = time.thread_time()
     deadline = start + duration_s
     while True:
         for _ in range(batch):
             func()
         count += batch
-        now = time.perf_counter()
+        now = time.thread_time()
         if now >= deadline:
             return count / (now - start)
+
+
+def reordered(datagram: bytes) -> bytes:
+    """The same sensor report with its fields in reverse order."""
+    return datagram[:1] + b":".join(reversed(datagram[1:].split(b":")))
 
 
 def run_protocol_bench(duration_s: float = 1.0) -> ProtocolBench:
     report = encode(FULL_REPORT)
     motors = encode(MOTORS)
+    shuffled = reordered(report)
     return ProtocolBench(
         report_bytes=len(report),
         motor_bytes=len(motors),
@@ -56,6 +69,7 @@ def run_protocol_bench(duration_s: float = 1.0) -> ProtocolBench:
         encode_report_per_s=_rate(lambda: encode(FULL_REPORT), duration_s),
         decode_motor_per_s=_rate(lambda: decode(motors), duration_s),
         encode_motor_per_s=_rate(lambda: encode(MOTORS), duration_s),
+        decode_reordered_per_s=_rate(lambda: decode(shuffled), duration_s),
     )
 
 
