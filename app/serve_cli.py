@@ -26,7 +26,7 @@ FLAGS: tuple[tuple[str, type, str], ...] = (
     ("control_hz", float, "control rate in Hz (default 50)"),
     ("latency_ms", float, "artificial one-way latency, both directions (default 0)"),
     ("jitter_ms", float, "artificial jitter, ± ms uniform (default 0)"),
-    ("loss_pct", float, "artificial packet loss per direction, % (default 0)"),
+    ("loss_pct", float, "artificial packet loss per direction, %% (default 0)"),
     ("seed", int, "seed of the impairment's randomness (default 0)"),
     ("db", str, "flight recorder SQLite file (default: no recording)"),
 )

@@ -1,0 +1,1 @@
+"""The operator API: REST routes, the fleet websocket and the console's static files."""

@@ -1,0 +1,167 @@
+"""The websocket hub: one broadcaster builds each frame once; every client sends at its own pace.
+
+Each client has an :class:`Outbox` with a one-slot "latest snapshot" box and a bounded queue of
+messages (events, command answers) that must all arrive in order. A client that reads slowly gets
+the newest snapshot when it is ready again — never a backlog — and cannot slow the others or the
+control loop: the broadcaster only replaces the box's content.
+
+The broadcaster keeps the view from slowing control: it builds a frame only while a client is
+connected, and spaces frames so that building them takes at most ``budget`` of the loop's time
+(30 Hz for a small fleet, fewer frames per second for a very large one).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+
+from app.engine.fleetevents import FleetEvent
+
+log = logging.getLogger(__name__)
+
+MAX_SNAPSHOT_HZ = 30.0
+#: Largest share of the event loop's time that building snapshots may take.
+SNAPSHOT_BUDGET = 0.1
+MAX_QUEUED_MESSAGES = 256
+
+
+class Outbox:
+    """One client's outgoing texts: queued messages first, then the newest snapshot."""
+
+    def __init__(self, max_messages: int = MAX_QUEUED_MESSAGES) -> None:
+        self._messages: deque[str] = deque()
+        self._max_messages = max_messages
+        self._snapshot: str | None = None
+        self._wake = asyncio.Event()
+        self._closed = False
+        self.replaced_snapshots = 0
+        self.dropped_messages = 0
+
+    def put_snapshot(self, text: str) -> None:
+        if self._snapshot is not None:
+            self.replaced_snapshots += 1
+        self._snapshot = text
+        self._wake.set()
+
+    def put_message(self, text: str) -> None:
+        if len(self._messages) >= self._max_messages:
+            self._messages.popleft()
+            self.dropped_messages += 1
+        self._messages.append(text)
+        self._wake.set()
+
+    def close(self) -> None:
+        self._closed = True
+        self._wake.set()
+
+    async def next(self) -> str | None:
+        """The next text to send, waiting for one; ``None`` once closed."""
+        while not self._closed:
+            if self._messages:
+                return self._messages.popleft()
+            if self._snapshot is not None:
+                text, self._snapshot = self._snapshot, None
+                return text
+            self._wake.clear()
+            await self._wake.wait()
+        return None
+
+
+async def pump(outbox: Outbox, send: Callable[[str], Awaitable[None]]) -> None:
+    """A client's sender task: send whatever its outbox holds until it is closed."""
+    while (text := await outbox.next()) is not None:
+        await send(text)
+
+
+def event_message(event: FleetEvent) -> str:
+    return json.dumps({"type": "event", "kind": event.kind, "drone": event.drone_id,
+                       "t_s": round(event.t_s, 3), "detail": event.detail})
+
+
+@dataclass(slots=True)
+class HubStats:
+    frames: int = 0
+    last_build_ms: float = 0.0
+    interval_s: float = 1.0 / MAX_SNAPSHOT_HZ
+
+
+class FleetHub:
+    """Fans snapshots and fleet events out to every connected websocket client."""
+
+    def __init__(self, build_frame: Callable[[], str], max_hz: float = MAX_SNAPSHOT_HZ,
+                 budget: float = SNAPSHOT_BUDGET, timer: Callable[[], float] = time.perf_counter) -> None:
+        self._build_frame = build_frame
+        self._timer = timer
+        self._min_interval_s = 1.0 / max_hz
+        self._budget = budget
+        self._clients: set[Outbox] = set()
+        self._task: asyncio.Task[None] | None = None
+        self._latest: str | None = None
+        self.stats = HubStats(interval_s=self._min_interval_s)
+
+    @property
+    def client_count(self) -> int:
+        return len(self._clients)
+
+    def connect(self) -> Outbox:
+        """A new client's outbox, holding the newest frame at once (built now if none is recent)."""
+        outbox = Outbox()
+        self._clients.add(outbox)
+        outbox.put_snapshot(self._latest if self._latest is not None else self.build())
+        return outbox
+
+    def disconnect(self, outbox: Outbox) -> None:
+        self._clients.discard(outbox)
+        outbox.close()
+        if not self._clients:
+            self._latest = None
+
+    def on_event(self, event: FleetEvent) -> None:
+        """The engine's listener: queue the event for every client (never raises into the engine)."""
+        if not self._clients:
+            return
+        text = event_message(event)
+        for outbox in self._clients:
+            outbox.put_message(text)
+
+    def build(self) -> str:
+        started_s = self._timer()
+        text = self._build_frame()
+        cost_s = self._timer() - started_s
+        self.stats.last_build_ms = cost_s * 1000.0
+        self.stats.interval_s = max(self._min_interval_s, cost_s / self._budget)
+        return text
+
+    def publish(self, text: str) -> None:
+        """Put a frame in every client's box, replacing one it has not sent yet."""
+        self._latest = text
+        self.stats.frames += 1
+        for outbox in self._clients:
+            outbox.put_snapshot(text)
+
+    async def run(self) -> None:
+        while True:
+            if self._clients:
+                try:
+                    self.publish(self.build())
+                except Exception:
+                    log.exception("building the fleet snapshot failed")
+            await asyncio.sleep(self.stats.interval_s)
+
+    def start(self) -> None:
+        self._task = asyncio.create_task(self.run(), name="fleet-hub")
+
+    async def stop(self) -> None:
+        for outbox in list(self._clients):
+            self.disconnect(outbox)
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None

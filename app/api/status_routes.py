@@ -1,0 +1,57 @@
+"""Server health and internals (``/api/health``, ``/api/stats``) for operators and benchmarks."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from fastapi import APIRouter
+
+from app.api.deps import HubDep, RuntimeDep
+from app.api.hub import FleetHub
+from app.runtime import Runtime
+
+router = APIRouter(prefix="/api", tags=["server"])
+
+
+@router.get("/health")
+async def health(runtime: RuntimeDep) -> dict[str, object]:
+    return {
+        "status": "ok",
+        "drones": len(runtime.engine.registry),
+        "uptime_s": round(runtime.clock() - runtime.started_s, 3),
+        "udp_port": runtime.settings.udp_port,
+        "control_hz": runtime.settings.control_hz,
+    }
+
+
+@router.get("/stats")
+async def stats(runtime: RuntimeDep, hub: HubDep) -> dict[str, object]:
+    """Server internals for benchmarks and dashboards: control rate, latency, counters."""
+    return runtime_stats(runtime, hub)
+
+
+@router.post("/stats/reset")
+async def reset_stats(runtime: RuntimeDep, hub: HubDep) -> dict[str, object]:
+    runtime.endpoint.latency.reset()
+    return runtime_stats(runtime, hub)
+
+
+def runtime_stats(runtime: Runtime, hub: FleetHub | None = None) -> dict[str, object]:
+    latency = runtime.endpoint.latency.summary()
+    engine = runtime.engine
+    found: dict[str, object] = {
+        "t_s": runtime.clock(),
+        "drones": len(engine.registry),
+        "control_hz": runtime.settings.control_hz,
+        "ticks": runtime.stats.ticks,
+        "missed_ticks": runtime.stats.missed_ticks,
+        "last_tick_ms": runtime.stats.last_tick_ms,
+        "latency": asdict(latency),
+        "engine": asdict(engine.counters),
+        "registry": asdict(engine.registry.counters),
+        "udp": asdict(runtime.endpoint.counters),
+        "recorder_dropped": runtime.recorder.dropped if runtime.recorder is not None else 0,
+    }
+    if hub is not None:
+        found["websocket"] = {"clients": hub.client_count, **asdict(hub.stats)}
+    return found

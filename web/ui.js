@@ -1,0 +1,79 @@
+// Shared pieces of the console: formatting, messages on the page, REST calls.
+
+export const DEG = 180 / Math.PI;
+export const $ = (id) => document.getElementById(id);
+
+// ---------- formatting ----------
+export const fixed = (value, digits) => (value === null || value === undefined ? "–" : value.toFixed(digits));
+export const degrees = (rad, digits = 1) => (rad === null || rad === undefined ? "–" : (rad * DEG).toFixed(digits));
+export const signedDegrees = (rad) => {
+  if (rad === null || rad === undefined) return null;
+  const deg = rad * DEG;
+  return ((deg + 180) % 360 + 360) % 360 - 180;
+};
+
+// ---------- messages ----------
+export function toast(text, kind = "error") {
+  const item = document.createElement("div");
+  item.className = `toast toast-${kind}`;
+  item.textContent = text;
+  const close = document.createElement("button");
+  close.type = "button";
+  close.className = "toast-close";
+  close.setAttribute("aria-label", "dismiss");
+  close.textContent = "×";
+  close.addEventListener("click", () => item.remove());
+  item.appendChild(close);
+  $("toasts").appendChild(item);
+  setTimeout(() => item.remove(), kind === "error" ? 9000 : 4000);
+}
+
+export function banner(text) {
+  const node = $("banner");
+  node.hidden = !text;
+  node.textContent = text || "";
+}
+
+export function setConnection(kind, text) {
+  const node = $("connection");
+  node.className = `conn conn-${kind}`;
+  node.textContent = text;
+}
+
+// ---------- REST ----------
+export async function api(method, path, body) {
+  const options = { method, headers: {} };
+  if (body !== undefined) {
+    options.headers["Content-Type"] = "application/json";
+    options.body = JSON.stringify(body);
+  }
+  let response;
+  try {
+    response = await fetch(path, options);
+  } catch (error) {
+    throw new Error(`server unreachable (${error.message})`);
+  }
+  const text = await response.text();
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch (error) { data = null; }
+  if (!response.ok) {
+    const detail = data && data.detail ? data.detail : `${response.status} ${response.statusText}`;
+    throw new Error(detail);
+  }
+  return data;
+}
+
+export async function command(label, method, path, body) {
+  try {
+    const answer = await api(method, path, body);
+    if (answer && Array.isArray(answer.drones) && answer.drones.length === 0) {
+      toast(`${label}: no drone could take it`, "warn");
+    } else {
+      toast(`${label}: done`, "ok");
+    }
+    return answer;
+  } catch (error) {
+    toast(`${label} rejected: ${error.message}`);
+    return null;
+  }
+}
