@@ -6,6 +6,7 @@ import argparse
 import json
 
 from app import eval_cli, serve_cli, up_cli
+from app.bench import server_cli
 from app.cliutil import Subparsers, add_stub, positive_float
 from app.recorder import export_cli
 
@@ -21,7 +22,7 @@ def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
                           help="seconds per measured operation (default 1)")
     protocol.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     protocol.set_defaults(handler=_bench_protocol)
-    add_stub(bench_targets, "server", "server control-rate benchmark", label="bench server")
+    server_cli.register(bench_targets)
 
 
 def _bench_protocol(args: argparse.Namespace) -> int:

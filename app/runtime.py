@@ -83,11 +83,10 @@ async def control_loop(runtime: Runtime) -> None:
     while True:
         next_s += period_s
         delay_s = next_s - clock()
-        if delay_s > 0:
-            await asyncio.sleep(delay_s)
-        elif -delay_s > period_s:
+        if delay_s < -period_s:
             stats.missed_ticks += int(-delay_s / period_s)
             next_s = clock()
+        await asyncio.sleep(max(0.0, delay_s))  # always yield, so a late tick never starves the UDP receive
         start_s = clock()
         try:
             runtime.engine.tick(start_s)

@@ -15,7 +15,8 @@ import pytest
 from app.bench import server_cli
 from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
 from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
-from app.bench.server_bench import http_json
+from app.bench.server_bench import Comparison, ServerRun, http_json
+from app.bench.server_cli import gain, sweep_dict
 from app.cliutil import EXIT_USAGE, CliParser
 from protocol import DecodeError, Echo, SensorReport, decode
 
@@ -91,8 +92,8 @@ def test_loadgen_registers_every_drone_and_keeps_the_sensor_rate() -> None:
     assert received >= 0.98 * result.reports_sent and responder.undecodable == 0
     assert result.commands_received >= 0.95 * received
     for addr, reports in responder.reports.items():
-        seqs = [report.seq for report in reports]
-        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+        seqs = [report.seq or 0 for report in reports]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs) and seqs[0] >= 1
         echoes = [report.echo.command_seq for report in reports if report.echo is not None]
         assert len(echoes) >= len(reports) - 3
         assert set(echoes) <= set(responder.sent_seqs[addr])
@@ -163,6 +164,36 @@ def test_bad_sweep_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture
     assert _parser().parse_args(["server", "--sweep"]).sweep == [250, 500, 1000, 2000]
 
 
+def _run(server: str, drones: int, p99_ms: float, cpu_pct: float, missed: int) -> ServerRun:
+    return ServerRun(
+        server="dumbdrone" if server == "ours" else "naive", drones=drones, control_hz=50.0,
+        achieved_hz=50.0 - missed, p50_ms=p99_ms / 2, p99_ms=p99_ms, server_cpu_pct=cpu_pct,
+        dropped=missed, missed_ticks=missed, reports_lost=0, lost_pct=0.0, latency_samples=100,
+        commands_per_s=1.0, cpu_us_per_drone_tick=cpu_pct, registration_s=0.1, loadgen_hz=20.0,
+        loadgen_max_lag_ms=1.0, loadgen_cpu_pct=5.0, other_cpu_pct=0.0, steal_pct=0.0, warning=None,
+    )
+
+
+def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
+    assert _run("ours", 10, 1.9, 99.0, 0).meets_target
+    assert _run("ours", 10, 2.0, 50.0, 0).shortfalls == ("p99",)
+    assert _run("ours", 10, 1.0, 100.0, 0).shortfalls == ("cpu",)
+    assert _run("ours", 10, 1.0, 50.0, 1).shortfalls == ("missed ticks",)
+    assert not _run("ours", 10, 1.0, 50.0, 1).meets_target
+    sweep = [
+        Comparison(_run("ours", 250, 0.5, 20.0, 0), _run("naive", 250, 1.5, 80.0, 0)),
+        Comparison(_run("ours", 500, 0.8, 40.0, 0), _run("naive", 500, 9.0, 100.0, 5)),
+        Comparison(_run("ours", 1000, 3.0, 90.0, 0), _run("naive", 1000, 30.0, 100.0, 20)),
+    ]
+    assert gain(sweep[0])["server_cpu_pct"] == pytest.approx(4.0)
+    assert gain(sweep[0])["p99_ms"] == pytest.approx(3.0) and gain(sweep[0])["comparable"] is True
+    body = sweep_dict(sweep)
+    assert body["largest_drones"] == 500 and body["baseline_largest_drones"] == 250
+    assert body["drones"] == 500 and body["gain"]["largest_drones"] == pytest.approx(2.0)
+    assert [run["drones"] for run in body["sweep"]] == [250, 500, 1000]
+    assert all(field in body["baseline"] for field in RUN_FIELDS)
+
+
 def _children() -> list[int]:
     mine = os.getpid()
     found = []
@@ -180,16 +211,14 @@ def _children() -> list[int]:
 def test_short_bench_run_writes_sane_figures_and_leaves_no_process(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     args = _parser().parse_args(["server", "--drones", "20", "--duration", "1.5", "--warmup", "0.5",
-                                 "--json", str(out), "--baseline", "naive"])
+                                 "--json", str(out), "--baseline", "none"])
     assert args.handler(args) == 0
     body = json.loads(out.read_text())
-    for run in (body, body["baseline"]):
-        assert all(field in run for field in RUN_FIELDS)
-        assert run["drones"] == 20 and run["control_hz"] == 50.0
-        assert 25.0 < run["achieved_hz"] < 55.0
-        assert run["p99_ms"] >= run["p50_ms"] >= 0.0 and run["latency_samples"] > 0
-        assert 0.0 < run["server_cpu_pct"] < 200.0
-        assert run["dropped"] == run["reports_lost"] + run["missed_ticks"] >= 0
-    assert body["server"] == "dumbdrone" and body["baseline"]["server"] == "naive"
-    assert body["gain"]["server_cpu_pct"] is not None and body["gain"]["server_cpu_pct"] > 0
+    assert all(field in body for field in RUN_FIELDS) and body["server"] == "dumbdrone"
+    assert body["drones"] == 20 and body["control_hz"] == 50.0
+    assert 25.0 < body["achieved_hz"] < 55.0
+    assert body["p99_ms"] >= body["p50_ms"] >= 0.0 and body["latency_samples"] > 0
+    assert 0.0 < body["server_cpu_pct"] < 200.0
+    assert body["dropped"] == body["reports_lost"] + body["missed_ticks"] >= 0
+    assert body["loadgen_hz"] > 15.0 and "baseline" not in body
     assert _children() == []

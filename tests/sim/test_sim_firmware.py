@@ -111,7 +111,7 @@ def test_sequence_wraps_around_and_stays_fresh() -> None:
 
 
 def test_watchdog_holds_then_ramps_the_mean_down_to_zero() -> None:
-    firmware = _registered()
+    firmware = _registered(watchdog_ramp_pct_s=20.0)
     firmware.receive(M + b":q1", 1.0)  # mean 55 %
     assert firmware.motors_pct(1.2) == (40.0, 50.0, 60.0, 70.0)
     assert firmware.mode(1.2) == FirmwareMode.CONTROLLED
@@ -147,7 +147,7 @@ def test_low_battery_sends_l_once_per_second() -> None:
 
 
 def test_silence_after_registration_means_register_again() -> None:
-    firmware = _registered()
+    firmware = _registered(watchdog_ramp_pct_s=20.0)
     firmware.receive(M + b":q100", 1.0)
     assert firmware.tick(2.9, READINGS, 90.0)[0].startswith(b"S")
     assert firmware.tick(3.0, READINGS, 90.0) == [b"N/2/quad/4"]

@@ -1,0 +1,362 @@
+"""`dumbdrone bench server`: the control server under a fleet of synthetic drones, beside a naive baseline.
+
+One run starts ``dumbdrone serve`` (or the naive baseline, :mod:`app.bench.naive`) as a subprocess
+on free loopback ports, waits for ``/api/health``, starts the load generator (:mod:`app.bench.loadgen`)
+as another process, waits until every drone registered and a warm-up passed, resets the server's
+latency window, measures for ``duration_s``, reads ``/api/stats`` and the server's CPU time from
+``/proc/<pid>/stat``, and stops every process it started, on errors and Ctrl-C too.
+
+The figures of a run (:class:`ServerRun`):
+
+- ``achieved_hz``: control ticks per second of the server's clock during the measured window.
+- ``p50_ms``, ``p99_ms``: measured inside the server, from a sensor report's arrival to the send of
+  the next command to that drone, over the window (the server keeps its newest 131072 samples).
+  With commands sent on the control tick this includes the wait for the next tick, so it lies
+  between 0 and one control period whatever the load.
+- ``server_cpu_pct``: the server process's user + system CPU time over the window, in % of one core.
+  Beside it, in % of one core too: the load generator's, the rest of the machine's
+  (``other_cpu_pct``) and, on a virtual machine, the time the hypervisor stole (``steal_pct``).
+- ``dropped``: ``reports_lost + missed_ticks``, where ``reports_lost`` is the number of datagrams the
+  load generator sent (registrations and sensor reports, over its whole run) that the server never
+  received (its ``udp.received`` counter, read after the load generator ended: kernel drops on a
+  full socket buffer), and ``missed_ticks`` the control periods the server skipped in the window.
+
+A run meets the target when p99 < 2 ms, CPU < 100 % of one core and no tick was missed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Literal
+
+ServerKind = Literal["dumbdrone", "naive"]
+Progress = Callable[[str], None]
+
+TARGET_P99_MS = 2.0
+TARGET_CPU_PCT = 100.0
+SETTLE_S = 0.3
+STOP_TIMEOUT_S = 5.0
+PR_SET_PDEATHSIG = 1
+LOG_TAIL_CHARS = 1500
+LOST_WARNING_PCT = 1.0
+
+
+class BenchError(RuntimeError):
+    """A run could not be measured (a process failed, drones did not register, a timeout)."""
+
+
+@dataclass(frozen=True, slots=True)
+class BenchConfig:
+    drones: int
+    duration_s: float = 10.0
+    control_hz: float = 50.0
+    sensor_hz: float = 20.0
+    warmup_s: float = 1.0
+    start_timeout_s: float = 30.0
+    register_timeout_s: float = 10.0
+    control_on_report: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class ServerRun:
+    server: ServerKind
+    drones: int
+    control_hz: float
+    achieved_hz: float
+    p50_ms: float | None
+    p99_ms: float | None
+    server_cpu_pct: float
+    dropped: int
+    missed_ticks: int
+    reports_lost: int
+    lost_pct: float
+    latency_samples: int
+    commands_per_s: float
+    cpu_us_per_drone_tick: float | None
+    registration_s: float
+    loadgen_hz: float
+    loadgen_max_lag_ms: float
+    loadgen_cpu_pct: float
+    other_cpu_pct: float
+    steal_pct: float
+    warning: str | None
+
+    @property
+    def shortfalls(self) -> tuple[str, ...]:
+        """Which parts of the target this run misses (empty when it meets it)."""
+        misses = []
+        if self.p99_ms is None or not self.p99_ms < TARGET_P99_MS:
+            misses.append("p99")
+        if not self.server_cpu_pct < TARGET_CPU_PCT:
+            misses.append("cpu")
+        if self.missed_ticks:
+            misses.append("missed ticks")
+        return tuple(misses)
+
+    @property
+    def meets_target(self) -> bool:
+        return not self.shortfalls
+
+
+@dataclass(frozen=True, slots=True)
+class Comparison:
+    server: ServerRun
+    baseline: ServerRun | None
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """The server's stats and the CPU clocks at one instant."""
+
+    stats: dict[str, Any]
+    wall_s: float
+    server_cpu_s: float
+    loadgen_cpu_s: float
+    machine_busy_s: float
+    machine_steal_s: float
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (all its threads), from ``/proc/<pid>/stat``."""
+    text = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
+    fields = text[text.rindex(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def machine_cpu_s() -> tuple[float, float]:
+    """(busy, stolen) CPU seconds of all cores since boot, from ``/proc/stat``.
+
+    Busy is user + nice + system + irq + softirq; stolen is the time a virtual machine's cores
+    were runnable but the hypervisor ran something else.
+    """
+    with open("/proc/stat", encoding="ascii") as handle:
+        values = [int(value) for value in handle.readline().split()[1:]] + [0] * 8
+    busy = values[0] + values[1] + values[2] + values[5] + values[6]
+    return busy / os.sysconf("SC_CLK_TCK"), values[7] / os.sysconf("SC_CLK_TCK")
+
+
+def free_port(kind: int) -> int:
+    with socket.socket(socket.AF_INET, kind) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def http_json(url: str, method: str = "GET", timeout_s: float = 5.0) -> dict[str, Any]:
+    request = urllib.request.Request(url, method=method, data=b"" if method == "POST" else None)
+    with urllib.request.urlopen(request, timeout=timeout_s) as response:
+        body: dict[str, Any] = json.loads(response.read())
+    return body
+
+
+def _die_with_parent() -> None:
+    """In the child: ask the kernel to send SIGTERM when the benchmark dies, however it dies."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def child_process(command: Sequence[str], log_path: Path, env: dict[str, str] | None = None
+                  ) -> Iterator[subprocess.Popen[bytes]]:
+    """A subprocess that is stopped (SIGTERM, then SIGKILL) whatever happens in the ``with`` body."""
+    with open(log_path, "wb") as log_file:
+        process = subprocess.Popen(
+            list(command), stdin=subprocess.DEVNULL, stdout=log_file, stderr=subprocess.STDOUT,
+            env={**os.environ, **(env or {})},
+            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        )
+        try:
+            yield process
+        finally:
+            stop_process(process)
+
+
+def stop_process(process: subprocess.Popen[bytes]) -> None:
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def log_tail(path: Path) -> str:
+    with contextlib.suppress(OSError):
+        return path.read_text(encoding="utf-8", errors="replace")[-LOG_TAIL_CHARS:].strip()
+    return ""
+
+
+def server_command(kind: ServerKind, config: BenchConfig, udp_port: int, http_port: int) -> list[str]:
+    common = ["--udp-port", str(udp_port), "--http-port", str(http_port),
+              "--control-hz", f"{config.control_hz:g}", "--max-drones", str(max(config.drones, 1))]
+    if kind == "naive":
+        return [sys.executable, "-m", "app.bench.naive", *common]
+    command = [sys.executable, "-m", "app.cli", "serve", *common,
+               "--viser-port", str(free_port(socket.SOCK_STREAM)), "--no-console"]
+    return command + (["--control-on-report"] if config.control_on_report else [])
+
+
+def loadgen_command(config: BenchConfig, udp_port: int, json_path: Path, ready_path: Path) -> list[str]:
+    sending_s = config.warmup_s + config.duration_s + 10.0
+    return [sys.executable, "-m", "app.bench.loadgen", "--server", f"127.0.0.1:{udp_port}",
+            "--drones", str(config.drones), "--duration", f"{sending_s:g}",
+            "--sensor-hz", f"{config.sensor_hz:g}", "--register-timeout", f"{config.register_timeout_s:g}",
+            "--json", str(json_path), "--ready", str(ready_path)]
+
+
+def wait_healthy(process: subprocess.Popen[bytes], base_url: str, log_path: Path, timeout_s: float) -> None:
+    deadline_s = time.monotonic() + timeout_s
+    while time.monotonic() < deadline_s:
+        if process.poll() is not None:
+            raise BenchError(f"server exited with status {process.returncode}:\n{log_tail(log_path)}")
+        with contextlib.suppress(OSError, ValueError):
+            if http_json(base_url + "/api/health", timeout_s=1.0).get("status") == "ok":
+                return
+        time.sleep(0.1)
+    raise BenchError(f"server not healthy after {timeout_s:g} s:\n{log_tail(log_path)}")
+
+
+def wait_file(
+    path: Path, process: subprocess.Popen[bytes], log_path: Path, timeout_s: float
+) -> dict[str, Any]:
+    deadline_s = time.monotonic() + timeout_s
+    while time.monotonic() < deadline_s:
+        if path.exists():
+            body: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+            return body
+        if process.poll() is not None:
+            raise BenchError(f"load generator exited with status {process.returncode}:\n{log_tail(log_path)}")
+        time.sleep(0.05)
+    raise BenchError(f"load generator gave no {path.name} after {timeout_s:g} s")
+
+
+def snapshot(stats: dict[str, Any], server_pid: int, loadgen_pid: int) -> Snapshot:
+    busy_s, steal_s = machine_cpu_s()
+    return Snapshot(stats, time.monotonic(), process_cpu_s(server_pid), process_cpu_s(loadgen_pid),
+                    busy_s, steal_s)
+
+
+def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snapshot,
+              loadgen: dict[str, Any], final_stats: dict[str, Any]) -> ServerRun:
+    """The run's figures from the two snapshots around the window and the load generator's result."""
+    wall_s = max(end.wall_s - start.wall_s, 1e-9)
+    ticks = int(end.stats["ticks"]) - int(start.stats["ticks"])
+    clock_s = max(float(end.stats["t_s"]) - float(start.stats["t_s"]), 1e-9)
+    missed = int(end.stats["missed_ticks"]) - int(start.stats["missed_ticks"])
+    server_cpu_s = end.server_cpu_s - start.server_cpu_s
+    loadgen_cpu_s = end.loadgen_cpu_s - start.loadgen_cpu_s
+    other_s = (end.machine_busy_s - start.machine_busy_s) - server_cpu_s - loadgen_cpu_s
+    lost = max(int(loadgen["sent"]) - int(final_stats["udp"]["received"]), 0)
+    latency = end.stats["latency"]
+    commands = int(end.stats["udp"]["sent"]) - int(start.stats["udp"]["sent"])
+    drone_ticks = ticks * config.drones
+    return ServerRun(
+        server=kind, drones=config.drones, control_hz=config.control_hz, achieved_hz=ticks / clock_s,
+        p50_ms=latency["p50_ms"], p99_ms=latency["p99_ms"], server_cpu_pct=100.0 * server_cpu_s / wall_s,
+        dropped=lost + missed, missed_ticks=missed, reports_lost=lost,
+        lost_pct=100.0 * lost / max(int(loadgen["sent"]), 1), latency_samples=int(latency["count"]),
+        commands_per_s=commands / wall_s,
+        cpu_us_per_drone_tick=1e6 * server_cpu_s / drone_ticks if drone_ticks else None,
+        registration_s=float(loadgen["registration_s"]), loadgen_hz=float(loadgen["achieved_hz"]),
+        loadgen_max_lag_ms=float(loadgen["max_lag_ms"]),
+        loadgen_cpu_pct=100.0 * loadgen_cpu_s / wall_s, other_cpu_pct=max(100.0 * other_s / wall_s, 0.0),
+        steal_pct=100.0 * (end.machine_steal_s - start.machine_steal_s) / wall_s,
+        warning=_warning(loadgen, lost),
+    )
+
+
+def _warning(loadgen: dict[str, Any], lost: int) -> str | None:
+    """The load generator's own warning, and one when the server dropped many reports."""
+    notes = [str(loadgen["warning"])] if loadgen.get("warning") else []
+    sent = int(loadgen["sent"])
+    if sent and lost > LOST_WARNING_PCT / 100.0 * sent:
+        notes.append(f"the server never received {100.0 * lost / sent:.0f} % of the datagrams sent to it; "
+                     "its latency figures cover only the ones it did")
+    return "; ".join(notes) or None
+
+
+@dataclass(frozen=True, slots=True)
+class RunningServer:
+    kind: ServerKind
+    process: subprocess.Popen[bytes]
+    base_url: str
+    log_path: Path
+
+    def stats(self, route: str = "/api/stats", method: str = "GET") -> dict[str, Any]:
+        """A stats route of a server that must answer: any failure is a :class:`BenchError`."""
+        try:
+            return http_json(self.base_url + route, method)
+        except (OSError, ValueError) as exc:
+            status = self.process.poll()
+            why = f"exited with status {status}" if status is not None else f"did not answer {route}: {exc}"
+            raise BenchError(f"{self.kind} server {why}:\n{log_tail(self.log_path)}") from exc
+
+
+def run_server(config: BenchConfig, kind: ServerKind = "dumbdrone", progress: Progress | None = None
+               ) -> ServerRun:
+    """One measured run of one server under ``config.drones`` synthetic drones."""
+    say = progress or (lambda text: None)
+    udp_port, http_port = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_STREAM)
+    base_url = f"http://127.0.0.1:{http_port}"
+    with tempfile.TemporaryDirectory(prefix="bench-server-") as folder:
+        work = Path(folder)
+        say(f"{kind}: starting for {config.drones} drones")
+        env = {"DUMBDRONE_VIEW": "false"} if kind == "dumbdrone" else None
+        command = server_command(kind, config, udp_port, http_port)
+        with child_process(command, work / "server.log", env) as process:
+            wait_healthy(process, base_url, work / "server.log", config.start_timeout_s)
+            server = RunningServer(kind, process, base_url, work / "server.log")
+            start, end, result = _measure(config, server, udp_port, work, say)
+            time.sleep(SETTLE_S)
+            final_stats = server.stats()
+    return summarize(kind, config, start, end, result, final_stats)
+
+
+def _measure(config: BenchConfig, server: RunningServer, udp_port: int, work: Path, say: Progress
+             ) -> tuple[Snapshot, Snapshot, dict[str, Any]]:
+    """Run the load generator; snapshot the server around the window; return the generator's result."""
+    command = loadgen_command(config, udp_port, work / "loadgen.json", work / "ready.json")
+    log_path = work / "loadgen.log"
+    with child_process(command, log_path) as loadgen:
+        ready = wait_file(work / "ready.json", loadgen, log_path,
+                          config.register_timeout_s + config.start_timeout_s)
+        registered = int(ready["registered"])
+        if registered < config.drones:
+            raise BenchError(f"{server.kind}: only {registered} of {config.drones} drones registered")
+        say(f"{server.kind}: {registered} drones registered in {ready['registration_s']:.2f} s; measuring")
+        time.sleep(config.warmup_s)
+        pid = server.process.pid
+        start = snapshot(server.stats("/api/stats/reset", "POST"), pid, loadgen.pid)
+        time.sleep(config.duration_s)
+        end = snapshot(server.stats(), pid, loadgen.pid)
+        loadgen.send_signal(signal.SIGUSR1)
+        result = wait_file(work / "loadgen.json", loadgen, log_path, config.duration_s + 10.0)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            loadgen.wait(timeout=STOP_TIMEOUT_S)
+    return start, end, result
+
+
+def run_comparison(
+    config: BenchConfig, baseline: bool = True, progress: Progress | None = None
+) -> Comparison:
+    ours = run_server(config, "dumbdrone", progress)
+    theirs = run_server(config, "naive", progress) if baseline else None
+    return Comparison(ours, theirs)
+
+
+def run_sweep(config: BenchConfig, counts: Sequence[int], baseline: bool = True,
+              progress: Progress | None = None) -> list[Comparison]:
+    return [run_comparison(replace(config, drones=count), baseline, progress) for count in counts]

@@ -1,0 +1,225 @@
+"""`dumbdrone bench server`: the server's control rate, latency and CPU under N synthetic drones.
+
+Options that change what is measured (a viewer or websocket load, say) are flags of this target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict
+from types import FrameType
+from typing import TYPE_CHECKING, Any
+
+from app.cliutil import EXIT_USAGE, Subparsers, positive_float, positive_int
+
+if TYPE_CHECKING:
+    from app.bench.server_bench import Comparison, ServerRun
+
+DEFAULT_SWEEP = "250,500,1000,2000"
+COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "p50 ms", "p99 ms", "cpu %", "missed", "lost",
+           "sensor Hz", "loadgen %", "other %", "steal %", "target")
+
+
+def drone_counts(text: str) -> list[int]:
+    """``250,500,1000`` → ``[250, 500, 1000]`` (sorted, each > 0)."""
+    try:
+        counts = sorted({int(part) for part in text.split(",") if part.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected counts like {DEFAULT_SWEEP}, got {text!r}") from None
+    if not counts or counts[0] <= 0:
+        raise argparse.ArgumentTypeError(f"drone counts must be > 0, got {text!r}")
+    return counts
+
+
+def register(bench_targets: Subparsers) -> None:
+    server = bench_targets.add_parser(
+        "server", help="server control rate, latency and CPU under N synthetic drones",
+        description="Start the server and a load generator of N drones and measure; with --baseline "
+                    "naive, the same with a naive per-drone server. Target: p99 < 2 ms, CPU < 100 %, "
+                    "no missed ticks.")
+    server.add_argument("--drones", type=positive_int, default=None,
+                        help="synthetic drones (default 2000; ignored with --sweep)")
+    server.add_argument("--duration", type=positive_float, default=10.0,
+                        help="measured seconds per run (default 10)")
+    server.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    server.add_argument("--baseline", choices=["naive", "none"], default="none",
+                        help="also measure the naive per-drone baseline, in the same run (default none)")
+    server.add_argument("--control-hz", type=positive_float, default=50.0, help="control rate (default 50)")
+    server.add_argument("--sensor-hz", type=positive_float, default=20.0,
+                        help="sensor reports per drone per second (default 20)")
+    server.add_argument("--warmup", type=float, default=1.0, help="seconds after registration before "
+                        "measuring (default 1)")
+    server.add_argument("--sweep", type=drone_counts, nargs="?", const=drone_counts(DEFAULT_SWEEP),
+                        default=None, metavar="N,N,…",
+                        help=f"measure several fleet sizes (default list {DEFAULT_SWEEP}) and report "
+                             "the largest that meets the target")
+    server.add_argument("--control-on-report", action="store_true",
+                        help="run the server with --control-on-report")
+    server.set_defaults(handler=run_bench_server)
+
+
+def _ratio(numerator: float | None, denominator: float | None) -> float | None:
+    if numerator is None or denominator is None or denominator <= 0:
+        return None
+    return numerator / denominator
+
+
+def gain(comparison: Comparison) -> dict[str, float | bool | None]:
+    """How many times better ours is: baseline / ours for costs, ours / baseline for rates.
+
+    ``comparable`` is false when either server lost more than ``LOST_WARNING_PCT`` of the reports:
+    its latency and CPU then cover only part of the work.
+    """
+    from app.bench.server_bench import LOST_WARNING_PCT
+
+    ours, theirs = comparison.server, comparison.baseline
+    if theirs is None:
+        return {}
+    return {
+        "comparable": max(ours.lost_pct, theirs.lost_pct) <= LOST_WARNING_PCT,
+        "achieved_hz": _ratio(ours.achieved_hz, theirs.achieved_hz),
+        "p50_ms": _ratio(theirs.p50_ms, ours.p50_ms),
+        "p99_ms": _ratio(theirs.p99_ms, ours.p99_ms),
+        "server_cpu_pct": _ratio(theirs.server_cpu_pct, ours.server_cpu_pct),
+        "cpu_us_per_drone_tick": _ratio(theirs.cpu_us_per_drone_tick, ours.cpu_us_per_drone_tick),
+    }
+
+
+def comparison_dict(comparison: Comparison) -> dict[str, Any]:
+    """Our figures at the top level, the baseline's under ``baseline``, the ratios under ``gain``."""
+    body = run_dict(comparison.server)
+    if comparison.baseline is not None:
+        body["baseline"] = run_dict(comparison.baseline)
+        body["gain"] = gain(comparison)
+    return body
+
+
+def run_dict(run: ServerRun) -> dict[str, Any]:
+    return {**asdict(run), "meets_target": run.meets_target, "shortfalls": list(run.shortfalls)}
+
+
+def largest_meeting(runs: Sequence[ServerRun | None]) -> int | None:
+    held = [run.drones for run in runs if run is not None and run.meets_target]
+    return max(held) if held else None
+
+
+def sweep_dict(comparisons: Sequence[Comparison]) -> dict[str, Any]:
+    """The run at the largest N that meets the target (else the largest N), plus every run."""
+    from app.bench.server_bench import TARGET_CPU_PCT, TARGET_P99_MS
+
+    largest = largest_meeting([c.server for c in comparisons])
+    baseline_largest = largest_meeting([c.baseline for c in comparisons])
+    chosen = next((c for c in comparisons if c.server.drones == largest), comparisons[-1])
+    body = comparison_dict(chosen)
+    body["target"] = {"p99_ms_below": TARGET_P99_MS, "server_cpu_pct_below": TARGET_CPU_PCT,
+                      "missed_ticks": 0}
+    body["largest_drones"] = largest
+    if any(c.baseline is not None for c in comparisons):
+        body["baseline_largest_drones"] = baseline_largest
+        body.setdefault("gain", {})["largest_drones"] = _ratio(
+            float(largest) if largest else None, float(baseline_largest) if baseline_largest else None)
+    body["sweep"] = [comparison_dict(c) for c in comparisons]
+    return body
+
+
+def _cell(value: object, digits: int = 1) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def table(runs: Sequence[dict[str, object]]) -> str:
+    rows = [COLUMNS]
+    for run in runs:
+        rows.append((
+            _cell(run["server"]), _cell(run["drones"]), _cell(run["control_hz"], 0),
+            _cell(run["achieved_hz"]), _cell(run["p50_ms"], 2), _cell(run["p99_ms"], 2),
+            _cell(run["server_cpu_pct"]), _cell(run["missed_ticks"]), _cell(run["reports_lost"]),
+            _cell(run["loadgen_hz"], 2), _cell(run["loadgen_cpu_pct"], 0), _cell(run["other_cpu_pct"], 0),
+            _cell(run["steal_pct"], 0),
+            "met" if run["meets_target"] else "missed: " + ", ".join(_strings(run.get("shortfalls"))),
+        ))
+    widths = [max(len(row[col]) for row in rows) for col in range(len(COLUMNS))]
+    return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(row, widths, strict=True))
+                     for row in rows)
+
+
+def _strings(value: object) -> list[str]:
+    return [str(item) for item in value] if isinstance(value, list) else []
+
+
+def _runs_of(body: dict[str, object]) -> list[dict[str, object]]:
+    entries = body.get("sweep")
+    comparisons = entries if isinstance(entries, list) else [body]
+    runs: list[dict[str, object]] = []
+    for entry in comparisons:
+        runs.append(entry)
+        baseline = entry.get("baseline")
+        if isinstance(baseline, dict):
+            runs.append(baseline)
+    return runs
+
+
+def summary_lines(body: dict[str, object]) -> list[str]:
+    lines = [table(_runs_of(body))]
+    if "sweep" in body:
+        lines.append(f"largest fleet meeting the target: {_cell(body.get('largest_drones'))} drones"
+                     + (f" (naive baseline: {_cell(body.get('baseline_largest_drones'))})"
+                        if "baseline_largest_drones" in body else ""))
+    gains = body.get("gain")
+    if isinstance(gains, dict) and gains:
+        parts = [f"{name} ×{value:.1f}" for name, value in gains.items() if isinstance(value, float)]
+        caveat = "" if gains.get("comparable") else " (not comparable: a server lost reports)"
+        lines.append(f"gain over the naive baseline at {body['drones']} drones{caveat}: " + ", ".join(parts))
+    for run in _runs_of(body):
+        if run.get("warning"):
+            lines.append(f"warning ({run['server']}, {run['drones']} drones): {run['warning']}")
+    return lines
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def run_bench_server(args: argparse.Namespace) -> int:
+    from app.bench.server_bench import BenchConfig, BenchError, run_comparison, run_sweep
+
+    if args.warmup < 0:
+        print("dumbdrone bench server: error: --warmup must be >= 0", file=sys.stderr)
+        return EXIT_USAGE
+    config = BenchConfig(
+        drones=args.drones or 2000, duration_s=args.duration, control_hz=args.control_hz,
+        sensor_hz=args.sensor_hz, warmup_s=args.warmup, control_on_report=args.control_on_report,
+    )
+    baseline = args.baseline == "naive"
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        if args.sweep:
+            body = sweep_dict(run_sweep(config, args.sweep, baseline, _progress))
+        else:
+            body = comparison_dict(run_comparison(config, baseline, _progress))
+    except BenchError as exc:
+        print(f"dumbdrone bench server: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("dumbdrone bench server: interrupted; every process it started is stopped", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print("\n".join(summary_lines(body)))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(body, handle, indent=2)
+    return 0
+
+
+def _progress(text: str) -> None:
+    print(f"bench server: {text}", file=sys.stderr, flush=True)
