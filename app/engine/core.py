@@ -12,6 +12,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+from numpy.typing import NDArray
+
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup
@@ -73,6 +76,7 @@ class Engine(CommandMixin):
         self.groups: dict[Airframe, ControlGroup] = build_groups(settings.max_drones)
         self.counters = EngineCounters()
         self._listeners: list[Callable[[FleetEvent], None]] = []
+        self._pending: dict[Airframe, set[int]] = {}
 
     def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
         self._listeners.append(listener)
@@ -192,6 +196,8 @@ class Engine(CommandMixin):
             self.recorder.sensor(drone.flight_id, now_s, report)
         if first:
             self._first_report(drone, now_s)
+        if self.settings.control_on_report:
+            self._pending.setdefault(drone.airframe, set()).add(drone.slot)
         if drone.battery_pct is not None and drone.battery_pct < self.settings.low_battery_pct:
             self._low_battery(drone, now_s, f"battery {drone.battery_pct:.0f} %")
 
@@ -226,16 +232,27 @@ class Engine(CommandMixin):
             self.recorder.end_flight(drone.flight_id, now_s, "disconnected")
 
     def tick(self, now_s: float) -> None:
-        """One control period: expire silent drones, control every group, send every command."""
+        """One control period: expire silent drones, control every group, send every command.
+        In compute-on-report mode the controlled drones are left to :meth:`flush_pending`."""
         self.counters.ticks += 1
         for drone in self.registry.expire(now_s, self.settings.lost_after_s):
             self.group(drone).sync_mode(drone)
             self.emit("lost", drone, now_s)
         for group in self.groups.values():
-            self._tick_group(group, now_s)
+            self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
 
-    def _tick_group(self, group: ControlGroup, now_s: float) -> None:
-        result = group.tick(now_s, self.settings.landing_speed_m_s, self.settings.latency_compensation)
+    def flush_pending(self, now_s: float) -> None:
+        """Compute-on-report mode: control the drones whose reports arrived since the last flush."""
+        pending, self._pending = self._pending, {}
+        for airframe, slots in pending.items():
+            self._tick_group(self.groups[airframe], now_s, only=np.fromiter(slots, dtype=np.intp))
+
+    def _tick_group(
+        self, group: ControlGroup, now_s: float, only: NDArray[np.intp] | None = None,
+        skip_controlled: bool = False,
+    ) -> None:
+        result = group.tick(now_s, self.settings.landing_speed_m_s, self.settings.latency_compensation,
+                            only=only, skip_controlled=skip_controlled)
         if result.slots.size == 0:
             return
         for slot in result.touchdowns:

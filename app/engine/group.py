@@ -138,9 +138,25 @@ class ControlGroup:
     def target_altitude_m(self, slot: int) -> float:
         return float(self.target_position_m[slot, 1])
 
-    def tick(self, now_s: float, landing_speed_m_s: float, compensate: bool) -> GroupTick:
-        controlled = np.flatnonzero(self.controlled & self.has_state)
-        idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
+    def tick(
+        self,
+        now_s: float,
+        landing_speed_m_s: float,
+        compensate: bool,
+        only: NDArray[np.intp] | None = None,
+        skip_controlled: bool = False,
+    ) -> GroupTick:
+        """Control the group's drones: all of them, or just the slots in ``only`` (the drones that
+        have just reported, in compute-on-report mode, with no idle ones); ``skip_controlled``
+        leaves the controlled drones to those report-driven calls and ticks only the idle ones."""
+        if only is not None:
+            controlled = only[self.controlled[only] & self.has_state[only]]
+            idle = np.zeros(0, dtype=np.intp)
+        else:
+            controlled = np.flatnonzero(self.controlled & self.has_state)
+            idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
+            if skip_controlled:
+                controlled = np.zeros(0, dtype=np.intp)
         output = None
         state = None
         touchdowns: tuple[int, ...] = ()

@@ -49,14 +49,29 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._clock = clock
         self._lookup = lookup
         self._handler: DatagramHandler | None = None
+        self._after_batch: Callable[[float], None] | None = None
+        self._batch_scheduled = False
         self._transport: asyncio.DatagramTransport | None = None
         self._loop = asyncio.get_running_loop()
         self._arrivals: dict[Address, float] = {}
         self.counters = UdpCounters()
         self.latency = LatencyWindow()
 
-    def set_handler(self, handler: DatagramHandler) -> None:
+    def set_handler(
+        self, handler: DatagramHandler, after_batch: Callable[[float], None] | None = None
+    ) -> None:
+        """``handler`` gets every datagram; ``after_batch`` (optional) runs once after each burst of
+        datagrams the loop delivered together (compute-on-report control)."""
         self._handler = handler
+        self._after_batch = after_batch
+
+    def _run_after_batch(self) -> None:
+        self._batch_scheduled = False
+        if self._after_batch is not None:
+            try:
+                self._after_batch(self._clock())
+            except Exception:
+                log.exception("after-batch step failed")
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = cast(asyncio.DatagramTransport, transport)  # uvloop's is not a subclass
@@ -94,6 +109,9 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             self._handler(data, address, now_s)
         except Exception:
             log.exception("engine failed on a datagram from %s", address)
+        if self._after_batch is not None and not self._batch_scheduled:
+            self._batch_scheduled = True
+            self._loop.call_soon(self._run_after_batch)
 
     def error_received(self, exc: Exception) -> None:
         self.counters.receive_errors += 1
