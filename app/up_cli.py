@@ -43,10 +43,15 @@ def _put_json(url: str, body: dict[str, float]) -> None:
         pass
 
 
-def wait_for_fleet(api: str, drones: int, timeout_s: float) -> list[dict[str, object]]:
-    """Poll the API until ``drones`` drones have registered and reported."""
+def wait_for_fleet(
+    api: str, drones: int, timeout_s: float, children: tuple[subprocess.Popen[bytes], ...] = ()
+) -> list[dict[str, object]]:
+    """Poll the API until ``drones`` drones have registered and reported (or a child has died)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        for child in children:
+            if child.poll() is not None:
+                raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
         try:
             fleet = _get_json(f"{api}/api/drones")
             if isinstance(fleet, list):
@@ -82,7 +87,7 @@ def run_up(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     try:
-        fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S)
+        fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S, children)
         for drone, setpoint in zip(sorted(fleet, key=lambda d: int(str(d["id"]))),
                                    formation(len(fleet), args.radius_m, args.altitude_m), strict=False):
             _put_json(f"{api}/api/drones/{drone['id']}/setpoint", setpoint)
@@ -92,7 +97,7 @@ def run_up(args: argparse.Namespace) -> int:
         return 1
     except KeyboardInterrupt:
         return 0
-    except (TimeoutError, urllib.error.URLError) as exc:
+    except (TimeoutError, ChildProcessError, urllib.error.URLError) as exc:
         print(f"dumbdrone up: error: {exc}", file=sys.stderr)
         return 1
     finally:
