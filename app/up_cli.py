@@ -28,6 +28,8 @@ def register(subparsers: Subparsers) -> None:
     up.add_argument("--altitude-m", type=positive_float, default=2.5, help="take-off altitude (default 2.5)")
     up.add_argument("--radius-m", type=positive_float, default=3.0, help="formation radius (default 3)")
     up.add_argument("--airframe", choices=["quad", "hexa", "octo"], default="quad")
+    up.add_argument("--attach", metavar="URL",
+                    help="start nothing: wait for the fleet of a running server at URL and take it off")
     up.set_defaults(handler=run_up)
 
 
@@ -73,7 +75,24 @@ def formation(count: int, radius_m: float, altitude_m: float) -> list[dict[str, 
     ]
 
 
+def take_off(api: str, args: argparse.Namespace, children: tuple[subprocess.Popen[bytes], ...] = ()) -> int:
+    """Wait for the fleet, send each drone to its place in the formation; returns how many."""
+    fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S, children)
+    ordered = sorted(fleet, key=lambda d: int(str(d["id"])))
+    for drone, setpoint in zip(ordered, formation(len(fleet), args.radius_m, args.altitude_m), strict=True):
+        _put_json(f"{api}/api/drones/{drone['id']}/setpoint", setpoint)
+    return len(fleet)
+
+
 def run_up(args: argparse.Namespace) -> int:
+    if args.attach:
+        try:
+            count = take_off(args.attach.rstrip("/"), args)
+        except (TimeoutError, urllib.error.URLError) as exc:
+            print(f"dumbdrone up: error: {exc}", file=sys.stderr)
+            return 1
+        print(f"dumbdrone up: {count} drones taking off — console at {args.attach}", flush=True)
+        return 0
     api = f"http://127.0.0.1:{args.http_port}"
     server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--udp-port", str(args.udp_port),
                                "--http-port", str(args.http_port), "--viser-port", str(args.viser_port)])
@@ -87,11 +106,8 @@ def run_up(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     try:
-        fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S, children)
-        for drone, setpoint in zip(sorted(fleet, key=lambda d: int(str(d["id"]))),
-                                   formation(len(fleet), args.radius_m, args.altitude_m), strict=False):
-            _put_json(f"{api}/api/drones/{drone['id']}/setpoint", setpoint)
-        print(f"dumbdrone up: {len(fleet)} drones flying — console at {api}/ (Ctrl-C stops)", flush=True)
+        count = take_off(api, args, children)
+        print(f"dumbdrone up: {count} drones flying — console at {api}/ (Ctrl-C stops)", flush=True)
         while all(child.poll() is None for child in children):
             time.sleep(0.5)
         return 1

@@ -1,0 +1,19 @@
+# One image for both services of docker-compose.yml: the control server and the simulator.
+FROM python:3.11-slim
+
+WORKDIR /opt/dumbdrone
+COPY pyproject.toml README.md ./
+COPY protocol ./protocol
+COPY app ./app
+COPY sim ./sim
+COPY web ./web
+RUN pip install --no-cache-dir . && useradd --create-home dumbdrone
+USER dumbdrone
+
+# Inside a container the listeners must face the container network; the compose file publishes
+# them on the host's loopback only.
+ENV DUMBDRONE_UDP_HOST=0.0.0.0 \
+    DUMBDRONE_HTTP_HOST=0.0.0.0 \
+    DUMBDRONE_VISER_HOST=0.0.0.0
+EXPOSE 8000 8080 14444/udp
+CMD ["dumbdrone", "serve", "--no-console"]
