@@ -1,0 +1,369 @@
+"""PID loops that take ``dt``: a readable scalar :class:`Pid` and the vectorised :class:`PidBank`.
+
+Both follow the same rules, and the bank is tested against the scalar one:
+
+- error = setpoint − measurement, optionally wrapped to the shortest way round a circle of
+  ``wrap_period`` (the dissertation's three routes, done with modular arithmetic);
+- P = kp·error; D = −kd·d(measurement)/dt, on the measurement so a setpoint step gives no kick,
+  either differenced or taken from a measured rate (a gyro), optionally low-passed;
+- I integrates ki·error·dt, is clamped to the integral bounds, and is frozen while integrating
+  would push further into a saturation: the output's own bounds, or a ``saturation`` flag from
+  downstream (+1: could not go higher, −1: could not go lower);
+- a non-finite measurement, setpoint or dt, or dt ≤ 0, leaves the state untouched and returns the
+  last output. No clock, no sample-time gate: the caller owns time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.control.frames import clamp, nan_to
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_error(error: float, period: float) -> float:
+    """``error`` moved by whole periods into [−period/2, period/2): the shortest way round."""
+    half = 0.5 * period
+    return (error + half) % period - half
+
+
+def cutoff_tau_s(cutoff_hz: float) -> float:
+    """Time constant of a first-order low-pass with the given cut-off (0 Hz: no filter)."""
+    return 1.0 / (2.0 * math.pi * cutoff_hz) if cutoff_hz > 0.0 else 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PidTerms:
+    """What one update computed, for tuning plots and the flight recorder."""
+
+    error: float
+    p: float
+    i: float
+    d: float
+    output: float
+
+
+class Pid:
+    """A scalar PID (the readable reference for :class:`PidBank`)."""
+
+    def __init__(
+        self,
+        kp: float,
+        ki: float = 0.0,
+        kd: float = 0.0,
+        output_min: float = -math.inf,
+        output_max: float = math.inf,
+        *,
+        i_limit: float = 0.0,
+        d_cutoff_hz: float = 0.0,
+        wrap_period: float = 0.0,
+    ) -> None:
+        if not output_min <= output_max:
+            raise ValueError(f"output_min {output_min} must not exceed output_max {output_max}")
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.output_min, self.output_max = output_min, output_max
+        self.i_limit = i_limit
+        self.d_cutoff_hz = d_cutoff_hz
+        self.wrap_period = wrap_period
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the integral, the previous measurement and the filter (landing, disarm)."""
+        self.integral = 0.0
+        self.measured_rate = 0.0
+        self._previous: float | None = None
+        self.terms = PidTerms(0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def output(self) -> float:
+        return self.terms.output
+
+    def update(
+        self,
+        measurement: float,
+        setpoint: float,
+        dt_s: float,
+        *,
+        rate: float | None = None,
+        saturation: int = 0,
+    ) -> float:
+        """One step of ``dt_s`` seconds; returns the bounded output."""
+        if not (math.isfinite(measurement) and math.isfinite(setpoint) and math.isfinite(dt_s)) or dt_s <= 0:
+            return self.terms.output
+        error = setpoint - measurement
+        if self.wrap_period > 0:
+            error = wrap_error(error, self.wrap_period)
+        self.measured_rate = self._filtered_rate(measurement, dt_s, rate)
+        self._previous = measurement
+        p_term = self.kp * error
+        d_term = -self.kd * self.measured_rate
+        self.integral = self._integrate(error, p_term + self.integral + d_term, dt_s, saturation)
+        output = min(max(p_term + self.integral + d_term, self.output_min), self.output_max)
+        self.terms = PidTerms(error, p_term, self.integral, d_term, output)
+        return output
+
+    def _filtered_rate(self, measurement: float, dt_s: float, rate: float | None) -> float:
+        if rate is not None and math.isfinite(rate):
+            raw = rate
+        elif self._previous is None:
+            raw = 0.0
+        else:
+            delta = measurement - self._previous
+            if self.wrap_period > 0:
+                delta = wrap_error(delta, self.wrap_period)
+            raw = delta / dt_s
+        if self._previous is None:
+            return raw
+        alpha = dt_s / (dt_s + cutoff_tau_s(self.d_cutoff_hz))
+        return self.measured_rate + alpha * (raw - self.measured_rate)
+
+    def _integrate(self, error: float, unbounded: float, dt_s: float, saturation: int) -> float:
+        grow = math.copysign(1.0, error) if error != 0.0 and self.ki > 0.0 else 0.0
+        frozen = grow != 0.0 and (
+            grow == saturation
+            or (grow > 0 and unbounded >= self.output_max)
+            or (grow < 0 and unbounded <= self.output_min)
+        )
+        integral = self.integral if frozen else self.integral + self.ki * error * dt_s
+        low, high = self._integral_bounds()
+        return min(max(integral, low), high)
+
+    def _integral_bounds(self) -> tuple[float, float]:
+        if self.i_limit > 0:
+            return max(self.output_min, -self.i_limit), min(self.output_max, self.i_limit)
+        return self.output_min, self.output_max
+
+
+# Field layout of the bank's parameter and state blocks (axis 0 of the stored arrays).
+_KP, _KI, _KD, _TAU, _OUT_MIN, _OUT_MAX, _I_MIN, _I_MAX = range(8)
+_INTEGRAL, _PREVIOUS, _HAS_PREVIOUS, _RATE, _ERROR, _P, _I, _D, _OUTPUT = range(9)
+_PARAMS, _STATES = 8, 9
+
+Index = slice | NDArray[np.intp]
+
+
+def slot_index(slots: NDArray[np.intp]) -> Index:
+    """``slots`` as a slice when they are one ascending run (views instead of copies), else as is."""
+    count = len(slots)
+    if (
+        count
+        and int(slots[-1]) - int(slots[0]) == count - 1
+        and (count < 3 or bool(np.all(np.diff(slots) == 1)))
+    ):
+        return slice(int(slots[0]), int(slots[0]) + count)
+    return slots
+
+
+@dataclass(frozen=True, slots=True)
+class BankTerms:
+    """One :meth:`PidBank.update`: every array is (n, axes). ``measured_rate`` is the (filtered)
+    derivative of the measurement the D term used: the given rate, or the differenced one."""
+
+    error: FloatArray
+    p: FloatArray
+    i: FloatArray
+    d: FloatArray
+    output: FloatArray
+    measured_rate: FloatArray
+
+
+class PidBank:
+    """``axes`` PID loops for each of ``capacity`` slots, updated together with numpy.
+
+    Each (slot, axis) has its own gains and bounds (:meth:`configure`); ``wrap_periods`` gives
+    each axis a wrapping period (0: none). Rules are those of :class:`Pid`. Work a bank does not
+    need (no loop with an integral, a derivative or a filter) is skipped.
+    """
+
+    def __init__(self, capacity: int, axes: int, wrap_periods: tuple[float, ...] | None = None) -> None:
+        self.axes = axes
+        periods = wrap_periods if wrap_periods is not None else (0.0,) * axes
+        if len(periods) != axes:
+            raise ValueError(f"need {axes} wrap periods, got {len(periods)}")
+        self._period = np.asarray(periods, dtype=np.float64)
+        self._wraps = bool(np.any(self._period > 0))
+        self._wrapped_axes = [axis for axis, period in enumerate(periods) if period > 0]
+        self._params = np.zeros((_PARAMS, 0, axes))
+        self._state = np.zeros((_STATES, 0, axes))
+        self._uses = (False, False, False)
+        self.grow(capacity)
+
+    @property
+    def capacity(self) -> int:
+        return int(self._params.shape[1])
+
+    @property
+    def uses_derivative(self) -> bool:
+        """Whether any loop of the bank has a D gain (else the measured rate goes unused)."""
+        return self._uses[1]
+
+    def grow(self, capacity: int) -> None:
+        """Make room for ``capacity`` slots; existing slots keep their gains and state."""
+        old = self.capacity
+        if capacity <= old:
+            return
+        params = np.zeros((_PARAMS, capacity, self.axes))
+        params[[_OUT_MIN, _I_MIN]], params[[_OUT_MAX, _I_MAX]] = -np.inf, np.inf
+        params[:, :old] = self._params
+        state = np.zeros((_STATES, capacity, self.axes))
+        state[:, :old] = self._state
+        self._params, self._state = params, state
+
+    def configure(
+        self,
+        slot: int | slice,
+        axis: int,
+        kp: float,
+        ki: float = 0.0,
+        kd: float = 0.0,
+        output_min: float = -math.inf,
+        output_max: float = math.inf,
+        *,
+        i_limit: float = 0.0,
+        d_cutoff_hz: float = 0.0,
+    ) -> None:
+        """Set the gains and bounds of one loop (takes effect at the next update, bumplessly:
+        the integral is stored as its contribution to the output)."""
+        if not output_min <= output_max:
+            raise ValueError(f"output_min {output_min} must not exceed output_max {output_max}")
+        i_min, i_max = (
+            (max(output_min, -i_limit), min(output_max, i_limit)) if i_limit > 0 else (output_min, output_max)
+        )
+        values = (kp, ki, kd, cutoff_tau_s(d_cutoff_hz), output_min, output_max, i_min, i_max)
+        for field, value in enumerate(values):
+            self._params[field, slot, axis] = value
+        params = self._params
+        self._uses = (
+            bool(np.any(params[_KI] != 0)),
+            bool(np.any(params[_KD] != 0)),
+            bool(np.any(params[_TAU] > 0)),
+        )
+
+    def reset(self, slot: int | NDArray[np.intp]) -> None:
+        """Forget the integrals, previous measurements, filters and outputs of ``slot`` (or slots)."""
+        self._state[:, slot] = 0.0
+
+    def reset_where(self, slots: NDArray[np.intp], mask: NDArray[np.bool_]) -> None:
+        """Reset the loops of ``slots`` where ``mask`` (n, axes) is true."""
+        if np.any(mask):
+            index = slot_index(slots)
+            self._state[:, index] = np.where(mask, 0.0, self._state[:, index])
+
+    def integral(self, slots: NDArray[np.intp]) -> FloatArray:
+        """The integral terms of ``slots`` (n, axes)."""
+        integral: FloatArray = self._state[_INTEGRAL, slots]
+        return integral
+
+    def update(
+        self,
+        slots: NDArray[np.intp],
+        measurement: FloatArray,
+        setpoint: FloatArray,
+        dt_s: FloatArray,
+        *,
+        rate: FloatArray | None = None,
+        saturation: NDArray[np.int8] | None = None,
+        gain_scale: FloatArray | None = None,
+    ) -> BankTerms:
+        """One step for ``slots`` (n,): measurement, setpoint, rate, saturation are (n, axes),
+        ``dt_s`` and ``gain_scale`` (n,). ``gain_scale`` multiplies kp and ki (not kd)."""
+        index = slot_index(slots)
+        old = self._state[:, index]
+        dt = dt_s[:, None]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            valid = np.isfinite(measurement + setpoint) & (dt > 0) & (dt < np.inf)
+            new = self._step(
+                self._params[:, index], old, measurement, setpoint, dt, rate, saturation, gain_scale
+            )
+        state = new if valid.all() else np.where(valid, new, old)
+        self._state[:, index] = state
+        return BankTerms(state[_ERROR], state[_P], state[_I], state[_D], state[_OUTPUT], state[_RATE])
+
+    def _step(
+        self,
+        par: FloatArray,
+        old: FloatArray,
+        measurement: FloatArray,
+        setpoint: FloatArray,
+        dt: FloatArray,
+        rate: FloatArray | None,
+        saturation: NDArray[np.int8] | None,
+        gain_scale: FloatArray | None,
+    ) -> FloatArray:
+        """The new state block of every row (rows with bad inputs are discarded by the caller)."""
+        uses_i, uses_d, filters = self._uses
+        new = np.empty_like(old)
+        error = self._wrap(setpoint - measurement)
+        kp = par[_KP] if gain_scale is None else par[_KP] * gain_scale[:, None]
+        np.multiply(kp, error, out=new[_P])
+        if uses_d:
+            new[_RATE] = self._filtered_rate(old, par, measurement, dt, rate, filters)
+            np.multiply(par[_KD], new[_RATE], out=new[_D])
+            np.negative(new[_D], out=new[_D])
+        else:
+            new[_RATE] = 0.0 if rate is None else nan_to(rate, 0.0)
+            new[_D] = 0.0
+        if uses_i:
+            ki = par[_KI] if gain_scale is None else par[_KI] * gain_scale[:, None]
+            new[_INTEGRAL] = self._integrate(
+                old[_INTEGRAL], par, ki, error, new[_P] + new[_D], dt, saturation
+            )
+        else:
+            new[_INTEGRAL] = 0.0
+        new[_OUTPUT] = clamp(new[_P] + new[_INTEGRAL] + new[_D], par[_OUT_MIN], par[_OUT_MAX])
+        new[_PREVIOUS] = measurement
+        new[_HAS_PREVIOUS] = 1.0
+        new[_ERROR] = error
+        new[_I] = new[_INTEGRAL]
+        return new
+
+    def _wrap(self, delta: FloatArray) -> FloatArray:
+        if not self._wraps:
+            return delta
+        wrapped = delta.copy()
+        for axis in self._wrapped_axes:
+            period = float(self._period[axis])
+            wrapped[:, axis] = np.mod(delta[:, axis] + 0.5 * period, period) - 0.5 * period
+        return wrapped
+
+    def _filtered_rate(
+        self,
+        old: FloatArray,
+        par: FloatArray,
+        measurement: FloatArray,
+        dt: FloatArray,
+        rate: FloatArray | None,
+        filters: bool,
+    ) -> FloatArray:
+        has_previous = old[_HAS_PREVIOUS] > 0
+        differenced = np.where(has_previous, self._wrap(measurement - old[_PREVIOUS]) / dt, 0.0)
+        raw = differenced if rate is None else np.where(np.isfinite(rate), rate, differenced)
+        if not filters:
+            return raw
+        alpha = dt / (dt + par[_TAU])
+        previous_rate = old[_RATE]
+        return np.where(has_previous, previous_rate + alpha * (raw - previous_rate), raw)
+
+    def _integrate(
+        self,
+        integral: FloatArray,
+        par: FloatArray,
+        ki: FloatArray,
+        error: FloatArray,
+        p_plus_d: FloatArray,
+        dt: FloatArray,
+        saturation: NDArray[np.int8] | None,
+    ) -> FloatArray:
+        unbounded = p_plus_d + integral
+        up = (error > 0) & (ki > 0)
+        down = (error < 0) & (ki > 0)
+        frozen = (up & (unbounded >= par[_OUT_MAX])) | (down & (unbounded <= par[_OUT_MIN]))
+        if saturation is not None:
+            frozen |= (up & (saturation > 0)) | (down & (saturation < 0))
+        grown = np.where(frozen, integral, integral + ki * error * dt)
+        return clamp(grown, par[_I_MIN], par[_I_MAX])

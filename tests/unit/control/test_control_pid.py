@@ -1,0 +1,222 @@
+"""The PID rules (scalar reference) and the vectorised bank against it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.control.pid import Pid, PidBank, slot_index, wrap_error
+
+TWO_PI = 2.0 * math.pi
+
+
+def test_wrapping_takes_the_short_way_round() -> None:
+    pid = Pid(1.0, wrap_period=TWO_PI)
+    pid.update(0.1 * math.pi, 1.9 * math.pi, 0.02)
+    assert pid.terms.error == pytest.approx(-0.2 * math.pi)
+    pid.update(1.9 * math.pi, 0.1 * math.pi, 0.02)
+    assert pid.terms.error == pytest.approx(0.2 * math.pi)
+    assert wrap_error(1.8 * math.pi, TWO_PI) == pytest.approx(-0.2 * math.pi)
+    assert wrap_error(0.5, TWO_PI) == pytest.approx(0.5)
+
+
+def test_no_wrapping_without_a_period() -> None:
+    pid = Pid(1.0)
+    pid.update(0.1 * math.pi, 1.9 * math.pi, 0.02)
+    assert pid.terms.error == pytest.approx(1.8 * math.pi)
+
+
+def test_wrapped_derivative_does_not_spike_across_zero() -> None:
+    pid = Pid(0.0, kd=1.0, wrap_period=TWO_PI)
+    pid.update(TWO_PI - 0.01, 0.0, 0.02)
+    pid.update(0.01, 0.0, 0.02)
+    assert pid.measured_rate == pytest.approx(1.0)
+    assert pid.terms.d == pytest.approx(-1.0)
+
+
+def test_integral_is_clamped_to_its_limit_and_the_output_bounds() -> None:
+    pid = Pid(0.0, ki=10.0, output_min=-5.0, output_max=5.0, i_limit=2.0)
+    for _ in range(100):
+        pid.update(0.0, 1.0, 0.1)
+    assert pid.integral == pytest.approx(2.0)
+    wide = Pid(0.0, ki=10.0, output_min=-3.0, output_max=3.0)
+    for _ in range(100):
+        wide.update(0.0, -1.0, 0.1)
+    assert wide.integral == pytest.approx(-3.0)
+
+
+def test_integral_freezes_while_saturated_in_the_growing_direction() -> None:
+    pid = Pid(1.0, ki=1.0, output_min=-100.0, output_max=100.0)
+    pid.update(0.0, 1.0, 0.1)
+    before = pid.integral
+    for _ in range(10):
+        pid.update(0.0, 1.0, 0.1, saturation=+1)
+    assert pid.integral == before
+    pid.update(0.0, 1.0, 0.1, saturation=-1)  # saturated the other way: may grow
+    assert pid.integral > before
+    grown = pid.integral
+    pid.update(0.0, -1.0, 0.1, saturation=+1)  # error shrinks the integral: allowed
+    assert pid.integral < grown
+
+
+def test_integral_freezes_while_its_own_output_is_clamped() -> None:
+    pid = Pid(10.0, ki=1.0, output_min=-1.0, output_max=1.0)
+    for _ in range(50):
+        pid.update(0.0, 1.0, 0.1)
+    assert pid.output == 1.0
+    assert pid.integral == 0.0
+
+
+def test_derivative_on_measurement_gives_no_kick_on_a_setpoint_step() -> None:
+    pid = Pid(0.0, kd=5.0)
+    pid.update(1.0, 0.0, 0.02)
+    pid.update(1.0, 0.0, 0.02)
+    pid.update(1.0, 10.0, 0.02)  # setpoint steps, measurement steady
+    assert pid.terms.d == 0.0
+    pid.update(1.1, 10.0, 0.02)  # measurement moves: D opposes it
+    assert pid.terms.d == pytest.approx(-5.0 * 0.1 / 0.02)
+
+
+def test_a_measured_rate_replaces_the_difference() -> None:
+    pid = Pid(0.0, kd=2.0)
+    pid.update(0.0, 0.0, 0.02)
+    pid.update(5.0, 0.0, 0.02, rate=0.5)
+    assert pid.terms.d == pytest.approx(-1.0)
+    pid.update(5.0, 0.0, 0.02, rate=math.nan)  # a missing rate falls back to differencing
+    assert pid.terms.d == pytest.approx(0.0)
+
+
+def test_derivative_low_pass_smooths_a_step() -> None:
+    raw, filtered = Pid(0.0, kd=1.0), Pid(0.0, kd=1.0, d_cutoff_hz=2.0)
+    for pid in (raw, filtered):
+        pid.update(0.0, 0.0, 0.01)
+        pid.update(1.0, 0.0, 0.01)
+    assert raw.terms.d == pytest.approx(-100.0)
+    tau = 1.0 / (2.0 * math.pi * 2.0)
+    assert filtered.terms.d == pytest.approx(-100.0 * 0.01 / (0.01 + tau))
+
+
+def test_reset_forgets_integral_previous_measurement_and_output() -> None:
+    pid = Pid(1.0, ki=1.0, kd=1.0)
+    for value in (0.0, 0.5, 1.0):
+        pid.update(value, 2.0, 0.1)
+    pid.reset()
+    assert pid.integral == 0.0 and pid.output == 0.0
+    pid.update(5.0, 5.0, 0.1)
+    assert pid.terms.d == 0.0  # no difference against the forgotten measurement
+
+
+@pytest.mark.parametrize(
+    ("measurement", "setpoint", "dt_s"),
+    [
+        (math.nan, 1.0, 0.02),
+        (1.0, math.inf, 0.02),
+        (1.0, 1.0, math.nan),
+        (1.0, 1.0, 0.0),
+        (1.0, 1.0, -0.1),
+        (1.0, 1.0, math.inf),
+    ],
+)
+def test_non_finite_inputs_and_bad_dt_leave_state_and_return_last_output(
+    measurement: float,
+    setpoint: float,
+    dt_s: float,
+) -> None:
+    pid = Pid(2.0, ki=1.0, kd=0.1)
+    pid.update(0.0, 1.0, 0.02)
+    last, integral, terms = pid.output, pid.integral, pid.terms
+    assert pid.update(measurement, setpoint, dt_s) == last
+    assert pid.integral == integral and pid.terms == terms
+    pid.update(0.0, 1.0, 0.02)
+    assert pid.integral > integral  # still alive afterwards
+
+
+def test_bounds_must_be_ordered() -> None:
+    with pytest.raises(ValueError, match="must not exceed"):
+        Pid(1.0, output_min=1.0, output_max=0.0)
+
+
+def _random_case(rng: np.random.Generator) -> dict[str, float]:
+    low = -rng.uniform(0.5, 5.0)
+    return dict(
+        kp=rng.uniform(0, 3),
+        ki=rng.uniform(0, 3),
+        kd=rng.choice([0.0, rng.uniform(0, 0.5)]),
+        output_min=low,
+        output_max=rng.uniform(0.5, 5.0),
+        i_limit=rng.choice([0.0, rng.uniform(0.1, 2)]),
+        d_cutoff_hz=rng.choice([0.0, rng.uniform(1, 30)]),
+    )
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bank_agrees_with_scalar_pid_over_random_sequences(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    slots_n, axes = 5, 3
+    periods = (TWO_PI, 0.0, 0.0)
+    bank = PidBank(slots_n, axes, wrap_periods=periods)
+    scalars = []
+    for slot in range(slots_n):
+        row = []
+        for axis in range(axes):
+            case = _random_case(rng)
+            bank.configure(slot, axis, **case)
+            row.append(Pid(**case, wrap_period=periods[axis]))
+        scalars.append(row)
+    slots = np.array([3, 0, 4, 1, 2], dtype=np.intp)
+    for _ in range(60):
+        measurement = rng.uniform(-4, 8, (slots_n, axes))
+        measurement[rng.random((slots_n, axes)) < 0.05] = np.nan
+        setpoint = rng.uniform(-4, 8, (slots_n, axes))
+        dt = rng.choice([0.02, 0.013, 0.0, -0.01, np.nan], size=slots_n, p=[0.6, 0.25, 0.05, 0.05, 0.05])
+        rate = np.where(rng.random((slots_n, axes)) < 0.5, rng.normal(0, 2, (slots_n, axes)), np.nan)
+        saturation = rng.integers(-1, 2, (slots_n, axes)).astype(np.int8)
+        terms = bank.update(slots, measurement, setpoint, dt, rate=rate, saturation=saturation)
+        for row, slot in enumerate(slots):
+            for axis in range(axes):
+                pid = scalars[slot][axis]
+                out = pid.update(
+                    measurement[row, axis],
+                    setpoint[row, axis],
+                    float(dt[row]),
+                    rate=float(rate[row, axis]),
+                    saturation=int(saturation[row, axis]),
+                )
+                assert terms.output[row, axis] == pytest.approx(out, abs=1e-9)
+                assert terms.i[row, axis] == pytest.approx(pid.terms.i, abs=1e-9)
+                assert terms.d[row, axis] == pytest.approx(pid.terms.d, abs=1e-9)
+                assert terms.error[row, axis] == pytest.approx(pid.terms.error, abs=1e-9)
+
+
+def test_bank_gain_scale_scales_p_and_i_but_not_d() -> None:
+    bank = PidBank(2, 1)
+    for slot in range(2):
+        bank.configure(slot, 0, 2.0, 1.0, 0.5)
+    slots = np.arange(2, dtype=np.intp)
+    bank.update(slots, np.zeros((2, 1)), np.zeros((2, 1)), np.full(2, 0.1))
+    terms = bank.update(
+        slots, np.full((2, 1), 1.0), np.full((2, 1), 3.0), np.full(2, 0.1), gain_scale=np.array([1.0, 0.5])
+    )
+    assert terms.p[:, 0] == pytest.approx([4.0, 2.0])
+    assert terms.i[:, 0] == pytest.approx([0.2, 0.1])
+    assert terms.d[:, 0] == pytest.approx([-5.0, -5.0])
+
+
+def test_bank_reset_where_grow_and_slot_index() -> None:
+    bank = PidBank(2, 2)
+    for slot in range(2):
+        for axis in range(2):
+            bank.configure(slot, axis, 0.0, ki=1.0)
+    slots = np.arange(2, dtype=np.intp)
+    bank.update(slots, np.zeros((2, 2)), np.ones((2, 2)), np.full(2, 1.0))
+    bank.reset_where(slots, np.array([[True, False], [False, False]]))
+    assert bank.integral(slots).tolist() == [[0.0, 1.0], [1.0, 1.0]]
+    bank.grow(4)
+    assert bank.capacity == 4 and bank.integral(slots).tolist() == [[0.0, 1.0], [1.0, 1.0]]
+    bank.reset(np.array([1], dtype=np.intp))
+    assert bank.integral(slots).tolist() == [[0.0, 1.0], [0.0, 0.0]]
+    assert slot_index(np.array([2, 3, 4], dtype=np.intp)) == slice(2, 5)
+    odd = np.array([2, 4, 3, 5], dtype=np.intp)
+    assert slot_index(odd) is odd

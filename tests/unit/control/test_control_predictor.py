@@ -1,0 +1,117 @@
+"""Latency compensation: constant-velocity extrapolation and the command-replay predictor."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from control_plant import Plant
+
+from app.airframes import quad_model
+from app.control.fleet import StateBatch
+from app.control.mixer import Mixer
+from app.control.predictor import Predictor, predict_state
+
+ONE = np.zeros(1, dtype=np.intp)
+
+
+def test_predict_state_carries_velocity_and_rates_forward() -> None:
+    state = StateBatch(
+        np.array([[0.0, 5.0, 0.0], [1.0, 1.0, 1.0]]),
+        np.array([[1.0, 0.0, -2.0], [0.0, 0.0, 0.0]]),
+        np.array([[6.2, 0.0, 0.0], [1.0, 0.1, 0.0]]),
+        np.array([[1.0, 0.0, 0.0], [np.nan] * 3]),
+    )
+    out = predict_state(state, np.array([0.5, 0.5]))
+    assert out.position_m[0] == pytest.approx([0.5, 5.0, -1.0])
+    assert out.rotation_rad[0, 0] == pytest.approx(6.7 - 2 * math.pi)
+    assert out.rotation_rad[1].tolist() == [1.0, 0.1, 0.0]  # no gyro: attitude kept
+    assert np.isnan(out.rates_rad_s[1]).all()
+
+
+def _hover_plant() -> tuple[Plant, Mixer, float]:
+    model = quad_model()
+    plant = Plant(model, 1)
+    plant.set_pose(np.array([0.0, 5.0, 0.0]), np.array([0.4, 0.0, 0.0]))
+    mixer = Mixer(model)
+    hover = float(mixer.thrust_to_pct(np.full((1, 1), model.weight_n / 4))[0, 0])
+    plant.motor_u[:] = hover / 100.0
+    return plant, mixer, hover
+
+
+def _snapshot(plant: Plant) -> StateBatch:
+    return StateBatch(plant.position.copy(), plant.velocity.copy(), plant.ypr(), plant.gyro())
+
+
+def test_zero_horizon_returns_the_reading() -> None:
+    plant, _, _ = _hover_plant()
+    reading = _snapshot(plant)
+    assert Predictor(quad_model(), 1).predict(ONE, reading, np.zeros(1), np.zeros(1), 3.0) is reading
+
+
+def test_without_history_the_drone_is_assumed_to_hover_on() -> None:
+    plant, _, _ = _hover_plant()
+    plant.velocity[0] = (1.0, 0.0, 0.5)
+    out = Predictor(quad_model(), 1).predict(ONE, _snapshot(plant), np.array([0.3]), np.array([0.2]), 10.0)
+    assert out.position_m[0] == pytest.approx([0.5 * 0.98, 5.0, 0.25 * 0.98], abs=0.02)
+    assert out.velocity_m_s[0, 0] == pytest.approx(1.0 * math.exp(-0.25 / 1.5 * 0.5), abs=0.01)
+
+
+@pytest.mark.parametrize(("uplink_s", "downlink_s"), [(0.0, 0.0), (0.1, 0.15), (0.4, 0.4)])
+def test_replaying_the_sent_commands_matches_the_plant(uplink_s: float, downlink_s: float) -> None:
+    """Commands sent at s reach the drone at s + downlink; a reading taken at t arrives at
+    t + uplink. Predicted at ``now`` for ``now + downlink``, the state must match the plant."""
+    plant, mixer, hover = _hover_plant()
+    predictor = Predictor(quad_model(), 1)
+    dt, period = 1.0 / 400.0, 8  # physics 400 Hz, commands every 20 ms
+    sent: list[tuple[float, np.ndarray]] = []
+    history: dict[int, StateBatch] = {}
+    steps = round(1.6 / dt)
+    reading_step = round(0.6 / dt)
+    for step in range(steps + 1):
+        now = step * dt
+        if step % period == 0:
+            wrench = np.array(
+                [
+                    [
+                        plant.mass_kg * 9.81 * (1 + 0.05 * math.sin(3 * now)),
+                        0.01 * math.cos(2 * now),
+                        0.06 * math.sin(5 * now),
+                        -0.05 * math.cos(4 * now),
+                    ]
+                ]
+            )
+            command = mixer.mix(wrench).motors_pct
+            predictor.record(ONE, now, command)
+            sent.append((now, command))
+        history[step] = _snapshot(plant)
+        applied = [cmd for at, cmd in sent if at + downlink_s <= now + 1e-9]
+        plant.step(applied[-1] if applied else np.full((1, 4), hover), dt)
+    now_step = reading_step + round((uplink_s + 0.03) / dt)  # the reading arrived 30 ms ago
+    now = now_step * dt
+    reading = history[reading_step]
+    out = predictor.predict(ONE, reading, np.array([0.03]), np.array([uplink_s + downlink_s]), now)
+    truth = history[now_step + round(downlink_s / dt)]
+    horizon = 0.03 + uplink_s + downlink_s
+    assert out.position_m[0] == pytest.approx(truth.position_m[0], abs=0.01)
+    assert out.velocity_m_s[0] == pytest.approx(truth.velocity_m_s[0], abs=0.02 + 0.05 * horizon)
+    assert out.rotation_rad[0] == pytest.approx(truth.rotation_rad[0], abs=math.radians(0.5 + 1.5 * horizon))
+    assert out.rates_rad_s[0] == pytest.approx(truth.rates_rad_s[0], abs=0.03 + 0.03 * horizon)
+    moved = np.abs(truth.rotation_rad[0, 1:] - reading.rotation_rad[0, 1:]).max()
+    assert moved > math.radians(1.0) or uplink_s == 0.0  # the test would catch a predictor that did nothing
+
+
+def test_drones_without_gyro_keep_nan_rates_and_get_derived_ones() -> None:
+    predictor = Predictor(quad_model(), 1)
+    first = StateBatch(
+        np.array([[0.0, 5.0, 0.0]]), np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), np.full((1, 3), np.nan)
+    )
+    second = StateBatch(first.position_m, first.velocity_m_s, np.array([[1.1, 0.0, 0.0]]), first.rates_rad_s)
+    predictor.predict(ONE, first, np.array([0.0]), np.array([0.1]), 0.0)
+    out = predictor.predict(ONE, second, np.array([0.0]), np.array([0.2]), 0.1)
+    assert np.isnan(out.rates_rad_s).all()
+    assert out.rotation_rad[0, 0] == pytest.approx(1.1 + 0.5 * (1.0 * 0.2), abs=1e-6)  # half-blended rate
+    predictor.reset(0)
+    again = predictor.predict(ONE, second, np.array([0.0]), np.array([0.2]), 0.2)
+    assert again.rotation_rad[0, 0] == pytest.approx(1.1)
