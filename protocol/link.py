@@ -117,17 +117,20 @@ class SequenceTracker:
 
 
 class RttEstimator:
-    """Round-trip time from echoed command sequence numbers (smoothed as TCP's SRTT).
+    """Round-trip time from echoed command sequence numbers, smoothed as TCP's SRTT and RTTVAR
+    (RFC 6298: ``alpha`` = 1/8, ``beta`` = 1/4); ``variation_ms`` measures the jitter.
 
     The server calls :meth:`sent` for each motor command and :meth:`echoed` when a sensor
     report echoes one; the drone's hold time is subtracted, so the estimate is the network's.
     """
 
-    def __init__(self, history: int = 256, alpha: float = 0.125) -> None:
+    def __init__(self, history: int = 256, alpha: float = 0.125, beta: float = 0.25) -> None:
         self._sent_at: dict[int, float] = {}
         self._history = history
         self._alpha = alpha
+        self._beta = beta
         self.smoothed_ms: float | None = None
+        self.variation_ms: float = 0.0
         self.last_ms: float | None = None
 
     def sent(self, seq: int, now_s: float) -> None:
@@ -143,6 +146,8 @@ class RttEstimator:
         self.last_ms = sample_ms
         if self.smoothed_ms is None:
             self.smoothed_ms = sample_ms
+            self.variation_ms = sample_ms / 2.0
         else:
+            self.variation_ms += self._beta * (abs(sample_ms - self.smoothed_ms) - self.variation_ms)
             self.smoothed_ms += self._alpha * (sample_ms - self.smoothed_ms)
         return sample_ms

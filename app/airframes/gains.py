@@ -89,7 +89,7 @@ class LatencySchedule:
     """
 
     knee_s: float = 0.15
-    min_scale: float = 0.25
+    min_scale: float = 0.16
 
     def validate(self, path: str) -> None:
         check_number(f"{path}.knee_s", self.knee_s, 0.001, 10.0)

@@ -8,6 +8,7 @@ lockstep channel drive the same code.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -41,6 +42,7 @@ from protocol import (
     decode,
     encode,
 )
+from protocol.auth import AuthReason, KeyStore, ServerAuth
 from protocol.link import seq_next
 
 log = logging.getLogger(__name__)
@@ -77,6 +79,13 @@ class Engine(CommandMixin):
         self.counters = EngineCounters()
         self._listeners: list[Callable[[FleetEvent], None]] = []
         self._pending: dict[Airframe, set[int]] = {}
+        self.auth: ServerAuth | None = None
+        if settings.drone_keys is not None:
+            self.auth = ServerAuth(KeyStore.load(settings.drone_keys), settings.allow_unauthenticated,
+                                   counter_base=time.time_ns() // 1_000_000)
+            if settings.allow_unauthenticated:
+                log.warning("UNAUTHENTICATED MODE: drones without a key may register and be commanded; "
+                            "anyone who can reach the UDP port can pose as such a drone")
 
     def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
         self._listeners.append(listener)
@@ -102,6 +111,11 @@ class Engine(CommandMixin):
         """Handle one datagram from a drone; never raises on anything a peer can send."""
         self.counters.datagrams_in += 1
         drone = self.registry.by_address(address)
+        if self.auth is not None:
+            opened = self._authenticate(data, address, now_s)
+            if opened is None:
+                return
+            data = opened
         try:
             msg = decode(data)
         except DecodeError as exc:
@@ -124,6 +138,20 @@ class Engine(CommandMixin):
         else:
             self.counters.unexpected += 1
 
+    def _authenticate(self, data: bytes, address: Address, now_s: float) -> bytes | None:
+        """The verified payload, or None; a v2 drone registering without a key hears ``NO/auth``."""
+        assert self.auth is not None
+        opened = self.auth.inbound(data, address)
+        if opened is None and self.auth.last_reason is AuthReason.MISSING and data.startswith(b"N/"):
+            self.emit("rejected", None, now_s, f"{format_address(address)}: unauthenticated registration")
+            self.transport.send(encode(Reject(RejectReason.AUTH)), address, None, now_s)
+        return opened
+
+    def _send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
+        if self.auth is not None:
+            datagram = self.auth.outbound(datagram, address)
+        self.transport.send(datagram, address, drone_id, now_s)
+
     def _on_register(self, msg: Register, address: Address, now_s: float) -> None:
         known = self.registry.by_address(address)
         group = self.groups.get(msg.airframe)
@@ -144,13 +172,13 @@ class Engine(CommandMixin):
         drone = result.drone
         self._start_flight(drone, now_s, rejoined=known is not None)
         reply = Accept() if drone.version == PROTOCOL_V1 else Accept(drone.version, drone.drone_id)
-        self.transport.send(encode(reply), address, drone.drone_id, now_s)
+        self._send(encode(reply), address, drone.drone_id, now_s)
 
     def _refuse(self, msg: Register, address: Address, reason: RejectReason, now_s: float) -> None:
         """v2 drones hear why; v1 drones hear nothing, as in the dissertation."""
         self.emit("rejected", None, now_s, f"{format_address(address)}: {reason.value}")
         if msg.version != PROTOCOL_V1:
-            self.transport.send(encode(Reject(reason)), address, None, now_s)
+            self._send(encode(Reject(reason)), address, None, now_s)
 
     def _start_flight(self, drone: DroneRecord, now_s: float, rejoined: bool) -> None:
         group = self.group(drone)
@@ -190,6 +218,7 @@ class Engine(CommandMixin):
         group.has_state[drone.slot] = True
         rtt_ms = drone.rtt.smoothed_ms
         group.delay_s[drone.slot] = rtt_ms / 1000.0 if rtt_ms is not None else 0.0
+        group.jitter_s[drone.slot] = drone.rtt.variation_ms / 1000.0
         first = drone.reports == 0
         drone.store_report(report, now_s)
         if self.recorder is not None and drone.flight_id is not None:
@@ -279,4 +308,4 @@ class Engine(CommandMixin):
         self.counters.commands_out += 1
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)
-        self.transport.send(datagram, drone.address, drone.drone_id, now_s)
+        self._send(datagram, drone.address, drone.drone_id, now_s)

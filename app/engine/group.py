@@ -24,10 +24,13 @@ MIN_DT_S = 1e-4
 TOUCHDOWN_HEIGHT_M = 0.12
 TOUCHDOWN_SPEED_M_S = 0.3
 LANDING_UNDERSHOOT_M = 0.5
+#: Gains are scheduled on the round trip plus this many RTT variations: jitter makes the time a
+#: command lands uncertain, which the controller must treat as more delay.
+JITTER_MARGIN = 4.0
 
 _SLOT_ARRAYS = (
     "target_position_m", "target_yaw_rad", "target_pitch_rad", "target_roll_rad", "hold_position",
-    "controlled", "idle", "descending", "has_state", "ground_m", "delay_s", "last_tick_s",
+    "controlled", "idle", "descending", "has_state", "ground_m", "delay_s", "jitter_s", "last_tick_s",
 )
 _FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
 
@@ -73,6 +76,7 @@ class ControlGroup:
         self.has_state = np.zeros(0, dtype=bool)
         self.ground_m = np.zeros(0)
         self.delay_s = np.zeros(0)
+        self.jitter_s = np.zeros(0)
         self.last_tick_s = np.zeros(0)
         self._grow(min(initial_capacity, max_capacity))
 
@@ -184,7 +188,8 @@ class ControlGroup:
         reading, read_at_s = self.estimator.reading(slots)
         age_s = np.clip(np.nan_to_num(now_s - read_at_s, nan=0.0), 0.0, None)
         rtt_s = self.delay_s[slots]
-        return self.predictor.predict(slots, reading, age_s, rtt_s, now_s), age_s + rtt_s
+        predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
+        return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
         last = self.last_tick_s[slots]

@@ -15,6 +15,6 @@ def build_groups(capacity: int) -> dict[Airframe, ControlGroup]:
     for airframe in Airframe:
         model = model_for(airframe)
         groups[airframe] = ControlGroup(
-            FleetController(model, 0), FleetEstimator(0), Predictor(model, 0), capacity
+            FleetController(model, 0), FleetEstimator(0), Predictor(model, 0, max_horizon_s=3.0), capacity
         )
     return groups

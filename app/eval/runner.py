@@ -44,6 +44,7 @@ class EvalConfig:
     settle_s: float = 15.0
     hover_s: float = 60.0
     yaw_window_s: float = 20.0
+    hover_sample_hz: float = 20.0
     sample_hz: float = 50.0
     sensor_hz: float = 20.0
     control_hz: float = 50.0
@@ -143,9 +144,9 @@ def _fly(world: LockstepHarness, cases: Sequence[NetworkCase], seeds: Sequence[i
                                       yaw_rad=0.0)
     path = _Samples(len(cases))
     start_s = world.now_s
-    _sample_until(world, path, start_s + config.settle_s + config.hover_s, config.sample_hz,
+    _sample_until(world, path, start_s + config.settle_s + config.hover_s, config.hover_sample_hz,
                   lambda now_s: progress(now_s - start_s))
-    hover_from = len(path.times_s) - round(config.hover_s * config.sample_hz)
+    hover_from = len(path.times_s) - round(config.hover_s * config.hover_sample_hz)
     step_s = world.now_s
     for drone_id in ids:
         if drone_id is not None:

@@ -111,11 +111,11 @@ def test_hover_survives_800_ms_round_trip_with_100_ms_jitter() -> None:
         quad_model(), uplink=link, downlink=Link(delay_s=0.4, jitter_s=0.05), noisy=True, seed=11
     )
     loop.start_hovering((0.0, 5.0, 0.0), 0.0)
-    time_s, position, ypr = loop.run(12.0).arrays()
+    time_s, position, ypr = loop.run(16.0).arrays()
     assert not loop.plant.crashed.any()
     distance = np.linalg.norm(position[:, 0] - np.array([0.0, 5.0, 0.0]), axis=1)
     assert distance.max() < 1.0  # while the gyro's bias is still being learned
-    assert distance[time_s > 9.0].max() < 0.4
+    assert distance[time_s > 12.0].max() < 0.4  # the gains are scaled far down at this delay
     assert np.degrees(np.abs(ypr[:, 0, 1:]).max()) < 10.0
 
 
