@@ -88,8 +88,10 @@ def summarise(paper: PaperRow, runs: Sequence[CaseResult]) -> TableRow:
     )
 
 
-#: The rows fly in this many fixed lockstep worlds (whatever the number of jobs), so a result
-#: depends only on the seed.
+#: The rows fly in fixed lockstep worlds (whatever the number of jobs), so a result depends only on
+#: the seed. The engine's predictor replays every command in flight, so a world costs in
+#: proportion to its longest delay: the long-delay rows fly in a world of their own.
+LONG_DELAY_MS = 500.0
 WORLDS_PER_SEED = 2
 
 
@@ -102,10 +104,10 @@ class WorldPlan:
 
 def plan_worlds(seed: int, seeds: int) -> list[WorldPlan]:
     plans = []
-    indices = range(len(PAPER_TABLE2))
+    long_delay = tuple(i for i, row in enumerate(PAPER_TABLE2) if row.case.latency_ms >= LONG_DELAY_MS)
+    short_delay = tuple(i for i in range(len(PAPER_TABLE2)) if i not in long_delay)
     for k in range(seeds):
-        for part in range(WORLDS_PER_SEED):
-            rows = tuple(i for i in indices if i % WORLDS_PER_SEED == part)
+        for part, rows in enumerate((short_delay, long_delay)):
             world_seed = (seed + k) * WORLDS_PER_SEED + part
             plans.append(WorldPlan(rows, world_seed, tuple((seed + k) * 1000 + i for i in rows)))
     return plans
