@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from app import eval_cli, serve_cli, up_cli
+from app import eval_cli, keys_cli, serve_cli, up_cli
 from app.bench import server_cli
-from app.cliutil import Subparsers, add_stub, positive_float
+from app.cliutil import Subparsers, positive_float
 from app.recorder import export_cli
 
 
@@ -16,7 +16,7 @@ def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     up_cli.register(subparsers)
     eval_cli.register(subparsers)
     export_cli.register(subparsers)
-    add_stub(subparsers, "keys", "manage pre-shared drone keys")
+    keys_cli.register(subparsers)
     protocol = bench_targets.add_parser("protocol", help="codec decodes/s and encodes/s")
     protocol.add_argument("--duration", type=positive_float, default=1.0,
                           help="seconds per measured operation (default 1)")

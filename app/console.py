@@ -108,6 +108,13 @@ def status_table(engine: Engine, now_s: float) -> str:
         )
     if len(lines) == 1:
         lines.append("(no drone registered)")
+    if engine.auth is not None:
+        counters = engine.auth.counters
+        lines.append(
+            f"auth: {counters.accepted} accepted, {counters.rejected} rejected (bad tag {counters.bad_tag}, "
+            f"replay {counters.replay}, unknown key {counters.unknown_key}, malformed {counters.malformed}, "
+            f"missing {counters.missing}); unauthenticated {counters.unauthenticated}"
+        )
     return "\n".join(lines)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import secrets
 import sys
 from typing import TYPE_CHECKING
 
@@ -29,7 +30,11 @@ FLAGS: tuple[tuple[str, type, str], ...] = (
     ("loss_pct", float, "artificial packet loss per direction, %% (default 0)"),
     ("seed", int, "seed of the impairment's randomness (default 0)"),
     ("db", str, "flight recorder SQLite file (default: no recording)"),
+    ("drone_keys", str, "key store of the fleet (dumbdrone keys new): every drone must authenticate"),
+    ("api_token", str, "bearer token the operator API requires for commands and the websocket "
+                       "(generated when the API binds beyond loopback)"),
 )
+LOOPBACK_HOSTS = ("127.0.0.1", "::1", "localhost")
 
 
 def register(subparsers: Subparsers) -> None:
@@ -43,6 +48,8 @@ def register(subparsers: Subparsers) -> None:
                        help="do not start the 3D view")
     serve.add_argument("--control-on-report", action="store_true", default=None,
                        help="compute a drone's command on each of its sensor reports")
+    serve.add_argument("--allow-unauthenticated", action="store_true", default=None,
+                       help="with --drone-keys: still accept drones without a key (INSECURE)")
     serve.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     serve.set_defaults(handler=run_serve)
 
@@ -50,7 +57,7 @@ def register(subparsers: Subparsers) -> None:
 def settings_from_args(args: argparse.Namespace) -> ServerSettings:
     """Flags given on the command line win over DUMBDRONE_* variables, which win over defaults."""
     given = {name: getattr(args, name) for name, _, _ in FLAGS if getattr(args, name) is not None}
-    for name in ("console", "view", "control_on_report"):
+    for name in ("console", "view", "control_on_report", "allow_unauthenticated"):
         if getattr(args, name, None) is not None:
             given[name] = getattr(args, name)
     return ServerSettings(**given)
@@ -64,8 +71,33 @@ def run_serve(args: argparse.Namespace) -> int:
         field = ".".join(str(part) for part in first["loc"]) or "settings"
         print(f"dumbdrone serve: error: {field}: {first['msg']}", file=sys.stderr)
         return EXIT_USAGE
+    problem = _check_keys(settings)
+    if problem:
+        print(f"dumbdrone serve: error: drone_keys: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    if settings.api_token is None and settings.http_host not in LOOPBACK_HOSTS:
+        settings = settings.model_copy(update={"api_token": secrets.token_urlsafe(24)})
+        print(f"dumbdrone serve: the API listens beyond loopback; its token is {settings.api_token}\n"
+              f"  open http://{settings.http_host}:{settings.http_port}/#token={settings.api_token}",
+              file=sys.stderr, flush=True)
+    if settings.allow_unauthenticated:
+        print("dumbdrone serve: WARNING: --allow-unauthenticated: drones without a key are accepted "
+              "and anyone can pose as one", file=sys.stderr, flush=True)
     return serve(settings, args.log_level)
+
+
+def _check_keys(settings: ServerSettings) -> str:
+    """Why the key store cannot be used ('' when it can, or when there is none)."""
+    if settings.drone_keys is None:
+        return "--allow-unauthenticated needs --drone-keys" if settings.allow_unauthenticated else ""
+    from protocol.auth import KeyStore
+
+    try:
+        KeyStore.load(settings.drone_keys)
+    except (OSError, ValueError) as exc:
+        return str(exc)
+    return ""
 
 
 def serve(settings: ServerSettings, log_level: str = "warning") -> int:

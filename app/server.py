@@ -9,6 +9,7 @@ from fastapi import FastAPI
 
 import web
 from app.api import drone_routes, network_routes, status_routes, ws
+from app.api.deps import AuthorizedDep
 from app.api.errors import install_error_handlers
 from app.api.frames import snapshot_frame
 from app.api.hub import FleetHub
@@ -47,7 +48,7 @@ def create_app(
                               "`/api/ws` (fleet snapshots, events and commands) is described in docs/API.md.")
     install_error_handlers(app)
     for router in (status_routes.router, drone_routes.router, network_routes.router, ws.router):
-        app.include_router(router)
+        app.include_router(router, dependencies=[AuthorizedDep])
     app.mount("/", ConsoleFiles(directory=web.static_dir(), html=True), name="console")
     return app
 

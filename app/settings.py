@@ -37,6 +37,9 @@ class ServerSettings(BaseSettings):
     airborne_above_m: float = Field(0.4, ge=0.0, le=100.0)
     latency_compensation: bool = True
     console: bool = True
+    drone_keys: Path | None = None
+    allow_unauthenticated: bool = False
+    api_token: str | None = Field(None, min_length=16, max_length=256)
 
     @model_validator(mode="after")
     def _ports_differ(self) -> ServerSettings:

@@ -1,5 +1,6 @@
 """The dumbdrone wire protocol: SPEC.md and its sans-I/O codec (no sockets, no clock)."""
 
+from protocol.auth import Authenticator, AuthError, AuthReason, Direction, DroneKey, KeyStore, ServerAuth
 from protocol.codec import (
     AUTH_RESERVE_BYTES,
     MAX_DATAGRAM_BYTES,
@@ -40,10 +41,16 @@ __all__ = [
     "SUPPORTED_VERSIONS",
     "Accept",
     "Airframe",
+    "AuthError",
+    "AuthReason",
+    "Authenticator",
     "DecodeError",
+    "Direction",
+    "DroneKey",
     "Disconnect",
     "Echo",
     "EncodeError",
+    "KeyStore",
     "LowBattery",
     "Message",
     "MotorCommand",
@@ -53,6 +60,7 @@ __all__ = [
     "RejectReason",
     "SensorReport",
     "SensorSpec",
+    "ServerAuth",
     "decode",
     "encode",
     "format_number",

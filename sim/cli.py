@@ -57,6 +57,8 @@ def _add_sim_arguments(sim: argparse.ArgumentParser) -> None:
     sim.add_argument("--ground-effect", action="store_true", help="model thrust gain near the ground")
     sim.add_argument("--stagger-sensors", action="store_true",
                      help="spread the drones' sensor instants over the sensor period")
+    sim.add_argument("--drone-keys", type=Path, metavar="FILE",
+                     help="key store (dumbdrone keys new): drone i is programmed with the i-th key")
 
 
 def non_negative_float(text: str) -> float:
@@ -98,13 +100,20 @@ def _split_host_port(text: str) -> tuple[str, int]:
 
 
 def _sim_config(args: argparse.Namespace) -> SimConfig:
+    from protocol.auth import KeyStore
     from sim.config import SimConfig
 
+    keys = None
+    if args.drone_keys is not None:
+        try:
+            keys = KeyStore.load(args.drone_keys)
+        except OSError as exc:
+            raise ValueError(f"cannot read the key store: {exc}") from None
     return SimConfig(
         drones=args.drones, airframe=args.airframe, seed=args.seed, sensor_hz=args.sensor_hz,
         physics_hz=args.physics_hz, noise=not args.no_noise, protocol_version=PROTOCOLS[args.protocol],
         sensors=args.sensors, spacing_m=args.spacing_m, onboard_computer_w=args.onboard_computer_w,
-        ground_effect=args.ground_effect, stagger_sensors=args.stagger_sensors,
+        ground_effect=args.ground_effect, stagger_sensors=args.stagger_sensors, drone_keys=keys,
     )
 
 
@@ -133,7 +142,8 @@ def _run_sim(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     print(f"dumbdrone sim: {config.drones} {config.airframe} drone(s) -> {args.server.text} "
-          f"(v{config.protocol_version}, ports {runner.sockets[0].port}..)", file=sys.stderr)
+          f"(v{config.protocol_version}{', keyed' if config.drone_keys else ''}, "
+          f"ports {runner.sockets[0].port}..)", file=sys.stderr)
     try:
         runner.run()
     finally:

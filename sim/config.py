@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from protocol import PROTOCOL_V1, PROTOCOL_V2
+from protocol.auth import KeyStore
 from protocol.link import LOST_AFTER_S, REGISTER_RETRY_S, WATCHDOG_HOLD_S, WATCHDOG_RAMP_PCT_S
 from sim.firmware import FirmwareConfig
 from sim.sensors import ALL_SENSORS, GeoOrigin, SensorNoise
@@ -48,6 +49,7 @@ class SimConfig:
     watchdog_hold_s: float = WATCHDOG_HOLD_S
     watchdog_ramp_pct_s: float = WATCHDOG_RAMP_PCT_S
     vehicle_params: VehicleParams | None = None
+    drone_keys: KeyStore | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.drones, int) or self.drones < 1:
@@ -62,12 +64,21 @@ class SimConfig:
         if self.protocol_version == PROTOCOL_V1 and self.airframe != "quad":
             raise ValueError("protocol version 1 knows only quadcopters")
         self._check_rates()
+        self._check_keys()
         if not self.sensors or set(self.sensors) - set(ALL_SENSORS):
             raise ValueError(f"sensors must be letters of {ALL_SENSORS!r}, got {self.sensors!r}")
         if self.spawn_positions_m is not None and len(self.spawn_positions_m) != self.drones:
             raise ValueError(
                 f"{len(self.spawn_positions_m)} spawn positions given for {self.drones} drones"
             )
+
+    def _check_keys(self) -> None:
+        if self.drone_keys is None:
+            return
+        keyed = {key.drone for key in self.drone_keys.keys}
+        missing = [i for i in range(self.drones) if i not in keyed]
+        if missing:
+            raise ValueError(f"the key store has no key for drone(s) {missing[:5]} of {self.drones}")
 
     def _check_rates(self) -> None:
         for name in ("sensor_hz", "physics_hz", "gps_hz", "spacing_m"):

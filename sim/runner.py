@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from sim.config import SimConfig
+from sim.firmware import FirmwareCounters
 from sim.firmware.udp import DroneSocket, ServerAddress
 from sim.fleet import Fleet, Outbound
 from sim.status import fleet_status_dict, write_json_atomically
@@ -47,6 +48,10 @@ class RealtimeRunner:
         self._clock = clock
         self._stop = False
         self.fleet = Fleet(config)
+        if config.drone_keys is not None:
+            counter_base = time.time_ns() // 1_000_000
+            for drone, firmware in enumerate(self.fleet.firmwares):
+                firmware.program_key(config.drone_keys.for_drone(drone), counter_base)
         self.sockets: list[DroneSocket] = []
         self._selector = selectors.DefaultSelector()
         try:
@@ -114,6 +119,7 @@ class RealtimeRunner:
         refused = sum(s.counters.refused for s in self.sockets)
         send_errors = sum(s.counters.send_errors + s.counters.receive_errors for s in self.sockets)
         undecodable = sum(f.counters.undecodable for f in self.fleet.firmwares)
+        undecodable += sum(_auth_rejected(f.counters) for f in self.fleet.firmwares)
         registered = sum(f.registered for f in self.fleet.firmwares)
         text = f"; {registered}/{len(self.sockets)} registered"
         if refused or send_errors or undecodable:
@@ -150,3 +156,8 @@ class RealtimeRunner:
         self.sockets = []
         self._selector.close()
         self.fleet.close()
+
+
+def _auth_rejected(counters: FirmwareCounters) -> int:
+    return (counters.auth_bad_tag + counters.auth_replay + counters.auth_malformed + counters.auth_missing
+            + counters.auth_unknown_key)

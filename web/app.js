@@ -2,7 +2,7 @@
 // Telemetry and events come over the websocket /api/ws (docs/API.md); commands go over REST.
 // Snapshot rows are read as `drone.<field>` and events as `event.<field>`: a test checks every
 // such name against the server's schema, so keep to those two names.
-import { $, api, banner, command, DEG, degrees, fixed, setConnection, toast } from "./ui.js";
+import { $, api, apiToken, askToken, banner, command, DEG, degrees, fixed, setConnection, toast } from "./ui.js";
 import { AttitudePlots } from "./plots.js";
 import { NetworkPanel } from "./network.js";
 
@@ -26,11 +26,17 @@ let socket = null;
 let retryMs = 500;
 let lastFrameMs = 0;
 
+let opened = false;
+
 function connect() {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   setConnection("connecting", "connecting…");
-  socket = new WebSocket(`${scheme}://${location.host}/api/ws`);
+  const token = apiToken();
+  const query = token ? `?token=${encodeURIComponent(token)}` : "";
+  socket = new WebSocket(`${scheme}://${location.host}/api/ws${query}`);
+  opened = false;
   socket.addEventListener("open", () => {
+    opened = true;
     retryMs = 500;
     banner("");
     setConnection("up", "live");
@@ -43,11 +49,20 @@ function connect() {
     else if (data.error) toast(`command rejected: ${data.error}`);
   });
   socket.addEventListener("close", () => {
+    if (!opened) refusedToken();
     setConnection("down", "disconnected");
     banner(`Connection to the server lost — reconnecting in ${(retryMs / 1000).toFixed(1)} s…`);
     setTimeout(connect, retryMs);
     retryMs = Math.min(retryMs * 2, 5000);
   });
+}
+
+// A socket refused before it opened: ask for a token if the server wants one we lack.
+async function refusedToken() {
+  try {
+    const health = await api("GET", "/api/health");
+    if (health && health.api_token_required) askToken();
+  } catch (error) { /* the server is down: the retry will tell */ }
 }
 
 function rowsOf(frame) {

@@ -40,9 +40,31 @@ export function setConnection(kind, text) {
   node.textContent = text;
 }
 
+// ---------- API token ----------
+// A server that listens beyond loopback wants a bearer token: from the page's URL fragment
+// (#token=…, removed from the address bar once read), else asked for when the server refuses.
+const TOKEN_KEY = "dumbdrone.apiToken";
+
+export function apiToken() {
+  const match = /(?:^#|&)token=([^&]+)/.exec(location.hash);
+  if (match) {
+    sessionStorage.setItem(TOKEN_KEY, decodeURIComponent(match[1]));
+    history.replaceState(null, "", location.pathname + location.search);
+  }
+  return sessionStorage.getItem(TOKEN_KEY) || "";
+}
+
+export function askToken() {
+  const given = window.prompt("This server needs its API token (printed by dumbdrone serve):");
+  if (given && given.trim()) sessionStorage.setItem(TOKEN_KEY, given.trim());
+  return apiToken();
+}
+
 // ---------- REST ----------
-export async function api(method, path, body) {
+export async function api(method, path, body, retried = false) {
   const options = { method, headers: {} };
+  const token = apiToken();
+  if (token) options.headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) {
     options.headers["Content-Type"] = "application/json";
     options.body = JSON.stringify(body);
@@ -53,6 +75,7 @@ export async function api(method, path, body) {
   } catch (error) {
     throw new Error(`server unreachable (${error.message})`);
   }
+  if (response.status === 401 && !retried && askToken()) return api(method, path, body, true);
   const text = await response.text();
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch (error) { data = null; }

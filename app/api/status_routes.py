@@ -21,6 +21,7 @@ async def health(runtime: RuntimeDep) -> dict[str, object]:
         "uptime_s": round(runtime.clock() - runtime.started_s, 3),
         "udp_port": runtime.settings.udp_port,
         "control_hz": runtime.settings.control_hz,
+        "api_token_required": runtime.settings.api_token is not None,
     }
 
 
@@ -52,6 +53,21 @@ def runtime_stats(runtime: Runtime, hub: FleetHub | None = None) -> dict[str, ob
         "udp": asdict(runtime.endpoint.counters),
         "recorder_dropped": runtime.recorder.dropped if runtime.recorder is not None else 0,
     }
+    found["auth"] = auth_stats(runtime)
     if hub is not None:
         found["websocket"] = {"clients": hub.client_count, **asdict(hub.stats)}
     return found
+
+
+def auth_stats(runtime: Runtime) -> dict[str, object]:
+    """Datagrams refused by reason, fleet-wide and per registered keyed drone (``drones``: id -> counters)."""
+    auth = runtime.engine.auth
+    if auth is None:
+        return {"enabled": False}
+    drones: dict[str, object] = {}
+    for drone in runtime.engine.registry.drones():
+        key_id = auth.key_of(drone.address)
+        if key_id is not None:
+            drones[str(drone.drone_id)] = {"key_id": key_id, **asdict(auth.per_key[key_id])}
+    return {"enabled": True, "allow_unauthenticated": auth.allow_unauthenticated,
+            **asdict(auth.counters), "rejected": auth.counters.rejected, "drones": drones}

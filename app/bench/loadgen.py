@@ -33,6 +33,7 @@ from pathlib import Path
 
 from app.cliutil import CliParser, positive_float, positive_int
 from protocol import PROTOCOL_V2, Airframe, Register, SensorReport, encode
+from protocol.auth import Authenticator, AuthError, Direction, KeyStore
 from protocol.link import REGISTER_RETRY_S, SENSOR_HZ
 
 log = logging.getLogger(__name__)
@@ -56,6 +57,7 @@ class LoadGenConfig:
     sensor_hz: float = SENSOR_HZ
     register_timeout_s: float = 30.0
     host: str = "127.0.0.1"
+    drone_keys: Path | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,11 +129,18 @@ class _Fleet:
         for index, sock in enumerate(self.socks):
             self.index_by_fd[sock.fileno()] = index
         self.latest: list[bytes | None] = [None] * config.drones
+        self.auth: list[Authenticator] | None = None
+        if config.drone_keys is not None:
+            store = KeyStore.load(config.drone_keys)
+            base = time.time_ns() // 1_000_000
+            self.auth = [Authenticator(store.for_drone(i), Direction.UP, base) for i in range(config.drones)]
         self.sent = 0
         self.commands = 0
         self.other = 0
 
-    def send(self, index: int, datagram: bytes) -> None:
+    def send(self, index: int, datagram: bytes, with_key_id: bool = False) -> None:
+        if self.auth is not None:
+            datagram = self.auth[index].seal(datagram, with_key_id)
         try:
             self.socks[index].send(datagram)
             self.sent += 1
@@ -147,6 +156,12 @@ class _Fleet:
                 data = self.socks[index].recv(RECV_BYTES)
             except OSError:
                 continue
+            if self.auth is not None:
+                try:
+                    data = self.auth[index].open(data)
+                except AuthError:
+                    self.other += 1
+                    continue
             if data[:1] == b"M":
                 self.latest[index] = data
                 self.commands += 1
@@ -173,7 +188,7 @@ def _register(fleet: _Fleet, config: LoadGenConfig) -> tuple[int, int, float]:
         now_s = time.monotonic()
         if now_s >= retry_s:
             for index in sorted(pending):
-                fleet.send(index, request)
+                fleet.send(index, request, with_key_id=True)
             retry_s = now_s + REGISTER_RETRY_S
         for index, data in fleet.drain(min(retry_s, deadline_s) - time.monotonic()):
             if data.startswith(b"OK"):
@@ -295,6 +310,7 @@ def build_parser() -> CliParser:
                         help=f"reports per drone per second (default {SENSOR_HZ:g})")
     parser.add_argument("--register-timeout", type=positive_float, default=30.0,
                         help="seconds to wait for every drone to register (default 30)")
+    parser.add_argument("--drone-keys", type=Path, help="key store: drone i seals with the i-th key")
     parser.add_argument("--json", type=Path, help="write the result here as JSON")
     parser.add_argument("--ready", type=Path, help="write a JSON file here once registration is over")
     return parser
@@ -303,7 +319,8 @@ def build_parser() -> CliParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level="INFO", format="loadgen: %(message)s")
-    config = LoadGenConfig(args.server, args.drones, args.duration, args.sensor_hz, args.register_timeout)
+    config = LoadGenConfig(args.server, args.drones, args.duration, args.sensor_hz, args.register_timeout,
+                           drone_keys=args.drone_keys)
     stop = threading.Event()
     signal.signal(signal.SIGUSR1, lambda signum, frame: stop.set())
     try:

@@ -68,6 +68,7 @@ class BenchConfig:
     start_timeout_s: float = 30.0
     register_timeout_s: float = 10.0
     control_on_report: bool = False
+    drone_keys: Path | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,7 +207,8 @@ def server_command(kind: ServerKind, config: BenchConfig, udp_port: int, http_po
         return [sys.executable, "-m", "app.bench.naive", *common]
     command = [sys.executable, "-m", "app.cli", "serve", *common,
                "--viser-port", str(free_port(socket.SOCK_STREAM)), "--no-console"]
-    return command + (["--control-on-report"] if config.control_on_report else [])
+    keys = ["--drone-keys", str(config.drone_keys)] if config.drone_keys is not None else []
+    return command + keys + (["--control-on-report"] if config.control_on_report else [])
 
 
 def loadgen_command(config: BenchConfig, udp_port: int, json_path: Path, ready_path: Path) -> list[str]:
@@ -214,7 +216,8 @@ def loadgen_command(config: BenchConfig, udp_port: int, json_path: Path, ready_p
     return [sys.executable, "-m", "app.bench.loadgen", "--server", f"127.0.0.1:{udp_port}",
             "--drones", str(config.drones), "--duration", f"{sending_s:g}",
             "--sensor-hz", f"{config.sensor_hz:g}", "--register-timeout", f"{config.register_timeout_s:g}",
-            "--json", str(json_path), "--ready", str(ready_path)]
+            "--json", str(json_path), "--ready", str(ready_path),
+            *(["--drone-keys", str(config.drone_keys)] if config.drone_keys is not None else [])]
 
 
 def wait_healthy(process: subprocess.Popen[bytes], base_url: str, log_path: Path, timeout_s: float) -> None:

@@ -11,6 +11,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
@@ -59,6 +60,9 @@ def register(bench_targets: Subparsers) -> None:
                              "the largest that meets the target")
     server.add_argument("--control-on-report", action="store_true",
                         help="run the server with --control-on-report")
+    server.add_argument("--drone-keys", type=Path, metavar="FILE",
+                        help="authenticated mode: the server and the synthetic drones use this key store "
+                             "(keys new --drones N); the naive baseline stays unauthenticated")
     server.set_defaults(handler=run_bench_server)
 
 
@@ -198,6 +202,7 @@ def run_bench_server(args: argparse.Namespace) -> int:
     config = BenchConfig(
         drones=args.drones or 2000, duration_s=args.duration, control_hz=args.control_hz,
         sensor_hz=args.sensor_hz, warmup_s=args.warmup, control_on_report=args.control_on_report,
+        drone_keys=args.drone_keys,
     )
     baseline = args.baseline == "naive"
     previous = signal.signal(signal.SIGTERM, _terminate)

@@ -36,7 +36,8 @@ def plot_case(outcome: CaseOutcome, path: Path) -> None:
     if yaw_deg.size:
         yaw_deg -= 360.0 * np.round(yaw_deg[0] / 360.0)
     ax_yaw.plot(trace.yaw_times_s, yaw_deg, color="tab:blue", lw=1.4, label="yaw")
-    ax_yaw.axhspan(175.0, 185.0, color="tab:green", alpha=0.2, label="180° ± 5°")
+    ax_yaw.axhspan(175.0, 185.0, color="tab:green", alpha=0.2, label="±180° ± 5°")
+    ax_yaw.axhspan(-185.0, -175.0, color="tab:green", alpha=0.2)
     if result.yaw_settle_s is not None:
         label = f"settled {result.yaw_settle_s:.2f} s"
         ax_yaw.axvline(result.yaw_settle_s, color="tab:red", ls="--", lw=1, label=label)

@@ -34,6 +34,7 @@ from protocol import (
     decode,
     encode,
 )
+from protocol.auth import Authenticator, AuthError, Direction, DroneKey
 from protocol.codec import MAX_HELD_MS, MAX_SEQ
 from protocol.link import (
     LOST_AFTER_S,
@@ -95,6 +96,11 @@ class FirmwareCounters:
     low_battery_sent: int = 0
     trimmed_reports: int = 0
     unencodable_reports: int = 0
+    auth_bad_tag: int = 0
+    auth_replay: int = 0
+    auth_unknown_key: int = 0
+    auth_malformed: int = 0
+    auth_missing: int = 0
 
 
 class Firmware:
@@ -118,6 +124,16 @@ class Firmware:
         self._lost_s = 2.0 * config.lost_after_s - EPSILON_S
         self._low_battery_pct = config.low_battery_pct
         self._report_limit = config.max_report_bytes
+        self._auth: Authenticator | None = None
+
+    def program_key(self, key: DroneKey, counter_base: int) -> None:
+        """Give the drone its pre-shared key: from now on every datagram is sealed and every one
+        received must verify. ``counter_base`` must exceed every counter this key sent before."""
+        self._auth = Authenticator(key, Direction.UP, counter_base)
+
+    @property
+    def keyed(self) -> bool:
+        return self._auth is not None
 
     @property
     def version(self) -> int:
@@ -153,6 +169,13 @@ class Firmware:
     def receive(self, datagram: bytes, now_s: float) -> None:
         """Handle one datagram from the server."""
         self.counters.received += 1
+        if self._auth is not None:
+            try:
+                datagram = self._auth.open(datagram)
+            except AuthError as exc:
+                name = f"auth_{exc.reason.value}"
+                setattr(self.counters, name, getattr(self.counters, name) + 1)
+                return
         try:
             message = decode(datagram)
         except DecodeError:
@@ -219,7 +242,7 @@ class Firmware:
             self.counters.lost_links += 1
         if not self._registered:
             if self._register_due(now_s):
-                return [self._register_datagram(now_s)]
+                return [self._seal(self._register_datagram(now_s), with_key_id=True)]
             return []
         out: list[bytes] = []
         if readings is not None:
@@ -229,7 +252,12 @@ class Firmware:
         if battery_pct < self._low_battery_pct and self._low_battery_due(now_s):
             out.append(self._low_battery_datagram(battery_pct, now_s))
         self.counters.sent += len(out)
+        if self._auth is not None:
+            return [self._seal(datagram) for datagram in out]
         return out
+
+    def _seal(self, datagram: bytes, with_key_id: bool = False) -> bytes:
+        return datagram if self._auth is None else self._auth.seal(datagram, with_key_id)
 
     def _link_lost(self, now_s: float) -> bool:
         last_s = self._command_s if self._command_s > self._accepted_s else self._accepted_s
@@ -290,7 +318,7 @@ class Firmware:
             return None
         self._registered = False
         self.counters.sent += 1
-        return encode(Disconnect(seq=self._next_seq()))
+        return self._seal(encode(Disconnect(seq=self._next_seq())))
 
 
 def _battery_field(battery_pct: float) -> int:

@@ -7,10 +7,14 @@ import pytest
 from app.cli import main
 
 
-@pytest.mark.parametrize("argv", [["keys"], ["keys", "new", "--drones", "3"]])
-def test_unfinished_subcommand_exits_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(argv) == 2
-    assert "not available yet" in capsys.readouterr().err
+@pytest.mark.parametrize("argv", [["keys"], ["keys", "new", "--drones", "3"], ["sim", "--drones", "0"]])
+def test_incomplete_commands_give_one_line_and_exit_2(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        main(argv)
+    assert excinfo.value.code == 2
+    assert capsys.readouterr().err.count("\n") == 1
 
 
 def test_bad_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
