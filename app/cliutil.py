@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, NoReturn
@@ -40,21 +41,33 @@ def add_stub(subparsers: Subparsers, name: str, text: str, label: str | None = N
     sub.set_defaults(handler=not_available(label or name), accepts_extra=True)
 
 
-def positive_float(text: str) -> float:
+def _number(text: str, kind: Callable[[str], float], ok: Callable[[float], bool], rule: str) -> float:
+    """Parse ``text`` as ``kind`` and check it; argparse turns the error into one line and exit 2."""
     try:
-        value = float(text)
+        value = kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        noun = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
     return value
+
+
+def positive_float(text: str) -> float:
+    return _number(text, float, lambda v: v > 0, "> 0")
+
+
+def non_negative_float(text: str) -> float:
+    return _number(text, float, lambda v: v >= 0, ">= 0")
+
+
+def finite_float(text: str) -> float:
+    return _number(text, float, math.isfinite, "finite")
 
 
 def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
+    return int(_number(text, int, lambda v: v > 0, "> 0"))
+
+
+def non_negative_int(text: str) -> int:
+    return int(_number(text, int, lambda v: v >= 0, ">= 0"))

@@ -10,21 +10,11 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from app.cliutil import CliParser, Subparsers, positive_float, positive_int
+from app.cliutil import CliParser, Subparsers, non_negative_float, positive_float, positive_int
 
 if TYPE_CHECKING:
     from app.eval.runner import CaseOutcome, EvalConfig
     from app.eval.table2 import TableRow
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {text!r}")
-    return value
 
 
 def _rates(text: str) -> list[float]:
@@ -41,9 +31,10 @@ def register(subparsers: Subparsers) -> None:
     evaluate = subparsers.add_parser("eval", help="run the evaluation (Table 2) in lockstep")
     modes = evaluate.add_subparsers(dest="mode", required=True, parser_class=CliParser)
     run = modes.add_parser("run", help="one network case")
-    run.add_argument("--latency-ms", type=_non_negative, default=0.0, help="one-way latency, each direction")
-    run.add_argument("--loss-pct", type=_non_negative, default=0.0, help="loss per direction, %%")
-    run.add_argument("--jitter-ms", type=_non_negative, default=0.0, help="± uniform jitter, each direction")
+    for flag, text in (("--latency-ms", "one-way latency, each direction"),
+                       ("--loss-pct", "loss per direction, %%"),
+                       ("--jitter-ms", "± uniform jitter, each direction")):
+        run.add_argument(flag, type=non_negative_float, default=0.0, help=text)
     run.add_argument("--plot", metavar="PATH", help="write the case's yaw and path plot (PNG)")
     run.add_argument("--realtime", action="store_true",
                      help="fly it over real UDP with the real server and simulator processes")

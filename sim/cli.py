@@ -11,7 +11,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from app.cliutil import EXIT_USAGE, Subparsers, positive_float, positive_int
+from app.cliutil import EXIT_USAGE, Subparsers, non_negative_float, positive_float, positive_int
 
 if TYPE_CHECKING:
     from sim.config import SimConfig
@@ -59,16 +59,6 @@ def _add_sim_arguments(sim: argparse.ArgumentParser) -> None:
                      help="spread the drones' sensor instants over the sensor period")
     sim.add_argument("--drone-keys", type=Path, metavar="FILE",
                      help="key store (dumbdrone keys new): drone i is programmed with the i-th key")
-
-
-def non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
 
 
 def server_address(text: str) -> ServerAddress:

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import sqlite3
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TextIO
 
-from app.cliutil import EXIT_USAGE, Subparsers
+from app.cliutil import EXIT_USAGE, Subparsers, finite_float, non_negative_int
 from app.recorder.read import FlightInfo, RecordingError, RecordNotFound, list_flights, telemetry_csv
 
 PROG = "dumbdrone export"
@@ -25,11 +24,11 @@ def register(subparsers: Subparsers) -> None:
                     "one CSV row per sensor report with each control loop's setpoint, error and output "
                     "and the motor command in force at that moment.")
     parser.add_argument("--db", type=Path, required=True, metavar="PATH", help="the recording (SQLite file)")
-    parser.add_argument("--drone", type=_non_negative_int, metavar="ID", help="export this drone's flights")
-    parser.add_argument("--flight", type=_non_negative_int, metavar="ID",
+    parser.add_argument("--drone", type=non_negative_int, metavar="ID", help="export this drone's flights")
+    parser.add_argument("--flight", type=non_negative_int, metavar="ID",
                         help="export only this flight (its drone is found if --drone is left out)")
-    parser.add_argument("--since", type=_finite_float, metavar="S", help="first time, server seconds")
-    parser.add_argument("--until", type=_finite_float, metavar="S", help="last time, server seconds")
+    parser.add_argument("--since", type=finite_float, metavar="S", help="first time, server seconds")
+    parser.add_argument("--until", type=finite_float, metavar="S", help="last time, server seconds")
     parser.add_argument("--out", default="-", metavar="FILE|-", help="where to write (default: stdout)")
     parser.set_defaults(handler=run_export)
 
@@ -101,21 +100,3 @@ def _fail(message: str) -> int:
     return EXIT_USAGE
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
-
-
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value

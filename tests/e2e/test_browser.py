@@ -8,21 +8,17 @@ fails the test. Leaves a screenshot in artifacts/console.png.
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
-import signal
 import socket
 import subprocess
-import sys
 import time
-import urllib.request
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.e2e.support import free_port, get_json, start, stop, wait_for
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
@@ -32,45 +28,6 @@ TARGET_ALTITUDE_M = 3.0
 TOLERANCE_M = 0.3
 
 
-def _free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def _get(url: str) -> Any:
-    with urllib.request.urlopen(url, timeout=2.0) as answer:
-        return json.loads(answer.read())
-
-
-def _wait_for(what: str, check: Callable[[], Any], timeout_s: float,
-              procs: list[subprocess.Popen[bytes]]) -> Any:
-    deadline = time.monotonic() + timeout_s
-    last: Any = None
-    while time.monotonic() < deadline:
-        for proc in procs:
-            assert proc.poll() is None, f"{proc.args!r} exited ({proc.returncode}) while waiting for {what}"
-        with contextlib.suppress(OSError, ValueError):
-            last = check()
-            if last:
-                return last
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what} (last: {last!r})")
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    """End a process this test started, and its children, by its own process group."""
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5.0)
-
-
 @dataclass
 class Stack:
     url: str
@@ -78,39 +35,33 @@ class Stack:
     sim: subprocess.Popen[bytes]
 
     def drone(self, drone_id: int) -> dict[str, Any]:
-        found: dict[str, Any] = _get(f"{self.url}/api/drones/{drone_id}")
+        found: dict[str, Any] = get_json(f"{self.url}/api/drones/{drone_id}")
         return found
 
 
 @pytest.fixture
 def stack(tmp_path: Path) -> Iterator[Stack]:
-    http_port, udp_port = _free_port(socket.SOCK_STREAM), _free_port(socket.SOCK_DGRAM)
-    viser_port = _free_port(socket.SOCK_STREAM)
-    cli = [sys.executable, "-m", "app.cli"]
-    logs = [open(tmp_path / name, "wb") for name in ("serve.log", "sim.log")]  # noqa: SIM115
+    http_port, udp_port = free_port(socket.SOCK_STREAM), free_port(socket.SOCK_DGRAM)
+    viser_port = free_port(socket.SOCK_STREAM)
     procs: list[subprocess.Popen[bytes]] = []
     try:
-        procs.append(subprocess.Popen(
-            [*cli, "serve", "--no-console", "--http-port", str(http_port), "--udp-port", str(udp_port),
-             "--viser-port", str(viser_port)],
-            stdin=subprocess.DEVNULL, stdout=logs[0], stderr=subprocess.STDOUT, start_new_session=True))
+        serve = ["serve", "--no-console", "--http-port", str(http_port), "--udp-port", str(udp_port),
+                 "--viser-port", str(viser_port)]
+        procs.append(start(serve, tmp_path / "serve.log"))
         url = f"http://127.0.0.1:{http_port}"
-        _wait_for("the server", lambda: _get(f"{url}/api/health")["status"] == "ok", 30.0, procs)
-        procs.append(subprocess.Popen(
-            [*cli, "sim", "--drones", "2", "--server", f"127.0.0.1:{udp_port}"],
-            stdin=subprocess.DEVNULL, stdout=logs[1], stderr=subprocess.STDOUT, start_new_session=True))
+        wait_for("the server", lambda: get_json(f"{url}/api/health")["status"] == "ok", 30.0, tuple(procs))
+        sim = ["sim", "--drones", "2", "--server", f"127.0.0.1:{udp_port}"]
+        procs.append(start(sim, tmp_path / "sim.log"))
 
         def two_reporting() -> bool:
-            drones = _get(f"{url}/api/drones")
+            drones = get_json(f"{url}/api/drones")
             return len(drones) == 2 and all(d["altitude_m"] is not None for d in drones)
 
-        _wait_for("two drones reporting", two_reporting, 30.0, procs)
+        wait_for("two drones reporting", two_reporting, 30.0, tuple(procs))
         yield Stack(url, procs[0], procs[1])
     finally:
         for proc in reversed(procs):
-            _stop(proc)
-        for log in logs:
-            log.close()
+            stop(proc)
         ARTIFACTS.mkdir(exist_ok=True)
         for name in ("serve.log", "sim.log"):  # kept beside the screenshot for a failed run
             (ARTIFACTS / f"e2e-{name}").write_bytes((tmp_path / name).read_bytes())
@@ -136,7 +87,7 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
         browser = _launch(playwright)
         try:
             page = browser.new_page(viewport={"width": 1600, "height": 1000})
-            view_url = _get(f"{stack.url}/api/view")["url"]
+            view_url = get_json(f"{stack.url}/api/view")["url"]
             if view_url is not None:  # software WebGL would starve the real-time sim of CPU while it flies
                 page.route(view_url.rstrip("/") + "/**", lambda route: route.abort())
             page.goto(stack.url + "/")
@@ -174,7 +125,7 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
                 page.wait_for_timeout(1500)
             page.screenshot(path=str(ARTIFACTS / "console.png"), full_page=True, timeout=90_000)
 
-            _stop(stack.server)
+            stop(stack.server)
             page.wait_for_selector("#banner:has-text('Connection to the server lost')", timeout=10_000)
             assert page.locator("#connection").inner_text() == "disconnected"
         finally:
