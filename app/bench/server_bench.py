@@ -40,7 +40,10 @@ import urllib.request
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    from app.bench.viewers import Viewers
 
 ServerKind = Literal["dumbdrone", "naive"]
 Progress = Callable[[str], None]
@@ -69,6 +72,7 @@ class BenchConfig:
     register_timeout_s: float = 10.0
     control_on_report: bool = False
     drone_keys: Path | None = None
+    viewers: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +98,7 @@ class ServerRun:
     other_cpu_pct: float
     steal_pct: float
     warning: str | None
+    viewer_frames: int = 0
 
     @property
     def shortfalls(self) -> tuple[str, ...]:
@@ -277,7 +282,7 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
         loadgen_max_lag_ms=float(loadgen["max_lag_ms"]),
         loadgen_cpu_pct=100.0 * loadgen_cpu_s / wall_s, other_cpu_pct=max(100.0 * other_s / wall_s, 0.0),
         steal_pct=100.0 * (end.machine_steal_s - start.machine_steal_s) / wall_s,
-        warning=_warning(loadgen, lost),
+        warning=_warning(loadgen, lost), viewer_frames=int(loadgen.get("viewer_frames", 0)),
     )
 
 
@@ -317,7 +322,7 @@ def run_server(config: BenchConfig, kind: ServerKind = "dumbdrone", progress: Pr
     with tempfile.TemporaryDirectory(prefix="bench-server-") as folder:
         work = Path(folder)
         say(f"{kind}: starting for {config.drones} drones")
-        env = {"DUMBDRONE_VIEW": "false"} if kind == "dumbdrone" else None
+        env = {"DUMBDRONE_VIEW": "true" if config.viewers else "false"} if kind == "dumbdrone" else None
         command = server_command(kind, config, udp_port, http_port)
         with child_process(command, work / "server.log", env) as process:
             wait_healthy(process, base_url, work / "server.log", config.start_timeout_s)
@@ -342,14 +347,28 @@ def _measure(config: BenchConfig, server: RunningServer, udp_port: int, work: Pa
         say(f"{server.kind}: {registered} drones registered in {ready['registration_s']:.2f} s; measuring")
         time.sleep(config.warmup_s)
         pid = server.process.pid
-        start = snapshot(server.stats("/api/stats/reset", "POST"), pid, loadgen.pid)
-        time.sleep(config.duration_s)
-        end = snapshot(server.stats(), pid, loadgen.pid)
+        with _viewers(server, config.viewers) as viewers:
+            start = snapshot(server.stats("/api/stats/reset", "POST"), pid, loadgen.pid)
+            time.sleep(config.duration_s)
+            end = snapshot(server.stats(), pid, loadgen.pid)
         loadgen.send_signal(signal.SIGUSR1)
         result = wait_file(work / "loadgen.json", loadgen, log_path, config.duration_s + 10.0)
+        result["viewer_frames"] = sum(viewers.frames.values()) if viewers is not None else 0
         with contextlib.suppress(subprocess.TimeoutExpired):
             loadgen.wait(timeout=STOP_TIMEOUT_S)
     return start, end, result
+
+
+@contextlib.contextmanager
+def _viewers(server: RunningServer, wanted: bool) -> Iterator[Viewers | None]:
+    """A fleet-websocket client and a 3D-view client connected for the window, when ``wanted``."""
+    if not wanted:
+        yield None
+        return
+    from app.bench.viewers import Viewers
+
+    with Viewers(server.base_url) as viewers:
+        yield viewers
 
 
 def run_comparison(

@@ -10,7 +10,7 @@ import json
 import signal
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -63,6 +63,9 @@ def register(bench_targets: Subparsers) -> None:
     server.add_argument("--drone-keys", type=Path, metavar="FILE",
                         help="authenticated mode: the server and the synthetic drones use this key store "
                              "(keys new --drones N); the naive baseline stays unauthenticated")
+    server.add_argument("--viewers", action="store_true",
+                        help="run our server twice, without and then with a fleet-websocket client and a "
+                             "3D-view client connected, and compare")
     server.set_defaults(handler=run_bench_server)
 
 
@@ -100,6 +103,18 @@ def comparison_dict(comparison: Comparison) -> dict[str, Any]:
         body["baseline"] = run_dict(comparison.baseline)
         body["gain"] = gain(comparison)
     return body
+
+
+def viewers_dict(plain: ServerRun, viewed: ServerRun) -> dict[str, Any]:
+    """The run with a viewer and a websocket client beside the one without: the issue asks that
+    the achieved rate and p99 stay within 10 % of each other."""
+    return {
+        "without_viewers": run_dict(plain),
+        "with_viewers": run_dict(viewed),
+        "achieved_hz_ratio": _ratio(viewed.achieved_hz, plain.achieved_hz),
+        "p99_ms_ratio": _ratio(viewed.p99_ms, plain.p99_ms),
+        "viewer_frames": viewed.viewer_frames,
+    }
 
 
 def run_dict(run: ServerRun) -> dict[str, Any]:
@@ -161,6 +176,8 @@ def _strings(value: object) -> list[str]:
 
 
 def _runs_of(body: dict[str, object]) -> list[dict[str, object]]:
+    if "with_viewers" in body:
+        return [run for run in (body["without_viewers"], body["with_viewers"]) if isinstance(run, dict)]
     entries = body.get("sweep")
     comparisons = entries if isinstance(entries, list) else [body]
     runs: list[dict[str, object]] = []
@@ -178,6 +195,10 @@ def summary_lines(body: dict[str, object]) -> list[str]:
         lines.append(f"largest fleet meeting the target: {_cell(body.get('largest_drones'))} drones"
                      + (f" (naive baseline: {_cell(body.get('baseline_largest_drones'))})"
                         if "baseline_largest_drones" in body else ""))
+    if "with_viewers" in body:
+        rate, p99 = _cell(body["achieved_hz_ratio"], 2), _cell(body["p99_ms_ratio"], 2)
+        lines.append(f"with a websocket client and a 3D-view client ({body['viewer_frames']} frames read): "
+                     f"achieved rate ×{rate}, p99 ×{p99} (rows: without, then with)")
     gains = body.get("gain")
     if isinstance(gains, dict) and gains:
         parts = [f"{name} ×{value:.1f}" for name, value in gains.items() if isinstance(value, float)]
@@ -194,7 +215,7 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
 
 
 def run_bench_server(args: argparse.Namespace) -> int:
-    from app.bench.server_bench import BenchConfig, BenchError, run_comparison, run_sweep
+    from app.bench.server_bench import BenchConfig, BenchError, run_comparison, run_server, run_sweep
 
     if args.warmup < 0:
         print("dumbdrone bench server: error: --warmup must be >= 0", file=sys.stderr)
@@ -209,6 +230,9 @@ def run_bench_server(args: argparse.Namespace) -> int:
     try:
         if args.sweep:
             body = sweep_dict(run_sweep(config, args.sweep, baseline, _progress))
+        elif args.viewers:
+            body = viewers_dict(run_server(config, "dumbdrone", _progress),
+                                run_server(replace(config, viewers=True), "dumbdrone", _progress))
         else:
             body = comparison_dict(run_comparison(config, baseline, _progress))
     except BenchError as exc:
