@@ -96,6 +96,8 @@ def gps_to_world(origin: GeoOrigin, latitude_deg: float, longitude_deg: float) -
 
 _SEQ_MODULUS = float(2**32)
 _PENDING_VECTORS = ("p_position", "p_rotation", "p_gyro", "p_accel")
+#: Flat: position, rotation, gyro, accel (3 each, NaN where absent), arrival time, sequence or NaN.
+_Inbound = tuple[float, ...]
 _VECTORS = (
     "position",
     "velocity",
@@ -124,6 +126,8 @@ class FleetEstimator:
         self._v: dict[str, FloatArray] = {}
         self._s: dict[str, FloatArray] = {}
         self._pending = np.zeros(0, dtype=np.bool_)
+        #: Per slot, the newest report since the last fold, as :meth:`_take_inbox` reads it.
+        self._inbox: dict[int, _Inbound] = {}
         self._newest_seq: list[int | None] = []
         self.grow(capacity)
 
@@ -156,6 +160,7 @@ class FleetEstimator:
         self._v["gyro_bias"][slot] = 0.0
         self._s["period"][slot] = self.settings.report_period_s
         self._pending[slot] = False
+        self._inbox.pop(slot, None)
         self._newest_seq[slot] = None
 
     def update(self, slot: int, now_s: float, report: SensorReport) -> bool:
@@ -167,15 +172,16 @@ class FleetEstimator:
             if newest is not None and seq_delta(seq, newest) <= 0:
                 return False
             self._newest_seq[slot] = seq
-        v = self._v
         position = self._position_of(report)
-        v["p_position"][slot] = position if position is not None else _NAN3
-        v["p_rotation"][slot] = report.rotation_rad if report.rotation_rad is not None else _NAN3
-        v["p_gyro"][slot] = report.gyro_rad_s if report.gyro_rad_s is not None else _NAN3
-        v["p_accel"][slot] = report.accel_m_s2 if report.accel_m_s2 is not None else _NAN3
-        self._s["p_time"][slot] = now_s
-        self._s["p_seq"][slot] = math.nan if seq is None else seq
-        self._pending[slot] = True
+        rotation, gyro, accel = report.rotation_rad, report.gyro_rad_s, report.accel_m_s2
+        self._inbox[slot] = (
+            *(position if position is not None else _NAN3),
+            *(rotation if rotation is not None else _NAN3),
+            *(gyro if gyro is not None else _NAN3),
+            *(accel if accel is not None else _NAN3),
+            now_s,
+            math.nan if seq is None else seq,
+        )
         return True
 
     def _position_of(self, report: SensorReport) -> tuple[float, float, float] | None:
@@ -193,7 +199,19 @@ class FleetEstimator:
             y = baro_altitude_m(report.baro_atm) - origin.altitude_m
         return (x, y, z)
 
+    def _take_inbox(self) -> None:
+        """Write the reports recorded since the last fold into the pending arrays at once."""
+        inbox, self._inbox = self._inbox, {}
+        if inbox:
+            slots = np.fromiter(inbox, dtype=np.intp, count=len(inbox))
+            values = np.array(list(inbox.values()), dtype=np.float64)
+            for index, name in enumerate(_PENDING_VECTORS):
+                self._v[name][slots] = values[:, 3 * index : 3 * index + 3]
+            self._s["p_time"][slots], self._s["p_seq"][slots] = values[:, 12], values[:, 13]
+            self._pending[slots] = True
+
     def _fold_pending(self) -> None:
+        self._take_inbox()
         pending = np.flatnonzero(self._pending)
         if pending.size == 0:
             return

@@ -43,6 +43,10 @@ class Predictor:
         self._attitude = np.full((0, 3), np.nan)
         self._attitude_at = np.full(0, np.nan)
         self._euler_rates = np.zeros((0, 3))
+        #: Whether every command so far was recorded no earlier than the one before it: then each
+        #: slot's history, newest first, is in time order and :meth:`_newer_count` may stop early.
+        self._in_order = True
+        self._latest_sent_s = -math.inf
         self.grow(capacity)
 
     @property
@@ -79,6 +83,9 @@ class Predictor:
 
     def record(self, slots: NDArray[np.intp], sent_at_s: float, motors_pct: FloatArray) -> None:
         """Remember the commands sent to ``slots`` at ``sent_at_s`` (motor percent, label order)."""
+        if not sent_at_s >= self._latest_sent_s:
+            self._in_order = False
+        self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
         head = (self._head[slots] + 1) % self._history
         self._head[slots] = head
         self._sent_at[slots, head] = sent_at_s
@@ -151,13 +158,23 @@ class Predictor:
     def _window(self, slots: NDArray[np.intp], start: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Send times and wrenches, newest first, back to a few commands before the one in effect
         at ``start`` (they set the motors' lag state); missing history reads as hover."""
-        newer = (self._sent_at[slots] > start[:, None]).sum(axis=1)
-        count = min(int(newer.max()) + 1 + _LAG_WARMUP, self._history)
+        count = min(self._newer_count(slots, start) + 1 + _LAG_WARMUP, self._history)
         index = (self._head[slots, None] - np.arange(count)) % self._history
         sent_at = self._sent_at[slots[:, None], index]
         wrench = self._wrench[slots[:, None], index]
         wrench[~np.isfinite(sent_at)] = self._hover
         return sent_at, wrench
+
+    def _newer_count(self, slots: NDArray[np.intp], start: FloatArray) -> int:
+        """The most commands any of ``slots`` was sent after its ``start``. With the history in time
+        order those are the newest few of each slot, so only as many columns are read as needed."""
+        if not self._in_order:
+            return int((self._sent_at[slots] > start[:, None]).sum(axis=1).max())
+        head = self._head[slots]
+        for age in range(self._history):
+            if not (self._sent_at[slots, (head - age) % self._history] > start).any():
+                return age
+        return self._history
 
     def _simulate(
         self, reading: StateBatch, wrench: FloatArray, before: FloatArray, inside: FloatArray

@@ -8,6 +8,7 @@ lockstep channel drive the same code.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from numpy.typing import NDArray
 
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
-from app.engine.group import ControlGroup
+from app.engine.group import ControlGroup, GroupTick, encode_motor_rows
 from app.engine.models import build_groups
 from app.engine.recording import record_tick
 from app.engine.snapshot import DroneSnapshot, drone_snapshot
@@ -43,9 +44,11 @@ from protocol import (
     encode,
 )
 from protocol.auth import AuthReason, KeyStore, ServerAuth
-from protocol.link import seq_next
+from protocol.link import Arrival, seq_next
 
 log = logging.getLogger(__name__)
+
+_NOT_LIVE = (Mode.LOST, Mode.DISCONNECTED)
 
 
 class Transport(Protocol):
@@ -79,6 +82,10 @@ class Engine(CommandMixin):
         self.counters = EngineCounters()
         self._listeners: list[Callable[[FleetEvent], None]] = []
         self._pending: dict[Airframe, set[int]] = {}
+        #: No live drone was last heard from before this (inf: none live): the tick scans the
+        #: registry for lost drones only once one could be. Every write of a drone's ``last_seen_s``
+        #: (:meth:`_touch`, registration) lowers it when needed.
+        self._heard_since_s = math.inf
         self.auth: ServerAuth | None = None
         if settings.drone_keys is not None:
             self.auth = ServerAuth(KeyStore.load(settings.drone_keys), settings.allow_unauthenticated,
@@ -124,7 +131,9 @@ class Engine(CommandMixin):
                 drone.link.malformed += 1
             log.debug("malformed datagram from %s: %s", address, exc)
             return
-        if isinstance(msg, Register):
+        if type(msg) is SensorReport and drone is not None:  # the common case, first
+            self._on_report(drone, msg, now_s)
+        elif isinstance(msg, Register):
             self._on_register(msg, address, now_s)
         elif drone is None:
             self.registry.counters.unregistered_dropped += 1
@@ -164,6 +173,7 @@ class Engine(CommandMixin):
                 return
             slot = allocated
         result = self.registry.register(address, msg, now_s, slot)
+        self._heard(now_s)
         if result.drone is None:
             if group is not None and slot >= 0:
                 group.release(slot)
@@ -195,8 +205,13 @@ class Engine(CommandMixin):
             )
         self.emit("rejoined" if rejoined else "joined", drone, now_s)
 
+    def _heard(self, now_s: float) -> None:
+        if now_s < self._heard_since_s:
+            self._heard_since_s = now_s
+
     def _touch(self, drone: DroneRecord, now_s: float) -> None:
         drone.last_seen_s = now_s
+        self._heard(now_s)
         drone.link.packets_in += 1
         if drone.mode is Mode.LOST:
             drone.mode = next_mode(drone.mode, Event.RESUMED, drone.mode_before_lost)
@@ -206,28 +221,30 @@ class Engine(CommandMixin):
     def _on_report(self, drone: DroneRecord, report: SensorReport, now_s: float) -> None:
         if report.seq is not None:
             arrival = drone.inbound_seq.observe(report.seq)
-            if not arrival.fresh:
+            if arrival is Arrival.STALE or arrival is Arrival.DUPLICATE:  # not ``arrival.fresh``
                 self.counters.stale += 1
                 drone.link.stale += 1
                 return
         self._touch(drone, now_s)
-        if report.echo is not None:
-            drone.rtt.echoed(report.echo.command_seq, report.echo.held_ms, now_s)
-        group = self.group(drone)
-        group.estimator.update(drone.slot, now_s, report)
-        group.has_state[drone.slot] = True
-        rtt_ms = drone.rtt.smoothed_ms
-        group.delay_s[drone.slot] = rtt_ms / 1000.0 if rtt_ms is not None else 0.0
-        group.jitter_s[drone.slot] = drone.rtt.variation_ms / 1000.0
+        rtt = drone.rtt
+        echo = report.echo
+        if echo is not None:
+            rtt.echoed(echo.command_seq, echo.held_ms, now_s)
+        group = self.groups[drone.airframe]
+        slot = drone.slot
+        group.estimator.update(slot, now_s, report)
+        rtt_ms = rtt.smoothed_ms
+        group.note_report(slot, rtt_ms / 1000.0 if rtt_ms is not None else 0.0, rtt.variation_ms / 1000.0)
         first = drone.reports == 0
         drone.store_report(report, now_s)
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.sensor(drone.flight_id, now_s, report)
         if first:
             self._first_report(drone, now_s)
-        if self.settings.control_on_report:
-            self._pending.setdefault(drone.airframe, set()).add(drone.slot)
-        if drone.battery_pct is not None and drone.battery_pct < self.settings.low_battery_pct:
+        settings = self.settings
+        if settings.control_on_report:
+            self._pending.setdefault(drone.airframe, set()).add(slot)
+        if drone.battery_pct is not None and drone.battery_pct < settings.low_battery_pct:
             self._low_battery(drone, now_s, f"battery {drone.battery_pct:.0f} %")
 
     def _first_report(self, drone: DroneRecord, now_s: float) -> None:
@@ -264,9 +281,13 @@ class Engine(CommandMixin):
         """One control period: expire silent drones, control every group, send every command.
         In compute-on-report mode the controlled drones are left to :meth:`flush_pending`."""
         self.counters.ticks += 1
-        for drone in self.registry.expire(now_s, self.settings.lost_after_s):
-            self.group(drone).sync_mode(drone)
-            self.emit("lost", drone, now_s)
+        lost_after_s = self.settings.lost_after_s
+        if not now_s - self._heard_since_s <= lost_after_s:
+            for drone in self.registry.expire(now_s, lost_after_s):
+                self.group(drone).sync_mode(drone)
+                self.emit("lost", drone, now_s)
+            live = (d.last_seen_s for d in self.registry.drones() if d.mode not in _NOT_LIVE)
+            self._heard_since_s = min(live, default=math.inf)
         for group in self.groups.values():
             self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
 
@@ -288,24 +309,34 @@ class Engine(CommandMixin):
             drone = group.drones[slot]
             if drone is not None:
                 self._event(drone, Event.TOUCHDOWN, now_s)
-        drones = group.drones
-        for row, slot in enumerate(result.slots.tolist()):
-            drone = drones[slot]
-            if drone is not None:
-                self._send_motors(drone, tuple(result.motors_pct[row].tolist()), now_s)
+        self._send_all(group, result, now_s)
         if self.recorder is not None and result.output is not None:
             record_tick(self.recorder, group, result, now_s)
 
-    def _send_motors(self, drone: DroneRecord, motors_pct: tuple[float, ...], now_s: float) -> None:
-        if drone.version == PROTOCOL_V1:
-            datagram = encode(MotorCommand(motors_pct))
-        else:
-            drone.command_seq = seq_next(drone.command_seq)
-            drone.rtt.sent(drone.command_seq, now_s)
-            datagram = encode(MotorCommand(motors_pct, seq=drone.command_seq))
-        drone.link.packets_out += 1
-        drone.last_motors_pct = motors_pct
-        self.counters.commands_out += 1
-        if self.recorder is not None and drone.flight_id is not None:
-            self.recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)
-        self._send(datagram, drone.address, drone.drone_id, now_s)
+    def _send_all(self, group: ControlGroup, result: GroupTick, now_s: float) -> None:
+        """Send every row's command. All rows are encoded at once (:func:`encode_motor_rows`, the bytes
+        ``encode(MotorCommand(...))`` writes); a row it leaves out is encoded alone, so a bad value
+        still raises :class:`~protocol.EncodeError` there. Then per drone, in row order: its next
+        command sequence number (v2) and the RTT estimator's note of it, counters, recorder, send."""
+        drones = [group.drones[slot] for slot in result.slots.tolist()]
+        seqs = [None if d is None or d.version == PROTOCOL_V1 else seq_next(d.command_seq) for d in drones]
+        datagrams = encode_motor_rows(result.motors_pct, seqs)
+        rows = result.motors_pct.tolist()
+        send = self.transport.send if self.auth is None else self._send
+        recorder = self.recorder
+        counters = self.counters
+        for drone, seq, datagram, row in zip(drones, seqs, datagrams, rows, strict=True):
+            if drone is None:
+                continue
+            motors_pct = tuple(row)
+            if seq is not None:
+                drone.command_seq = seq
+                drone.rtt.sent(seq, now_s)
+            if datagram is None:
+                datagram = encode(MotorCommand(motors_pct, seq=seq))
+            drone.link.packets_out += 1
+            drone.last_motors_pct = motors_pct
+            counters.commands_out += 1
+            if recorder is not None and drone.flight_id is not None:
+                recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)
+            send(datagram, drone.address, drone.drone_id, now_s)

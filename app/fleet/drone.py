@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field
 
 from app.fleet.modes import Mode
@@ -34,6 +35,27 @@ class Setpoint:
 class Reading:
     values: tuple[float, ...]
     t_s: float
+
+
+class _ReadingDraft:
+    """Same slots as :class:`Reading`, not frozen: filled, then given its real class (a frozen
+    dataclass's ``__init__`` sets each slot through ``object.__setattr__``, which costs more)."""
+
+    __slots__ = Reading.__slots__
+    values: tuple[float, ...]
+    t_s: float
+
+
+def _new_reading(values: tuple[float, ...], t_s: float) -> Reading:
+    draft = _ReadingDraft()
+    draft.values = values
+    draft.t_s = t_s
+    draft.__class__ = Reading  # type: ignore[assignment]
+    return draft  # type: ignore[return-value]
+
+
+_VECTOR_SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad")
+_GET_VECTOR_SENSORS = operator.attrgetter(*_VECTOR_SENSORS)
 
 
 @dataclass(slots=True)
@@ -74,12 +96,12 @@ class DroneRecord:
 
     def store_report(self, report: SensorReport, now_s: float) -> None:
         """Keep the last reading of every sensor the report carries, with its time."""
-        for name in ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad"):
-            value = getattr(report, name)
+        readings = self.readings
+        for name, value in zip(_VECTOR_SENSORS, _GET_VECTOR_SENSORS(report), strict=True):
             if value is not None:
-                self.readings[name] = Reading(tuple(value), now_s)
+                readings[name] = _new_reading(tuple(value), now_s)
         if report.baro_atm is not None:
-            self.readings["baro_atm"] = Reading((report.baro_atm,), now_s)
+            readings["baro_atm"] = _new_reading((report.baro_atm,), now_s)
         if report.battery_pct is not None:
             self.battery_pct = float(report.battery_pct)
         self.reports += 1

@@ -92,6 +92,7 @@ class Impairment:
         self._rng = np.random.default_rng(seed)
         self._drone_rngs: dict[int, np.random.Generator] = {}
         self._last_delivery_s: dict[tuple[Direction, int | None], float] = {}
+        self._all_clear = self._global.is_clear
         self.counters = ImpairmentCounters()
 
     @property
@@ -104,11 +105,15 @@ class Impairment:
 
     @property
     def all_clear(self) -> bool:
-        """No impairment anywhere (the receive path's fast check)."""
-        return self._global.is_clear and not self._per_drone
+        """No impairment anywhere (the send and receive paths' fast check)."""
+        return self._all_clear
+
+    def _update_all_clear(self) -> None:
+        self._all_clear = self._global.is_clear and not self._per_drone
 
     def set_global(self, config: ImpairmentConfig) -> None:
         self._global = config
+        self._update_all_clear()
 
     def set_drone(self, drone_id: int, config: ImpairmentConfig | None, seed: int | None = None) -> None:
         """Override one drone's links (``None`` removes the override). With ``seed`` the drone's
@@ -116,8 +121,10 @@ class Impairment:
         if config is None:
             self._per_drone.pop(drone_id, None)
             self._drone_rngs.pop(drone_id, None)
+            self._update_all_clear()
             return
         self._per_drone[drone_id] = config
+        self._update_all_clear()
         if seed is not None:
             self._drone_rngs[drone_id] = np.random.default_rng(seed)
 

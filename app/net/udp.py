@@ -1,7 +1,12 @@
 """The drone UDP endpoint: an asyncio datagram protocol on the server's loop, with impairment.
 
 The receive path does only what it must (impairment, then the engine's decode + registry update);
-sends go through the same impairment model in the other direction.
+sends go through the same impairment model in the other direction (skipped when nothing is impaired).
+
+Latency is sampled: one received datagram in ``latency_sample_every`` (8 by default) is stamped on
+arrival, and the next send to its drone adds the time in between to :attr:`DroneEndpoint.latency`.
+The others cost no clock read on either side; arrivals are spread evenly over the control period,
+so the sampled percentiles estimate those of every datagram.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from app.net.latency import LatencyWindow
 log = logging.getLogger(__name__)
 
 SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
+LATENCY_SAMPLE_EVERY = 8
 
 DatagramHandler = Callable[[bytes, Address, float], None]
 DroneLookup = Callable[[Address], int | None]
@@ -44,7 +50,10 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         impairment: Impairment,
         clock: Callable[[], float],
         lookup: DroneLookup,
+        latency_sample_every: int = LATENCY_SAMPLE_EVERY,
     ) -> None:
+        if latency_sample_every < 1:
+            raise ValueError(f"latency_sample_every must be at least 1, got {latency_sample_every}")
         self._impairment = impairment
         self._clock = clock
         self._lookup = lookup
@@ -54,6 +63,8 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._transport: asyncio.DatagramTransport | None = None
         self._loop = asyncio.get_running_loop()
         self._arrivals: dict[Address, float] = {}
+        self._sample_every = latency_sample_every
+        self._until_sample = 1
         self.counters = UdpCounters()
         self.latency = LatencyWindow()
 
@@ -85,8 +96,11 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
         self.counters.received += 1
-        address: Address = (str(addr[0]), int(addr[1]))
-        self._arrivals[address] = time.perf_counter()
+        address: Address = addr if len(addr) == 2 else (addr[0], addr[1])
+        self._until_sample -= 1
+        if not self._until_sample:
+            self._until_sample = self._sample_every
+            self._arrivals[address] = time.perf_counter()
         now_s = self._clock()
         if self._impairment.all_clear:
             self._deliver(data, address, now_s)
@@ -119,7 +133,12 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
         """The engine's transport: impair, then send (now or when the delay is over)."""
-        deliver_s = self._impairment.plan(Direction.TO_DRONE, drone_id, now_s)
+        impairment = self._impairment
+        if impairment.all_clear:
+            impairment.counters.planned += 1
+            self._sendto(datagram, address)
+            return
+        deliver_s = impairment.plan(Direction.TO_DRONE, drone_id, now_s)
         if deliver_s is None:
             self.counters.dropped_out += 1
         elif deliver_s <= now_s:
@@ -130,7 +149,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def _sendto(self, datagram: bytes, address: Address) -> None:
         if self._transport is None or self._transport.is_closing():
             return
-        arrived = self._arrivals.pop(address, None)
+        arrived = self._arrivals.pop(address, None) if self._arrivals else None
         try:
             self._transport.sendto(datagram, address)
             self.counters.sent += 1
