@@ -67,17 +67,7 @@ class AttitudeStage:
             (1, gains.pitch, limits.max_tilt_rate_rad_s),
             (2, gains.roll, limits.max_tilt_rate_rad_s),
         ):
-            self.bank.configure(
-                slot,
-                axis,
-                loop.kp,
-                loop.ki,
-                loop.kd,
-                -limit,
-                limit,
-                i_limit=loop.i_limit,
-                d_cutoff_hz=loop.d_cutoff_hz,
-            )
+            self.bank.configure_loop(slot, axis, loop, -limit, limit)
         self._braking[slot] = (
             limits.yaw_braking_rad_s2,
             limits.tilt_braking_rad_s2,

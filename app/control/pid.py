@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.control.frames import clamp, nan_to
+
+if TYPE_CHECKING:
+    from app.airframes.gains import LoopGains
 
 FloatArray = NDArray[np.float64]
 
@@ -213,6 +217,12 @@ class PidBank:
         state = np.zeros((_STATES, capacity, self.axes))
         state[:, :old] = self._state
         self._params, self._state = params, state
+
+    def configure_loop(self, slot: int, axis: int, loop: LoopGains, output_min: float,
+                       output_max: float) -> None:
+        """:meth:`configure` from one loop's gains of an airframe file."""
+        self.configure(slot, axis, loop.kp, loop.ki, loop.kd, output_min, output_max,
+                       i_limit=loop.i_limit, d_cutoff_hz=loop.d_cutoff_hz)
 
     def configure(
         self,

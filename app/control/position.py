@@ -64,32 +64,12 @@ class PositionStage:
         self._braking[slot] = (limits.horizontal_braking_m_s2, limits.vertical_braking_m_s2)
         for axis, loop in ((0, gains.position_xz), (1, gains.altitude), (2, gains.position_xz)):
             low, high = (-limits.max_descent_m_s, limits.max_climb_m_s) if axis == 1 else (-speed, speed)
-            self.position.configure(
-                slot,
-                axis,
-                loop.kp,
-                loop.ki,
-                loop.kd,
-                low,
-                high,
-                i_limit=loop.i_limit,
-                d_cutoff_hz=loop.d_cutoff_hz,
-            )
+            self.position.configure_loop(slot, axis, loop, low, high)
         accel = limits.max_horizontal_accel_m_s2
         down = min(limits.max_vertical_accel_m_s2, 0.8 * gravity_m_s2)
         for axis, loop in ((0, gains.velocity_xz), (1, gains.velocity_y), (2, gains.velocity_xz)):
             low, high = (-down, limits.max_vertical_accel_m_s2) if axis == 1 else (-accel, accel)
-            self.velocity.configure(
-                slot,
-                axis,
-                loop.kp,
-                loop.ki,
-                loop.kd,
-                low,
-                high,
-                i_limit=loop.i_limit,
-                d_cutoff_hz=loop.d_cutoff_hz,
-            )
+            self.velocity.configure_loop(slot, axis, loop, low, high)
 
     def reset(self, slot: int) -> None:
         self.position.reset(slot)

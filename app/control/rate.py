@@ -43,17 +43,7 @@ class RateStage:
             (1, gains.pitch_rate, limits.max_tilt_accel_rad_s2),
             (2, gains.roll_rate, limits.max_tilt_accel_rad_s2),
         ):
-            self.bank.configure(
-                slot,
-                axis,
-                loop.kp,
-                loop.ki,
-                loop.kd,
-                -limit,
-                limit,
-                i_limit=loop.i_limit,
-                d_cutoff_hz=loop.d_cutoff_hz,
-            )
+            self.bank.configure_loop(slot, axis, loop, -limit, limit)
 
     def reset(self, slot: int) -> None:
         self.bank.reset(slot)
