@@ -137,8 +137,6 @@ class Engine(CommandMixin):
             self._on_register(msg, address, now_s)
         elif drone is None:
             self.registry.counters.unregistered_dropped += 1
-        elif isinstance(msg, SensorReport):
-            self._on_report(drone, msg, now_s)
         elif isinstance(msg, LowBattery):
             self._touch(drone, now_s)
             self._low_battery(drone, now_s, "drone reported low battery")
