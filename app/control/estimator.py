@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +35,7 @@ from app.control.frames import (
     rows_finite,
     wrap_angle,
 )
-from app.control.pid import Index, slot_index
+from app.control.pid import slot_index
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
 
@@ -95,72 +96,68 @@ def gps_to_world(origin: GeoOrigin, latitude_deg: float, longitude_deg: float) -
 
 
 _SEQ_MODULUS = float(2**32)
-_PENDING_VECTORS = ("p_position", "p_rotation", "p_gyro", "p_accel")
-#: Flat: position, rotation, gyro, accel (3 each, NaN where absent), arrival time, sequence or NaN.
-_Inbound = tuple[float, ...]
-_VECTORS = (
-    "position",
-    "velocity",
-    "rotation",
-    "rates",
-    "anchor",
-    "anchor_at",
-    "anchor_seq",
-    "gyro_raw",
-    "gyro_bias",
-    *_PENDING_VECTORS,
+_HALF_SEQ = 0.5 * _SEQ_MODULUS
+# Columns of the per-slot state matrix: what :meth:`FleetEstimator.reading` gathers comes first.
+_POSITION, _VELOCITY, _ROTATION, _RATES, _READ_AT = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12
+_READING = slice(0, 13)
+_ANCHOR, _ANCHOR_AT, _ANCHOR_SEQ = slice(13, 16), slice(16, 19), slice(19, 22)
+_GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
+_LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ = 28, 29, 30, 31, 32
+_YAW = _ROTATION.start
+_WIDTH = 33
+# Columns of an inbound report: position, rotation, gyro, accel (NaN where absent), arrival, sequence.
+_IN_POSITION, _IN_ROTATION, _IN_GYRO, _IN_ACCEL, _IN_TIME, _IN_SEQ = (
+    slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12, 13
 )
-_SCALARS = ("read_at", "last_at", "last_seq", "period", "attitude_at", "attitude_seq", "p_time", "p_seq")
+_IN_WIDTH = 14
 
 
 class FleetEstimator:
     """Per-slot estimates of position, velocity, attitude and rates from sensor reports.
 
     :meth:`update` only records the report; the arithmetic is done for all slots with new
-    reports at once, the next time :meth:`reading` or :meth:`state` is called.
+    reports at once, the next time :meth:`reading` or :meth:`state` is called. Each slot's state
+    is one row of a matrix (columns ``_POSITION`` … ``_ATTITUDE_SEQ``), so a fold gathers and
+    scatters it once.
     """
 
     def __init__(self, capacity: int, settings: EstimatorSettings | None = None) -> None:
         self.settings = settings if settings is not None else EstimatorSettings()
-        self._capacity = 0
-        self._v: dict[str, FloatArray] = {}
-        self._s: dict[str, FloatArray] = {}
-        self._pending = np.zeros(0, dtype=np.bool_)
-        #: Per slot, the newest report since the last fold, as :meth:`_take_inbox` reads it.
-        self._inbox: dict[int, _Inbound] = {}
+        self._m = np.full((0, _WIDTH), np.nan)
+        #: Reports recorded since the last fold: flat rows of ``_IN_WIDTH`` values, the slot of
+        #: each row (−1: the slot was reset since) and the row of each slot (the newest report wins).
+        self._inbox_values = array("d")
+        self._inbox_slots: list[int] = []
+        self._inbox_rows: dict[int, int] = {}
         self._newest_seq: list[int | None] = []
         self.grow(capacity)
 
     @property
     def capacity(self) -> int:
-        return self._capacity
+        return int(self._m.shape[0])
 
     def grow(self, capacity: int) -> None:
         """Make room for ``capacity`` slots (new slots start empty)."""
-        old = self._capacity
+        old = self.capacity
         if capacity <= old:
             return
-        for name in _VECTORS:
-            self._v[name] = _grown(self._v.get(name), (capacity, 3), old)
-        for name in _SCALARS:
-            self._s[name] = _grown(self._s.get(name), (capacity,), old)
-        pending = np.zeros(capacity, dtype=np.bool_)
-        pending[:old] = self._pending
-        self._pending = pending
+        grown = np.full((capacity, _WIDTH), np.nan)
+        grown[:old] = self._m
+        self._m = grown
         self._newest_seq.extend([None] * (capacity - old))
-        self._capacity = capacity
         for slot in range(old, capacity):
             self.reset(slot)
 
     def reset(self, slot: int) -> None:
         """Forget everything about one slot (a new drone in it, or a re-registration)."""
-        for array in (*self._v.values(), *self._s.values()):
-            array[slot] = np.nan
-        self._v["velocity"][slot] = 0.0
-        self._v["gyro_bias"][slot] = 0.0
-        self._s["period"][slot] = self.settings.report_period_s
-        self._pending[slot] = False
-        self._inbox.pop(slot, None)
+        row = self._m[slot]
+        row[:] = np.nan
+        row[_VELOCITY] = 0.0
+        row[_GYRO_BIAS] = 0.0
+        row[_PERIOD] = self.settings.report_period_s
+        pending = self._inbox_rows.pop(slot, None)
+        if pending is not None:
+            self._inbox_slots[pending] = -1
         self._newest_seq[slot] = None
 
     def update(self, slot: int, now_s: float, report: SensorReport) -> bool:
@@ -174,7 +171,7 @@ class FleetEstimator:
             self._newest_seq[slot] = seq
         position = self._position_of(report)
         rotation, gyro, accel = report.rotation_rad, report.gyro_rad_s, report.accel_m_s2
-        self._inbox[slot] = (
+        values = (
             *(position if position is not None else _NAN3),
             *(rotation if rotation is not None else _NAN3),
             *(gyro if gyro is not None else _NAN3),
@@ -182,6 +179,13 @@ class FleetEstimator:
             now_s,
             math.nan if seq is None else seq,
         )
+        row = self._inbox_rows.get(slot)
+        if row is None:
+            self._inbox_rows[slot] = len(self._inbox_slots)
+            self._inbox_slots.append(slot)
+            self._inbox_values.extend(values)
+        else:
+            self._inbox_values[_IN_WIDTH * row : _IN_WIDTH * (row + 1)] = array("d", values)
         return True
 
     def _position_of(self, report: SensorReport) -> tuple[float, float, float] | None:
@@ -199,88 +203,89 @@ class FleetEstimator:
             y = baro_altitude_m(report.baro_atm) - origin.altitude_m
         return (x, y, z)
 
-    def _take_inbox(self) -> None:
-        """Write the reports recorded since the last fold into the pending arrays at once."""
-        inbox, self._inbox = self._inbox, {}
-        if inbox:
-            slots = np.fromiter(inbox, dtype=np.intp, count=len(inbox))
-            values = np.array(list(inbox.values()), dtype=np.float64)
-            for index, name in enumerate(_PENDING_VECTORS):
-                self._v[name][slots] = values[:, 3 * index : 3 * index + 3]
-            self._s["p_time"][slots], self._s["p_seq"][slots] = values[:, 12], values[:, 13]
-            self._pending[slots] = True
+    def _take_inbox(self) -> tuple[NDArray[np.intp], FloatArray] | None:
+        """The slots heard from since the last fold and their reports (n, ``_IN_WIDTH``)."""
+        slots, buffer = self._inbox_slots, self._inbox_values
+        if not slots:
+            return None
+        self._inbox_slots, self._inbox_values, self._inbox_rows = [], array("d"), {}
+        rows = np.array(slots, dtype=np.intp)
+        values = np.frombuffer(buffer, dtype=np.float64).reshape(len(slots), _IN_WIDTH)
+        kept = rows >= 0
+        if not kept.all():
+            rows, values = rows[kept], values[kept]
+        return (rows, values) if rows.size else None
 
     def _fold_pending(self) -> None:
-        self._take_inbox()
-        pending = np.flatnonzero(self._pending)
-        if pending.size == 0:
+        taken = self._take_inbox()
+        if taken is None:
             return
-        self._pending[pending] = False
-        rows = slot_index(pending)
-        now = self._s["p_time"][rows]
-        self._fold_position(rows, now)
-        self._fold_gyro_bias(rows, now)
-        self._fold_attitude(rows, now)
-        gyro = self._v["p_gyro"][rows]
-        self._v["gyro_raw"][rows] = gyro
-        self._v["rates"][rows] = gyro - self._v["gyro_bias"][rows]
-        self._s["read_at"][rows] = now
+        rows = slot_index(taken[0])
+        inbound = taken[1]
+        block = self._m[rows]
+        now = inbound[:, _IN_TIME]
+        self._fold_position(block, inbound, now)
+        self._fold_gyro_bias(block, inbound, now)
+        self._fold_attitude(block, inbound, now)
+        gyro = inbound[:, _IN_GYRO]
+        block[:, _GYRO_RAW] = gyro
+        np.subtract(gyro, block[:, _GYRO_BIAS], out=block[:, _RATES])
+        block[:, _READ_AT] = now
+        if not isinstance(rows, slice):
+            self._m[rows] = block
 
-    def _fold_position(self, rows: Index, now: FloatArray) -> None:
+    def _fold_position(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
         """Per axis (GPS and barometer may update different axes): take the new value, and where it
         moved far enough in time from that axis' anchor reading, low-pass its difference."""
-        v, settings = self._v, self.settings
-        new, old = v["p_position"][rows], v["position"][rows]
+        settings = self.settings
+        new, old = inbound[:, _IN_POSITION], block[:, _POSITION]
         has = np.isfinite(new)
-        anchor_at = v["anchor_at"][rows]
+        anchor_at = block[:, _ANCHOR_AT]
         has_anchor = np.isfinite(anchor_at)
-        elapsed = self._elapsed_s(rows, now, anchor_at)
+        elapsed = self._elapsed_s(block, inbound, now)
         fresh = has & has_anchor & (new != old) & (elapsed >= settings.min_velocity_dt_s)
         with np.errstate(divide="ignore", invalid="ignore"):
-            raw = (new - v["anchor"][rows]) / elapsed
+            raw = (new - block[:, _ANCHOR]) / elapsed
             alpha = np.where(
                 elapsed > settings.max_velocity_dt_s, 1.0, elapsed / (elapsed + settings.velocity_tau_s)
             )
-        velocity = v["velocity"][rows]
-        v["velocity"][rows] = np.where(fresh, velocity + alpha * (raw - velocity), velocity)
+        velocity = block[:, _VELOCITY]
+        np.copyto(velocity, velocity + alpha * (raw - velocity), where=fresh)
         anchored = fresh | (has & ~has_anchor)
-        v["anchor"][rows] = np.where(anchored, new, v["anchor"][rows])
-        v["anchor_at"][rows] = np.where(anchored, now[:, None], anchor_at)
-        v["anchor_seq"][rows] = np.where(anchored, self._s["p_seq"][rows, None], v["anchor_seq"][rows])
-        v["position"][rows] = np.where(has, new, old)
+        np.copyto(block[:, _ANCHOR], new, where=anchored)
+        np.copyto(anchor_at, now[:, None], where=anchored)
+        np.copyto(block[:, _ANCHOR_SEQ], inbound[:, _IN_SEQ, None], where=anchored)
+        np.copyto(old, new, where=has)
 
-    def _elapsed_s(self, rows: Index, now: FloatArray, anchor_at: FloatArray) -> FloatArray:
+    @staticmethod
+    def _elapsed_s(block: FloatArray, inbound: FloatArray, now: FloatArray) -> FloatArray:
         """(n, 3) time since each axis' anchor reading: sequence steps × the report period where
         both readings carry a sequence number, else the arrival gap. The period is learned slowly
         from arrivals (their jitter averages out), starting from the configured one."""
-        v, s = self._v, self._s
-        seq = s["p_seq"][rows]
-        half = 0.5 * _SEQ_MODULUS
-        period = s["period"][rows]
+        seq = inbound[:, _IN_SEQ]
+        period = block[:, _PERIOD]
         with np.errstate(divide="ignore", invalid="ignore"):
-            last_steps = np.mod(seq - s["last_seq"][rows] + half, _SEQ_MODULUS) - half
-            sample = (now - s["last_at"][rows]) / last_steps
+            last_steps = np.mod(seq - block[:, _LAST_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
+            sample = (now - block[:, _LAST_AT]) / last_steps
             plausible = (
                 (last_steps > 0) & (last_steps < 20) & (sample > 0.2 * period) & (sample < 5.0 * period)
             )
-        period = np.where(plausible, period + 0.02 * (sample - period), period)
-        s["period"][rows] = period
-        s["last_seq"][rows], s["last_at"][rows] = seq, now
-        steps = np.mod(seq[:, None] - v["anchor_seq"][rows] + half, _SEQ_MODULUS) - half
+        np.copyto(period, period + 0.02 * (sample - period), where=plausible)
+        block[:, _LAST_SEQ], block[:, _LAST_AT] = seq, now
+        steps = np.mod(seq[:, None] - block[:, _ANCHOR_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
         use_seq = np.isfinite(steps) & (steps > 0)
-        return np.where(use_seq, steps * period[:, None], now[:, None] - anchor_at)
+        return np.where(use_seq, steps * period[:, None], now[:, None] - block[:, _ANCHOR_AT])
 
-    def _fold_gyro_bias(self, rows: Index, now: FloatArray) -> None:
+    def _fold_gyro_bias(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
         """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
         minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``)."""
-        v, s, settings = self._v, self._s, self.settings
-        rotation, previous = v["p_rotation"][rows], v["rotation"][rows]
-        gyro, previous_gyro = v["p_gyro"][rows], v["gyro_raw"][rows]
-        half = 0.5 * _SEQ_MODULUS
-        steps = np.mod(s["p_seq"][rows] - s["attitude_seq"][rows] + half, _SEQ_MODULUS) - half
+        settings = self.settings
+        rotation, previous = inbound[:, _IN_ROTATION], block[:, _ROTATION]
+        gyro, previous_gyro = inbound[:, _IN_GYRO], block[:, _GYRO_RAW]
+        steps = np.mod(inbound[:, _IN_SEQ] - block[:, _ATTITUDE_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
         with np.errstate(invalid="ignore"):
             elapsed = np.where(
-                np.isfinite(steps) & (steps > 0), steps * s["period"][rows], now - s["attitude_at"][rows]
+                np.isfinite(steps) & (steps > 0), steps * block[:, _PERIOD], now - block[:, _ATTITUDE_AT]
             )
             usable = (
                 rows_finite(rotation)
@@ -296,37 +301,35 @@ class FleetEstimator:
         delta[:, 0] = np.mod(delta[:, 0] + math.pi, TWO_PI) - math.pi
         safe = np.where(usable, elapsed, 1.0)[:, None]
         implied = euler_rates_to_body(previous + 0.5 * delta, delta / safe)
-        bias = v["gyro_bias"][rows]
+        bias = block[:, _GYRO_BIAS]
         alpha = safe / (safe + settings.gyro_bias_tau_s)
         learned = clamp(bias + alpha * (0.5 * (gyro + previous_gyro) - implied - bias), -0.2, 0.2)
-        v["gyro_bias"][rows] = np.where(usable[:, None], learned, bias)
+        np.copyto(bias, learned, where=usable[:, None])
 
-    def _fold_attitude(self, rows: Index, now: FloatArray) -> None:
-        v, s = self._v, self._s
-        measured = v["p_rotation"][rows]
+    def _fold_attitude(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
+        measured = inbound[:, _IN_ROTATION]
         has_rotation = rows_finite(measured)
-        gyro, accel = v["p_gyro"][rows], v["p_accel"][rows]
+        if has_rotation.all():
+            block[:, _ROTATION] = measured
+            block[:, _YAW] = wrap_angle(measured[:, 0])
+            block[:, _ATTITUDE_AT], block[:, _ATTITUDE_SEQ] = now, inbound[:, _IN_SEQ]
+            return
+        gyro, accel = inbound[:, _IN_GYRO], inbound[:, _IN_ACCEL]
         has_gyro, has_accel = rows_finite(gyro), rows_finite(accel)
         rotation = measured.copy()
-        if not has_rotation.all():
-            lacking = np.flatnonzero(~has_rotation)
-            rotation[lacking] = self._complementary(
-                _pick(rows, lacking),
-                now[lacking],
-                gyro[lacking],
-                accel[lacking],
-                has_gyro[lacking],
-                has_accel[lacking],
-            )
+        lacking = np.flatnonzero(~has_rotation)
+        rotation[lacking] = self._complementary(
+            block[lacking], now[lacking], gyro[lacking], accel[lacking], has_gyro[lacking], has_accel[lacking]
+        )
         rotation[:, 0] = wrap_angle(rotation[:, 0])
         touched = has_rotation | has_gyro | has_accel
-        v["rotation"][rows] = np.where(touched[:, None], rotation, v["rotation"][rows])
-        s["attitude_at"][rows] = np.where(touched, now, s["attitude_at"][rows])
-        s["attitude_seq"][rows] = np.where(touched, s["p_seq"][rows], s["attitude_seq"][rows])
+        np.copyto(block[:, _ROTATION], rotation, where=touched[:, None])
+        np.copyto(block[:, _ATTITUDE_AT], now, where=touched)
+        np.copyto(block[:, _ATTITUDE_SEQ], inbound[:, _IN_SEQ], where=touched)
 
     def _complementary(
         self,
-        rows: Index,
+        block: FloatArray,
         now: FloatArray,
         gyro: FloatArray,
         accel: FloatArray,
@@ -336,8 +339,8 @@ class FleetEstimator:
         """Gyro integrated since the last attitude, pitch/roll pulled toward the accelerometer's
         gravity direction while it reads about 1 g (tau ``attitude_tau_s``)."""
         settings = self.settings
-        current = np.nan_to_num(self._v["rotation"][rows], nan=0.0)
-        last_at = self._s["attitude_at"][rows]
+        current = np.nan_to_num(block[:, _ROTATION], nan=0.0)
+        last_at = block[:, _ATTITUDE_AT]
         dt = np.clip(np.nan_to_num(now - last_at, nan=settings.max_gyro_dt_s), 0.0, settings.max_gyro_dt_s)
         integrate = has_gyro & np.isfinite(last_at)
         rates = body_to_euler_rates(current, np.where(has_gyro[:, None], gyro, 0.0))
@@ -356,11 +359,9 @@ class FleetEstimator:
     def reading(self, slots: NDArray[np.intp]) -> tuple[StateBatch, FloatArray]:
         """The estimate of each slot as of its newest report, and when that report arrived."""
         self._fold_pending()
-        v = self._v
-        batch = StateBatch(
-            v["position"][slots], v["velocity"][slots], v["rotation"][slots], v["rates"][slots]
-        )
-        return batch, self._s["read_at"][slots]
+        block = self._m[slots, _READING]
+        batch = StateBatch(block[:, _POSITION], block[:, _VELOCITY], block[:, _ROTATION], block[:, _RATES])
+        return batch, block[:, _READ_AT]
 
     def state(self, slots: NDArray[np.intp], now_s: float) -> StateBatch:
         """The estimate at ``now_s``: the newest one carried forward at constant velocity and body
@@ -378,22 +379,8 @@ class FleetEstimator:
     def age_s(self, slots: NDArray[np.intp], now_s: float) -> FloatArray:
         """Seconds since each slot's newest report arrived (inf for a slot never heard from)."""
         self._fold_pending()
-        return np.nan_to_num(now_s - self._s["read_at"][slots], nan=np.inf, posinf=np.inf)
+        read_at: FloatArray = self._m[slots, _READ_AT]
+        return np.nan_to_num(now_s - read_at, nan=np.inf, posinf=np.inf)
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
-
-
-def _pick(rows: Index, which: NDArray[np.intp]) -> NDArray[np.intp]:
-    """The slots at positions ``which`` of ``rows`` (a slice or an index array)."""
-    if isinstance(rows, slice):
-        picked: NDArray[np.intp] = which + (rows.start or 0)
-        return picked
-    return rows[which]
-
-
-def _grown(array: FloatArray | None, shape: tuple[int, ...], old: int) -> FloatArray:
-    grown = np.full(shape, np.nan)
-    if array is not None:
-        grown[:old] = array
-    return grown
