@@ -142,6 +142,11 @@ class RttEstimator:
         sent_s = self._sent_at.pop(seq, None)
         if sent_s is None:
             return None
+        return self.measured(sent_s, held_ms, now_s)
+
+    def measured(self, sent_s: float, held_ms: int, now_s: float) -> float:
+        """Fold in the echo, heard at ``now_s``, of a command sent at ``sent_s`` that the drone held
+        ``held_ms`` before reporting (for a caller that keeps the send times itself)."""
         sample_ms = max(0.0, (now_s - sent_s) * 1000.0 - held_ms)
         self.last_ms = sample_ms
         if self.smoothed_ms is None:

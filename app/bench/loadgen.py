@@ -34,6 +34,7 @@ from pathlib import Path
 from app.cliutil import CliParser, positive_float, positive_int
 from protocol import PROTOCOL_V2, Airframe, Register, SensorReport, encode
 from protocol.auth import Authenticator, AuthError, Direction, KeyStore
+from protocol.limits import MAX_HELD_MS
 from protocol.link import REGISTER_RETRY_S, SENSOR_HZ
 
 log = logging.getLogger(__name__)
@@ -97,12 +98,14 @@ def hover_tail(index: int) -> bytes:
     return encode(report)[1:]
 
 
-def report_datagram(seq: int, latest_command: bytes | None, tail: bytes) -> bytes:
-    """``S q<seq> [e<echo>/0] b<battery> <tail>``: the v2 report, echoing the newest command seen."""
+def report_datagram(seq: int, latest_command: bytes | None, tail: bytes, held_ms: int = 0) -> bytes:
+    """``S q<seq> [e<echo>/<held>] b<battery> <tail>``: the v2 report, echoing the newest command
+    seen and how long it was held (clipped to what the field carries)."""
     if latest_command:
         mark = latest_command.rfind(b":q")
         if mark >= 0:
-            return b"Sq%d:e%s/0:b%d:%s" % (seq, latest_command[mark + 2:], BATTERY_PCT, tail)
+            held = min(max(held_ms, 0), MAX_HELD_MS)
+            return b"Sq%d:e%s/%d:b%d:%s" % (seq, latest_command[mark + 2:], held, BATTERY_PCT, tail)
     return b"Sq%d:b%d:%s" % (seq, BATTERY_PCT, tail)
 
 
@@ -129,6 +132,8 @@ class _Fleet:
         for index, sock in enumerate(self.socks):
             self.index_by_fd[sock.fileno()] = index
         self.latest: list[bytes | None] = [None] * config.drones
+        #: When each drone's latest command was read (its echo says how long it was held).
+        self.latest_s: list[float] = [0.0] * config.drones
         self.auth: list[Authenticator] | None = None
         if config.drone_keys is not None:
             store = KeyStore.load(config.drone_keys)
@@ -150,7 +155,9 @@ class _Fleet:
     def drain(self, timeout_s: float) -> list[tuple[int, bytes]]:
         """Wait up to ``timeout_s`` and read one datagram per readable socket; commands are kept."""
         others: list[tuple[int, bytes]] = []
-        for fd, _ in self.poller.poll(max(timeout_s, 0.0), MAX_EVENTS):
+        events = self.poller.poll(max(timeout_s, 0.0), MAX_EVENTS)
+        now_s = time.monotonic()
+        for fd, _ in events:
             index = self.index_by_fd[fd]
             try:
                 data = self.socks[index].recv(RECV_BYTES)
@@ -164,6 +171,7 @@ class _Fleet:
                     continue
             if data[:1] == b"M":
                 self.latest[index] = data
+                self.latest_s[index] = now_s
                 self.commands += 1
             else:
                 self.other += 1
@@ -207,7 +215,7 @@ def _send_reports(fleet: _Fleet, config: LoadGenConfig, stop: threading.Event) -
     rate_per_s = drones * config.sensor_hz
     total = int(config.duration_s * rate_per_s)
     backlog = max(int(MAX_BACKLOG_S * rate_per_s), drones)
-    latest = fleet.latest
+    latest, latest_s = fleet.latest, fleet.latest_s
     send = fleet.send
     start_s = time.monotonic()
     issued = skipped = 0
@@ -219,9 +227,11 @@ def _send_reports(fleet: _Fleet, config: LoadGenConfig, stop: threading.Event) -
         if due - issued > backlog:
             skipped += due - backlog - issued
             issued = due - backlog
+        clock_s = now_s + start_s
         while issued < due:
             index = issued % drones
-            send(index, report_datagram(issued // drones + 1, latest[index], tails[index]))
+            held_ms = int(1000.0 * (clock_s - latest_s[index]))
+            send(index, report_datagram(issued // drones + 1, latest[index], tails[index], held_ms))
             issued += 1
         fleet.drain(start_s + issued / rate_per_s - time.monotonic())
     return skipped, max_lag_s, time.monotonic() - start_s

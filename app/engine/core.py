@@ -12,19 +12,20 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
-from app.engine.group import ControlGroup, GroupTick, encode_motor_rows
+from app.engine.group import ControlGroup, GroupTick, encode_motor_array
 from app.engine.models import build_groups
 from app.engine.recording import record_tick
 from app.engine.snapshot import DroneSnapshot, drone_snapshot
 from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, TransitionError, next_mode
+from app.fleet.outbound import NO_SEQ
 from app.fleet.registry import Registry
 from app.recorder import Recorder
 from app.settings import ServerSettings
@@ -44,7 +45,7 @@ from protocol import (
     encode,
 )
 from protocol.auth import AuthReason, KeyStore, ServerAuth
-from protocol.link import Arrival, seq_next
+from protocol.link import Arrival
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +54,14 @@ _NOT_LIVE = (Mode.LOST, Mode.DISCONNECTED)
 
 class Transport(Protocol):
     def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None: ...
+
+
+@runtime_checkable
+class BatchTransport(Transport, Protocol):
+    """A transport that also sends a tick's commands in one call (the real endpoint does)."""
+
+    def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
+                  now_s: float) -> None: ...
 
 
 @dataclass(slots=True)
@@ -224,12 +233,14 @@ class Engine(CommandMixin):
                 drone.link.stale += 1
                 return
         self._touch(drone, now_s)
+        group = self.groups[drone.airframe]
+        slot = drone.slot
         rtt = drone.rtt
         echo = report.echo
         if echo is not None:
-            rtt.echoed(echo.command_seq, echo.held_ms, now_s)
-        group = self.groups[drone.airframe]
-        slot = drone.slot
+            sent_s = group.outbound.take_sent_s(slot, echo.command_seq)
+            if sent_s is not None:
+                rtt.measured(sent_s, echo.held_ms, now_s)
         group.estimator.update(slot, now_s, report)
         rtt_ms = rtt.smoothed_ms
         group.note_report(slot, rtt_ms / 1000.0 if rtt_ms is not None else 0.0, rtt.variation_ms / 1000.0)
@@ -312,29 +323,46 @@ class Engine(CommandMixin):
             record_tick(self.recorder, group, result, now_s)
 
     def _send_all(self, group: ControlGroup, result: GroupTick, now_s: float) -> None:
-        """Send every row's command. All rows are encoded at once (:func:`encode_motor_rows`, the bytes
-        ``encode(MotorCommand(...))`` writes); a row it leaves out is encoded alone, so a bad value
-        still raises :class:`~protocol.EncodeError` there. Then per drone, in row order: its next
-        command sequence number (v2) and the RTT estimator's note of it, counters, recorder, send."""
-        drones = [group.drones[slot] for slot in result.slots.tolist()]
-        seqs = [None if d is None or d.version == PROTOCOL_V1 else seq_next(d.command_seq) for d in drones]
-        datagrams = encode_motor_rows(result.motors_pct, seqs)
-        rows = result.motors_pct.tolist()
-        send = self.transport.send if self.auth is None else self._send
-        recorder = self.recorder
-        counters = self.counters
-        for drone, seq, datagram, row in zip(drones, seqs, datagrams, rows, strict=True):
-            if drone is None:
-                continue
-            motors_pct = tuple(row)
-            if seq is not None:
-                drone.command_seq = seq
-                drone.rtt.sent(seq, now_s)
-            if datagram is None:
-                datagram = encode(MotorCommand(motors_pct, seq=seq))
-            drone.link.packets_out += 1
-            drone.last_motors_pct = motors_pct
-            counters.commands_out += 1
-            if recorder is not None and drone.flight_id is not None:
-                recorder.motors(drone.flight_id, now_s, drone.command_seq, motors_pct)
-            send(datagram, drone.address, drone.drone_id, now_s)
+        """Send every row's command. All rows are encoded at once (:func:`encode_motor_array`, the
+        bytes ``encode(MotorCommand(...))`` writes); a row it leaves out is encoded alone, so a bad
+        value still raises :class:`~protocol.EncodeError` (before anything of the tick is sent). The
+        group's :class:`~app.fleet.outbound.OutboundLog` numbers and logs them all at once."""
+        slots, motors_pct, outbound = result.slots, result.motors_pct, group.outbound
+        seqs = outbound.next_seqs(slots)
+        encoded = encode_motor_array(motors_pct, seqs)
+        if None in encoded:
+            encoded = _encode_leftovers(encoded, motors_pct, seqs)
+        outbound.record(slots, seqs, motors_pct, now_s)
+        # Only attached slots are controlled or idle (release clears both masks): no row is empty.
+        drones = cast(list[DroneRecord], [group.drones[slot] for slot in slots.tolist()])
+        self.counters.commands_out += len(drones)
+        if self.recorder is not None:
+            for drone, row in zip(drones, motors_pct.tolist(), strict=True):
+                flight_id = drone.flight_id
+                if flight_id is not None:
+                    self.recorder.motors(flight_id, now_s, drone.command_seq, tuple(row))
+        addresses, ids = [drone.address for drone in drones], [drone.drone_id for drone in drones]
+        self._dispatch(cast(list[bytes], encoded), addresses, ids, now_s)
+
+    def _dispatch(self, datagrams: list[bytes], addresses: list[Address], ids: list[int],
+                  now_s: float) -> None:
+        """Seal (authenticated mode) and hand a tick's commands to the transport, in one call if it can."""
+        if self.auth is not None:
+            seal = self.auth.outbound
+            datagrams = [seal(datagram, to) for datagram, to in zip(datagrams, addresses, strict=True)]
+        if isinstance(self.transport, BatchTransport):
+            self.transport.send_many(datagrams, addresses, ids, now_s)
+            return
+        send = self.transport.send
+        for datagram, address, drone_id in zip(datagrams, addresses, ids, strict=True):
+            send(datagram, address, drone_id, now_s)
+
+
+def _encode_leftovers(datagrams: list[bytes | None], motors_pct: NDArray[np.float64],
+                      seqs: NDArray[np.int64]) -> list[bytes | None]:
+    """Encode the rows the batch encoder left out with the codec itself (which raises on a bad value)."""
+    return [
+        datagram if datagram is not None else encode(MotorCommand(
+            tuple(motors_pct[row].tolist()), seq=None if seqs[row] == NO_SEQ else int(seqs[row])))
+        for row, datagram in enumerate(datagrams)
+    ]

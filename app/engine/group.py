@@ -18,6 +18,8 @@ from app.control.fleet import ControlOutput, FleetController, StateBatch, Target
 from app.control.predictor import Predictor
 from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
+from app.fleet.outbound import NO_SEQ, OutboundLog
+from protocol import PROTOCOL_V1
 from protocol.limits import MAX_SEQ
 
 TWO_PI = 2.0 * math.pi
@@ -63,6 +65,7 @@ class ControlGroup:
         self.controller = controller
         self.estimator = estimator
         self.predictor = predictor
+        self.outbound = OutboundLog(controller.motor_count)
         self.max_capacity = max_capacity
         self.capacity = 0
         self.drones: list[DroneRecord | None] = []
@@ -87,7 +90,7 @@ class ControlGroup:
     def _grow(self, capacity: int) -> None:
         """Make room for ``capacity`` slots (arrays of every stage grow together)."""
         old = self.capacity
-        for stage in (self.controller, self.estimator, self.predictor):
+        for stage in (self.controller, self.estimator, self.predictor, self.outbound):
             stage.grow(capacity)
         for name in _SLOT_ARRAYS:
             array = getattr(self, name)
@@ -109,6 +112,8 @@ class ControlGroup:
 
     def attach(self, slot: int, drone: DroneRecord) -> None:
         self.drones[slot] = drone
+        self.outbound.attach(slot, sequenced=drone.version != PROTOCOL_V1)
+        drone.outbound = self.outbound
         self.reset(slot)
 
     def release(self, slot: int) -> None:
@@ -265,15 +270,21 @@ def encode_motor_rows(motors_pct: NDArray[np.float64], seqs: list[int | None]) -
     ``protocol.encode(MotorCommand(tuple(row), seq))`` writes, byte for byte, built for all rows at
     once; ``None`` for a row the caller must encode itself (a value outside [0, 100] or non-finite,
     a rounding tie, a sequence number outside [0, 2³² − 1])."""
+    # NO_SEQ: no sequence number; -2: one the wire cannot carry (the reference encoder raises on it).
+    seq = np.array([NO_SEQ if s is None else s if type(s) is int and 0 <= s <= MAX_SEQ else -2 for s in seqs],
+                   dtype=np.int64)
+    return encode_motor_array(motors_pct, seq)
+
+
+def encode_motor_array(motors_pct: NDArray[np.float64], seq: NDArray[np.int64]) -> list[bytes | None]:
+    """:func:`encode_motor_rows` with the sequence numbers as an array: :data:`NO_SEQ` for none, any
+    other negative value for one the caller must encode itself."""
     n, k = motors_pct.shape
     scaled = motors_pct * _MOTOR_SCALE
     with np.errstate(invalid="ignore"):
         valid = (motors_pct >= 0.0) & (motors_pct <= 100.0)
         valid &= np.abs(scaled - np.floor(scaled) - 0.5) > _TIE_MARGIN
-    # -1: no sequence number; -2: one the wire cannot carry (the reference encoder raises on it).
-    seq = np.array([-1 if s is None else s if type(s) is int and 0 <= s <= MAX_SEQ else -2 for s in seqs],
-                   dtype=np.int64)
-    good = valid.all(axis=1) & (seq >= -1)
+    good = valid.all(axis=1) & (seq >= NO_SEQ)
     ticks = np.rint(np.where(good[:, None], scaled, 0.0)).astype(np.int64)
     lines = _motor_lines(ticks, np.where(good, seq, -1))
     bodies = lines[lines != 0].tobytes().split(b"\n")[:n]

@@ -71,7 +71,7 @@ def drone_snapshot(drone: DroneRecord, now_s: float) -> DroneSnapshot:
             loss_pct=stats.loss_pct,
             rtt_ms=drone.rtt.smoothed_ms,
             packets_in=drone.link.packets_in,
-            packets_out=drone.link.packets_out,
+            packets_out=drone.packets_out,
             malformed=drone.link.malformed,
             stale=drone.link.stale,
         ),

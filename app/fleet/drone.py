@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from app.fleet.modes import Mode
+from app.fleet.outbound import OutboundLog
 from protocol import Airframe, SensorReport
 from protocol.link import RttEstimator, SequenceTracker
 
@@ -31,27 +34,15 @@ class Setpoint:
     hold_position: bool = True
 
 
-@dataclass(frozen=True, slots=True)
-class Reading:
+class Reading(NamedTuple):
+    """A sensor's last values and when they arrived (immutable)."""
+
     values: tuple[float, ...]
     t_s: float
 
 
-class _ReadingDraft:
-    """Same slots as :class:`Reading`, not frozen: filled, then given its real class (a frozen
-    dataclass's ``__init__`` sets each slot through ``object.__setattr__``, which costs more)."""
-
-    __slots__ = Reading.__slots__
-    values: tuple[float, ...]
-    t_s: float
-
-
-def _new_reading(values: tuple[float, ...], t_s: float) -> Reading:
-    draft = _ReadingDraft()
-    draft.values = values
-    draft.t_s = t_s
-    draft.__class__ = Reading  # type: ignore[assignment]
-    return draft  # type: ignore[return-value]
+#: Builds a :class:`Reading` without the generated ``__new__``'s Python call (the hot path).
+_new_reading: Callable[[type[Reading], tuple[tuple[float, ...], float]], Reading] = tuple.__new__  # type: ignore[assignment]
 
 
 _VECTOR_SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad")
@@ -61,7 +52,6 @@ _GET_VECTOR_SENSORS = operator.attrgetter(*_VECTOR_SENSORS)
 @dataclass(slots=True)
 class LinkCounters:
     packets_in: int = 0
-    packets_out: int = 0
     malformed: int = 0
     stale: int = 0
     duplicates: int = 0
@@ -87,21 +77,43 @@ class DroneRecord:
     setpoint: Setpoint = field(default_factory=Setpoint)
     ground_altitude_m: float = 0.0
     reports: int = 0
-    command_seq: int = 0
-    last_motors_pct: tuple[float, ...] = ()
     flight_id: int | None = None
     link: LinkCounters = field(default_factory=LinkCounters)
     inbound_seq: SequenceTracker = field(default_factory=SequenceTracker)
     rtt: RttEstimator = field(default_factory=RttEstimator)
+    #: The group's log of what was sent to each slot (set when the drone gets its slot).
+    outbound: OutboundLog | None = None
+
+    @property
+    def command_seq(self) -> int:
+        """The sequence number of the last command sent (0 before the first)."""
+        return int(self.outbound.command_seq[self.slot]) if self.outbound is not None else 0
+
+    @property
+    def packets_out(self) -> int:
+        return int(self.outbound.commands_out[self.slot]) if self.outbound is not None else 0
+
+    @property
+    def last_motors_pct(self) -> tuple[float, ...]:
+        """The motors of the last command sent (empty before the first)."""
+        return self.outbound.last_motors(self.slot) if self.outbound is not None else ()
 
     def store_report(self, report: SensorReport, now_s: float) -> None:
         """Keep the last reading of every sensor the report carries, with its time."""
-        readings = self.readings
-        for name, value in zip(_VECTOR_SENSORS, _GET_VECTOR_SENSORS(report), strict=True):
-            if value is not None:
-                readings[name] = _new_reading(tuple(value), now_s)
+        readings, new = self.readings, _new_reading
+        gyro, accel, gps, position, rotation = _GET_VECTOR_SENSORS(report)
+        if gyro is not None:
+            readings["gyro_rad_s"] = new(Reading, (gyro, now_s))
+        if accel is not None:
+            readings["accel_m_s2"] = new(Reading, (accel, now_s))
+        if gps is not None:
+            readings["gps"] = new(Reading, (gps, now_s))
+        if position is not None:
+            readings["position_m"] = new(Reading, (position, now_s))
+        if rotation is not None:
+            readings["rotation_rad"] = new(Reading, (rotation, now_s))
         if report.baro_atm is not None:
-            readings["baro_atm"] = _new_reading((report.baro_atm,), now_s)
+            readings["baro_atm"] = new(Reading, ((report.baro_atm,), now_s))
         if report.battery_pct is not None:
             self.battery_pct = float(report.battery_pct)
         self.reports += 1

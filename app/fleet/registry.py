@@ -94,7 +94,7 @@ class Registry:
             return RejectReason.VERSION
         if self._supported is not None and msg.airframe.value not in self._supported:
             return RejectReason.AIRFRAME
-        if self.active_count() >= self._max_drones:
+        if len(self._by_id) >= self._max_drones and self.active_count() >= self._max_drones:
             return RejectReason.FULL
         return None
 

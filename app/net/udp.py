@@ -146,6 +146,27 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         else:
             self._loop.call_at(deliver_s, self._sendto, datagram, address)
 
+    def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
+                  now_s: float) -> None:
+        """:meth:`send` for a tick's commands; with nothing impaired, one tight loop of ``sendto``."""
+        impairment, transport = self._impairment, self._transport
+        if not impairment.all_clear or transport is None or transport.is_closing():
+            for datagram, address, drone_id in zip(datagrams, addresses, drone_ids, strict=True):
+                self.send(datagram, address, drone_id, now_s)
+            return
+        impairment.counters.planned += len(datagrams)
+        sendto, arrivals, counters = transport.sendto, self._arrivals, self.counters
+        for datagram, address in zip(datagrams, addresses, strict=True):
+            try:
+                sendto(datagram, address)
+            except OSError as exc:
+                counters.send_errors += 1
+                log.debug("send to %s failed: %s", address, exc)
+                continue
+            counters.sent += 1
+            if arrivals and address in arrivals:
+                self.latency.add((time.perf_counter() - arrivals.pop(address)) * 1000.0)
+
     def _sendto(self, datagram: bytes, address: Address) -> None:
         if self._transport is None or self._transport.is_closing():
             return

@@ -77,7 +77,10 @@ def test_report_datagram_is_a_valid_hovering_v2_report() -> None:
     assert with_echo.gyro_rad_s == (0.0, 0.0, 0.0) and with_echo.accel_m_s2 == (0.0, 9.81, 0.0)
     first = decode(report_datagram(1, None, hover_tail(0)))
     assert isinstance(first, SensorReport) and first.echo is None and first.seq == 1
-    assert len(report_datagram(4_000_000_000, b"M1/2/3/4:q4000000000", hover_tail(4095))) <= 180
+    assert len(report_datagram(4_000_000_000, b"M1/2/3/4:q4000000000", hover_tail(4095), 10**9)) <= 180
+    held = decode(report_datagram(8, b"M1/2/3/4:q100", hover_tail(3), 37))
+    assert isinstance(held, SensorReport) and held.echo == Echo(100, 37)
+    assert decode(report_datagram(9, b"M1/2/3/4:q101", hover_tail(3), -5)).echo == Echo(101, 0)  # type: ignore[union-attr]
 
 
 def test_loadgen_registers_every_drone_and_keeps_the_sensor_rate() -> None:

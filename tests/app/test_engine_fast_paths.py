@@ -4,7 +4,6 @@ and group writes, the predictor's short history scan, the endpoint's sampled lat
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,7 +146,7 @@ def test_stored_readings_are_true_frozen_readings() -> None:
     assert drone is not None
     reading = drone.readings["position_m"]
     assert type(reading) is Reading and reading == Reading((0.0, 2.03, 0.0), 0.06)
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):
         reading.t_s = 1.0  # type: ignore[misc]
     assert set(drone.readings) == {"position_m", "rotation_rad", "gyro_rad_s"}
 

@@ -1,0 +1,92 @@
+"""What the server sent to each slot of a group: command sequence numbers, counts, last motors, send times.
+
+Kept in arrays so that a tick's bookkeeping for every command is a handful of numpy writes rather
+than a Python loop over the drones. The send times of the last :data:`RING` commands of each slot
+are what a report's echo (``e<seq>/<held>``) is matched against to measure the round trip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.link import SEQ_MODULUS
+
+#: Send times kept per slot (a power of two; an echo older than this many commands is not measured).
+RING = 256
+#: No sequence number (a version 1 drone) in :attr:`OutboundLog.next_seqs`' result.
+NO_SEQ = -1
+
+
+class OutboundLog:
+    """Per slot: next command sequence number, commands sent, the last motors, recent send times."""
+
+    def __init__(self, motor_count: int, capacity: int = 0) -> None:
+        self.motor_count = motor_count
+        self.sequenced = np.zeros(0, dtype=bool)
+        self.command_seq = np.zeros(0, dtype=np.int64)
+        self.commands_out = np.zeros(0, dtype=np.int64)
+        self.motors_pct = np.zeros((0, motor_count))
+        self.has_motors = np.zeros(0, dtype=bool)
+        self._ring_seq = np.full((0, RING), NO_SEQ, dtype=np.int64)
+        self._ring_s = np.zeros((0, RING))
+        self.grow(capacity)
+
+    @property
+    def capacity(self) -> int:
+        return int(self.command_seq.shape[0])
+
+    def grow(self, capacity: int) -> None:
+        old = self.capacity
+        if capacity <= old:
+            return
+        for name, fill in (("sequenced", False), ("command_seq", 0), ("commands_out", 0), ("motors_pct", 0.0),
+                           ("has_motors", False), ("_ring_seq", NO_SEQ), ("_ring_s", 0.0)):
+            array = getattr(self, name)
+            grown = np.full((capacity, *array.shape[1:]), fill, dtype=array.dtype)
+            grown[:old] = array
+            setattr(self, name, grown)
+
+    def attach(self, slot: int, sequenced: bool) -> None:
+        """A new drone in ``slot``: nothing sent yet; ``sequenced`` (version 2) commands carry ``:q``."""
+        self.sequenced[slot] = sequenced
+        self.command_seq[slot] = 0
+        self.commands_out[slot] = 0
+        self.motors_pct[slot] = 0.0
+        self.has_motors[slot] = False
+        self._ring_seq[slot] = NO_SEQ
+
+    def next_seqs(self, slots: NDArray[np.intp]) -> NDArray[np.int64]:
+        """The sequence number the next command of each slot carries (:data:`NO_SEQ` for none);
+        as ``protocol.link.seq_next``: wrapping from 2³² − 1 to 0."""
+        following = (self.command_seq[slots] + 1) % SEQ_MODULUS
+        return np.where(self.sequenced[slots], following, NO_SEQ)
+
+    def record(self, slots: NDArray[np.intp], seqs: NDArray[np.int64], motors_pct: NDArray[np.float64],
+               now_s: float) -> None:
+        """Commands with ``seqs`` (from :meth:`next_seqs`) and ``motors_pct`` were sent to ``slots``."""
+        self.commands_out[slots] += 1
+        self.motors_pct[slots] = motors_pct
+        self.has_motors[slots] = True
+        sequenced = seqs != NO_SEQ
+        if sequenced.any():
+            rows, numbers = slots[sequenced], seqs[sequenced]
+            self.command_seq[rows] = numbers
+            where = numbers % RING
+            self._ring_seq[rows, where] = numbers
+            self._ring_s[rows, where] = now_s
+
+    def take_sent_s(self, slot: int, seq: int) -> float | None:
+        """When command ``seq`` was sent to ``slot``, once (a second echo of it measures nothing);
+        None if it was never sent or has left the ring."""
+        where = seq % RING
+        if self._ring_seq[slot, where] != seq:
+            return None
+        self._ring_seq[slot, where] = NO_SEQ
+        return float(self._ring_s[slot, where])
+
+    def last_motors(self, slot: int) -> tuple[float, ...]:
+        """The motors of the last command sent to ``slot`` (empty before the first)."""
+        if not self.has_motors[slot]:
+            return ()
+        return tuple(self.motors_pct[slot].tolist())
