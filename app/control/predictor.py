@@ -11,20 +11,34 @@ hover command, i.e. about constant velocity. Only the round trip is needed, not 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
-from app.control.frames import body_to_euler_rates, euler_rates_to_body, rows_differ, rows_finite, wrap_angle
+from app.control.frames import (
+    body_to_euler_rates,
+    clamp,
+    euler_rates_to_body,
+    rows_differ,
+    rows_finite,
+    wrap_angle,
+)
 from app.control.mixer import Mixer
+from app.control.pid import Index, slot_index
 
 FloatArray = NDArray[np.float64]
 
 
 class Predictor:
-    """Per-slot command history and a vectorised forward simulation of the nominal model."""
+    """Per-slot command history and a vectorised forward simulation of the nominal model.
+
+    The history is stored age-major and component-major, ``_sent_at`` (history, slots) and
+    ``_wrench`` (history, 4, slots), so the window of a tick is one gather of contiguous rows;
+    the replay works on (components, n) arrays.
+    """
 
     def __init__(
         self, model: ControllerModel, capacity: int, *, history: int = 80, max_horizon_s: float = 1.5
@@ -33,12 +47,12 @@ class Predictor:
         self.max_horizon_s = max_horizon_s
         self._history = history
         self._mixer = Mixer(model)
-        self._inverse_inertia = 1.0 / np.asarray(model.inertia_ypr_kg_m2, dtype=np.float64)
+        self._inverse_inertia = 1.0 / np.asarray(model.inertia_ypr_kg_m2, dtype=np.float64)[:, None]
         self._hover = np.array([model.weight_n, 0.0, 0.0, 0.0])
         self._tau = max(model.motor_lag_s, 1e-6)
         self._drag_per_kg = model.drag_n_s_m / model.mass_kg
-        self._sent_at = np.full((0, history), -np.inf)
-        self._wrench = np.zeros((0, history, 4))
+        self._sent_at = np.full((history, 0), -np.inf)
+        self._wrench = np.zeros((history, 4, 0))
         self._head = np.zeros(0, dtype=np.intp)
         self._attitude = np.full((0, 3), np.nan)
         self._attitude_at = np.full(0, np.nan)
@@ -57,10 +71,10 @@ class Predictor:
         old = self.capacity
         if capacity <= old:
             return
-        sent_at = np.full((capacity, self._history), -np.inf)
-        sent_at[:old] = self._sent_at
-        wrench = np.zeros((capacity, self._history, 4))
-        wrench[:old] = self._wrench
+        sent_at = np.full((self._history, capacity), -np.inf)
+        sent_at[:, :old] = self._sent_at
+        wrench = np.zeros((self._history, 4, capacity))
+        wrench[:, :, :old] = self._wrench
         head = np.zeros(capacity, dtype=np.intp)
         head[:old] = self._head
         self._sent_at, self._wrench, self._head = sent_at, wrench, head
@@ -75,8 +89,8 @@ class Predictor:
 
     def reset(self, slot: int) -> None:
         """Forget one slot's command history and attitude memory."""
-        self._sent_at[slot] = -np.inf
-        self._wrench[slot] = 0.0
+        self._sent_at[:, slot] = -np.inf
+        self._wrench[:, :, slot] = 0.0
         self._attitude[slot] = np.nan
         self._attitude_at[slot] = np.nan
         self._euler_rates[slot] = 0.0
@@ -88,8 +102,8 @@ class Predictor:
         self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
         head = (self._head[slots] + 1) % self._history
         self._head[slots] = head
-        self._sent_at[slots, head] = sent_at_s
-        self._wrench[slots, head] = self._mixer.pct_to_thrust(motors_pct) @ self._mixer.allocation.T
+        self._sent_at[head, slots] = sent_at_s
+        self._wrench[head, :, slots] = self._mixer.pct_to_thrust(motors_pct) @ self._mixer.allocation.T
 
     def predict(
         self,
@@ -101,33 +115,18 @@ class Predictor:
     ) -> StateBatch:
         """The state of each slot when a command sent at ``now_s`` arrives, from ``reading`` (as of a
         report that arrived ``age_s`` ago) and each drone's round-trip time ``rtt_s``."""
-        horizon = np.clip(np.nan_to_num(age_s + rtt_s, nan=0.0, posinf=0.0), 0.0, self.max_horizon_s)
-        if not np.any(horizon > 0):
+        total = age_s + rtt_s
+        horizon = clamp(total, 0.0, self.max_horizon_s)
+        finite = np.isfinite(total)
+        if not finite.all():
+            horizon = np.where(finite, horizon, 0.0)
+        if not (horizon > 0).any():
             return reading
         start = now_s - horizon
         sent_at, wrench = self._window(slots, start)
-        ends = np.minimum(np.concatenate((np.full((len(slots), 1), now_s), sent_at[:, :-1]), axis=1), now_s)
-        with np.errstate(invalid="ignore"):
-            inside = np.nan_to_num(np.clip(ends - np.maximum(sent_at, start[:, None]), 0.0, None))
-            before = np.nan_to_num(np.clip(np.minimum(ends, start[:, None]) - sent_at, 0.0, None), posinf=1e3)
-        start_state = StateBatch(
-            reading.position_m,
-            reading.velocity_m_s,
-            reading.rotation_rad,
-            self._start_rates(slots, reading, now_s - age_s),
-        )
-        predicted = self._simulate(start_state, wrench, before, inside)
-        return StateBatch(
-            *(
-                np.where(np.isnan(given), np.nan, new)
-                for given, new in (
-                    (reading.position_m, predicted.position_m),
-                    (reading.velocity_m_s, predicted.velocity_m_s),
-                    (reading.rotation_rad, predicted.rotation_rad),
-                    (reading.rates_rad_s, predicted.rates_rad_s),
-                )
-            )
-        )
+        before, inside = _spans(sent_at, start, now_s)
+        rates = self._start_rates(slots, reading, now_s - age_s)
+        return self._simulate(reading, rates, wrench, before, inside)
 
     def _start_rates(self, slots: NDArray[np.intp], reading: StateBatch, read_at_s: FloatArray) -> FloatArray:
         """Body rates to start the replay from: the gyro's, else the attitude's change between the
@@ -156,82 +155,148 @@ class Predictor:
         return filled
 
     def _window(self, slots: NDArray[np.intp], start: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Send times and wrenches, newest first, back to a few commands before the one in effect
-        at ``start`` (they set the motors' lag state); missing history reads as hover."""
-        count = min(self._newer_count(slots, start) + 1 + _LAG_WARMUP, self._history)
-        index = (self._head[slots, None] - np.arange(count)) % self._history
-        sent_at = self._sent_at[slots[:, None], index]
-        wrench = self._wrench[slots[:, None], index]
-        wrench[~np.isfinite(sent_at)] = self._hover
+        """Send times (ages, n) and wrenches (ages, 4, n), newest first, back to a few commands
+        before the one in effect at ``start`` (they set the motors' lag state); missing history
+        reads as hover. Slots recorded together share a head: then each age is one row."""
+        head = self._head[slots]
+        uniform = bool((head == head[0]).all())
+        rows = slot_index(slots) if uniform else slots
+        count = min(self._newer_count(slots, rows, head, uniform, start) + 1 + _LAG_WARMUP, self._history)
+        ages = np.arange(count)
+        if uniform and isinstance(rows, slice):
+            index = (int(head[0]) - ages) % self._history
+            sent_at, wrench = self._sent_at[index, rows], self._wrench[index, :, rows]
+        else:
+            index_2d = ((head[:1] if uniform else head) - ages[:, None]) % self._history
+            sent_at = self._sent_at[index_2d, slots]
+            wrench = self._wrench[index_2d, :, slots].transpose(0, 2, 1)
+        missing = ~np.isfinite(sent_at)
+        if missing.any():
+            wrench.transpose(0, 2, 1)[missing] = self._hover
         return sent_at, wrench
 
-    def _newer_count(self, slots: NDArray[np.intp], start: FloatArray) -> int:
+    def _newer_count(
+        self, slots: NDArray[np.intp], rows: Index, head: NDArray[np.intp], uniform: bool, start: FloatArray
+    ) -> int:
         """The most commands any of ``slots`` was sent after its ``start``. With the history in time
-        order those are the newest few of each slot, so only as many columns are read as needed."""
+        order those are the newest few of each slot, so only as many ages are read as needed."""
         if not self._in_order:
-            return int((self._sent_at[slots] > start[:, None]).sum(axis=1).max())
-        head = self._head[slots]
+            return int((self._sent_at[:, slots] > start).sum(axis=0).max())
+        first = int(head[0])
         for age in range(self._history):
-            if not (self._sent_at[slots, (head - age) % self._history] > start).any():
+            if uniform:
+                sent_at = self._sent_at[(first - age) % self._history, rows]
+            else:
+                sent_at = self._sent_at[(head - age) % self._history, slots]
+            if not (sent_at > start).any():
                 return age
         return self._history
 
     def _simulate(
-        self, reading: StateBatch, wrench: FloatArray, before: FloatArray, inside: FloatArray
+        self,
+        reading: StateBatch,
+        rates: FloatArray,
+        wrench: FloatArray,
+        before: FloatArray,
+        inside: FloatArray,
     ) -> StateBatch:
-        """Replay the commands, oldest first: ``before`` (n, ages) seconds of each only move the
+        """Replay the commands, oldest first: ``before`` (ages, n) seconds of each only move the
         motors' lag state, ``inside`` seconds of each also move the drone."""
-        state = _Flight(reading, wrench[:, -1])
-        for age in range(wrench.shape[1] - 1, -1, -1):
-            command = wrench[:, age]
-            lead = before[:, age, None]
-            if np.any(lead):
-                state.applied += (command - state.applied) * (1.0 - np.exp(-lead / self._tau))
-            span = inside[:, age, None]
-            longest = float(span.max())
-            if longest <= 0.0:
+        flight = _Flight(reading, rates, wrench[-1])
+        leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
+        longest: list[float] = inside.max(axis=1).tolist()
+        for age in range(wrench.shape[0] - 1, -1, -1):
+            command = wrench[age]
+            if leads[age]:
+                flight.applied += (command - flight.applied) * (1.0 - np.exp(-before[age] / self._tau))
+            if longest[age] <= 0.0:
                 continue
-            pieces = max(1, math.ceil(longest / _MAX_STEP_S))
+            pieces = max(1, math.ceil(longest[age] / _MAX_STEP_S))
+            step = self._step(command, inside[age] / pieces)
             for _ in range(pieces):
-                self._advance(state, command, span / pieces)
-        rotation = state.rotation
-        rotation[:, 0] = wrap_angle(rotation[:, 0])
-        return StateBatch(
-            state.position, state.velocity, rotation, np.where(state.has_gyro[:, None], state.rates, math.nan)
+                self._advance(flight, step)
+        return flight.result(reading)
+
+    def _step(self, command: FloatArray, dt: FloatArray) -> _Step:
+        """What every step of one command's span shares (the step ``dt`` (n,) is the same)."""
+        tau = self._tau
+        decay = 1.0 - np.exp(dt * (-1.0 / tau))
+        return _Step(
+            dt=dt,
+            half_dt=0.5 * dt,
+            decay=decay,
+            tau_decay=tau * decay,
+            tau_dt=tau * dt,
+            command=command,
+            command_dt=command * dt,
+            half_dt2_command=(0.5 * dt * dt) * command[1:],
+            lift_divisor=self.model.mass_kg * np.maximum(dt, 1e-9),
+            drag_divisor=1.0 + self._drag_per_kg * dt,
         )
 
-    def _advance(self, state: _Flight, command: FloatArray, dt: FloatArray) -> None:
+    def _advance(self, flight: _Flight, step: _Step) -> None:
         """One step of the nominal model under a constant command; the lagged wrench is integrated
         exactly (once for rates and velocity, twice for the attitude)."""
-        tau = self._tau
-        gap = command - state.applied
-        decay = 1.0 - np.exp(dt * (-1.0 / tau))
-        lag_area = gap * (tau * decay)
-        once = command * dt - lag_area
-        twice = (0.5 * dt * dt) * command[:, 1:] - gap[:, 1:] * (tau * dt) + lag_area[:, 1:] * tau
-        state.applied = state.applied + gap * decay
-        turn = body_to_euler_rates(state.rotation, state.rates * dt + twice * self._inverse_inertia)
-        middle = state.rotation + 0.5 * turn
-        state.rotation = state.rotation + turn
-        state.rates = state.rates + once[:, 1:] * self._inverse_inertia
-        lift = once[:, :1] / (self.model.mass_kg * np.maximum(dt, 1e-9))
-        accel = _thrust_direction(middle) * lift
-        accel[:, 1] -= self.model.gravity_m_s2
-        previous = state.velocity
-        state.velocity = (previous + accel * dt) / (1.0 + self._drag_per_kg * dt)
-        state.position = state.position + 0.5 * (previous + state.velocity) * dt
+        gap = step.command - flight.applied
+        lag_area = gap * step.tau_decay
+        once = step.command_dt - lag_area
+        twice = step.half_dt2_command - gap[1:] * step.tau_dt
+        twice += lag_area[1:] * self._tau
+        flight.applied += gap * step.decay
+        body = flight.rates * step.dt
+        body += twice * self._inverse_inertia
+        turn = _euler_rates(flight.rotation, body)
+        middle = 0.5 * turn
+        middle += flight.rotation
+        flight.rotation += turn
+        flight.rates += once[1:] * self._inverse_inertia
+        accel = _thrust_direction(middle)
+        accel *= once[0] / step.lift_divisor
+        accel[1] -= self.model.gravity_m_s2
+        previous = flight.velocity
+        velocity = accel * step.dt
+        velocity += previous
+        velocity /= step.drag_divisor
+        flight.position += (previous + velocity) * step.half_dt
+        flight.velocity = velocity
+
+
+class _Step(NamedTuple):
+    """Per-row constants of the steps that replay one command ((n,), or (components, n))."""
+
+    dt: FloatArray
+    half_dt: FloatArray
+    decay: FloatArray
+    tau_decay: FloatArray
+    tau_dt: FloatArray
+    command: FloatArray
+    command_dt: FloatArray
+    half_dt2_command: FloatArray
+    lift_divisor: FloatArray
+    drag_divisor: FloatArray
 
 
 class _Flight:
-    """The state being replayed (mutable scratch of :meth:`Predictor._simulate`)."""
+    """The state being replayed, component-major (3, n) (mutable scratch of :meth:`Predictor._simulate`)."""
 
-    def __init__(self, reading: StateBatch, applied: FloatArray) -> None:
-        self.position = np.nan_to_num(reading.position_m)
-        self.velocity = np.nan_to_num(reading.velocity_m_s)
-        self.rotation = np.nan_to_num(reading.rotation_rad)
-        self.has_gyro = rows_finite(reading.rates_rad_s)
-        self.rates = np.where(self.has_gyro[:, None], reading.rates_rad_s, 0.0)
+    def __init__(self, reading: StateBatch, rates: FloatArray, applied: FloatArray) -> None:
+        self.position = _finite_columns(reading.position_m)
+        self.velocity = _finite_columns(reading.velocity_m_s)
+        self.rotation = _finite_columns(reading.rotation_rad)
+        self.has_gyro = rows_finite(rates)
+        self.rates = np.where(self.has_gyro, rates.T, 0.0)
         self.applied = applied.copy()
+
+    def result(self, reading: StateBatch) -> StateBatch:
+        """The replayed state, (n, 3) again, NaN wherever ``reading`` was."""
+        self.rotation[0] = wrap_angle(self.rotation[0])
+        rates = np.where(self.has_gyro[:, None], self.rates.T, math.nan)
+        return StateBatch(
+            _nan_where(reading.position_m, self.position.T),
+            _nan_where(reading.velocity_m_s, self.velocity.T),
+            _nan_where(reading.rotation_rad, self.rotation.T),
+            _nan_where(reading.rates_rad_s, rates),
+        )
 
 
 #: Commands replayed before the window only to settle the motors' lag state.
@@ -240,12 +305,66 @@ _LAG_WARMUP = 3
 _MAX_STEP_S = 0.025
 
 
+def _spans(sent_at: FloatArray, start: FloatArray, now_s: float) -> tuple[FloatArray, FloatArray]:
+    """Per command (ages, n) of the window: seconds it was in effect before ``start`` (motor lag
+    only; at most 1000 for a command with no send time) and between ``start`` and ``now_s``."""
+    ends = np.empty_like(sent_at)
+    ends[0] = now_s
+    np.minimum(sent_at[:-1], now_s, out=ends[1:])
+    with np.errstate(invalid="ignore"):
+        inside = ends - np.maximum(sent_at, start)
+        before = np.minimum(ends, start) - sent_at
+    np.maximum(inside, 0.0, out=inside)
+    np.maximum(before, 0.0, out=before)
+    if not np.isfinite(inside).all():
+        inside = np.nan_to_num(inside)
+    if not np.isfinite(before).all():
+        before = np.nan_to_num(before, posinf=1e3)
+    return before, inside
+
+
+def _finite_columns(values: FloatArray) -> FloatArray:
+    """(n, 3) → (3, n), NaN as 0 and infinities as the largest floats (as np.nan_to_num)."""
+    columns = values.T.copy()
+    if not np.isfinite(columns).all():
+        np.nan_to_num(columns, copy=False)
+    return columns
+
+
+def _nan_where(given: FloatArray, new: FloatArray) -> FloatArray:
+    """``new`` with NaN wherever ``given`` is NaN."""
+    missing = np.isnan(given)
+    return np.where(missing, math.nan, new) if missing.any() else new
+
+
+def _euler_rates(rotation: FloatArray, body: FloatArray) -> FloatArray:
+    """:func:`~app.control.frames.body_to_euler_rates`, component-major: (3, n) → (3, n)."""
+    cosines, sines = np.cos(rotation[1:]), np.sin(rotation[1:])
+    cp, sp, cr, sr = np.maximum(cosines[0], 1e-3), sines[0], cosines[1], sines[1]
+    rates = np.empty_like(body)
+    yaw = rates[0]
+    np.multiply(cr, body[0], out=yaw)
+    yaw -= sr * body[1]
+    yaw /= cp
+    np.multiply(sr, body[0], out=rates[1])
+    rates[1] += cr * body[1]
+    np.multiply(sp, yaw, out=rates[2])
+    np.subtract(body[2], rates[2], out=rates[2])
+    return rates
+
+
 def _thrust_direction(rotation: FloatArray) -> FloatArray:
-    """World direction of body +y (the thrust) for (n, 3) yaw, pitch, roll."""
-    cy, sy = np.cos(rotation[:, 0]), np.sin(rotation[:, 0])
-    cp, sp = np.cos(rotation[:, 1]), np.sin(rotation[:, 1])
-    cr, sr = np.cos(rotation[:, 2]), np.sin(rotation[:, 2])
-    return np.stack((-cy * sp * cr + sy * sr, cp * cr, sy * sp * cr + cy * sr), axis=1)
+    """World direction of body +y (the thrust) for (3, n) yaw, pitch, roll, as (3, n)."""
+    (cy, cp, cr), (sy, sp, sr) = np.cos(rotation), np.sin(rotation)
+    direction = np.empty_like(rotation)
+    np.multiply(cy, sp, out=direction[0])
+    direction[0] *= cr
+    np.subtract(sy * sr, direction[0], out=direction[0])
+    np.multiply(cp, cr, out=direction[1])
+    np.multiply(sy, sp, out=direction[2])
+    direction[2] *= cr
+    direction[2] += cy * sr
+    return direction
 
 
 def predict_state(state: StateBatch, delay_s: FloatArray) -> StateBatch:
