@@ -23,6 +23,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
+#: A tick that starts more than this fraction of a period after its time counts as late.
+LATE_FRACTION = 0.25
+
+
 @dataclass(slots=True)
 class ControlLoopStats:
     ticks: int = 0
@@ -82,6 +86,7 @@ async def control_loop(runtime: Runtime) -> None:
     stats = runtime.stats
     while True:
         next_s += period_s
+        scheduled_s = next_s
         delay_s = next_s - clock()
         if delay_s < -period_s:
             stats.missed_ticks += int(-delay_s / period_s)
@@ -93,7 +98,9 @@ async def control_loop(runtime: Runtime) -> None:
         except Exception:
             log.exception("control tick failed")
         stats.ticks += 1
-        stats.last_tick_ms = (clock() - start_s) * 1000.0
+        busy_s = clock() - start_s
+        stats.last_tick_ms = busy_s * 1000.0
+        runtime.engine.shedder.update(start_s - scheduled_s > LATE_FRACTION * period_s, busy_s / period_s)
 
 
 async def stop_runtime(runtime: Runtime) -> None:

@@ -21,7 +21,10 @@ The figures of a run (:class:`ServerRun`):
   received (its ``udp.received`` counter, read after the load generator ended: kernel drops on a
   full socket buffer), and ``missed_ticks`` the control periods the server skipped in the window.
 
-A run meets the target when p99 < 2 ms, CPU < 100 % of one core and no tick was missed.
+- ``shed_ticks``: ticks in the window that our server ran with load shedding (constant-velocity
+  prediction instead of the replay, :mod:`app.engine.shedding`); the naive baseline never sheds.
+
+A run meets the target when p99 < 2 ms, CPU < 100 % of one core, no tick was missed and none shed.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ class ServerRun:
     server_cpu_pct: float
     dropped: int
     missed_ticks: int
+    shed_ticks: int
     reports_lost: int
     lost_pct: float
     latency_samples: int
@@ -110,6 +114,8 @@ class ServerRun:
             misses.append("cpu")
         if self.missed_ticks:
             misses.append("missed ticks")
+        if self.shed_ticks:
+            misses.append("shed ticks")
         return tuple(misses)
 
     @property
@@ -264,6 +270,7 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
     ticks = int(end.stats["ticks"]) - int(start.stats["ticks"])
     clock_s = max(float(end.stats["t_s"]) - float(start.stats["t_s"]), 1e-9)
     missed = int(end.stats["missed_ticks"]) - int(start.stats["missed_ticks"])
+    shed = int(end.stats.get("shed_ticks", 0)) - int(start.stats.get("shed_ticks", 0))
     server_cpu_s = end.server_cpu_s - start.server_cpu_s
     loadgen_cpu_s = end.loadgen_cpu_s - start.loadgen_cpu_s
     other_s = (end.machine_busy_s - start.machine_busy_s) - server_cpu_s - loadgen_cpu_s
@@ -274,7 +281,7 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
     return ServerRun(
         server=kind, drones=config.drones, control_hz=config.control_hz, achieved_hz=ticks / clock_s,
         p50_ms=latency["p50_ms"], p99_ms=latency["p99_ms"], server_cpu_pct=100.0 * server_cpu_s / wall_s,
-        dropped=lost + missed, missed_ticks=missed, reports_lost=lost,
+        dropped=lost + missed, missed_ticks=missed, shed_ticks=shed, reports_lost=lost,
         lost_pct=100.0 * lost / max(int(loadgen["sent"]), 1), latency_samples=int(latency["count"]),
         commands_per_s=commands / wall_s,
         cpu_us_per_drone_tick=1e6 * server_cpu_s / drone_ticks if drone_ticks else None,

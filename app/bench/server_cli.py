@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from app.bench.server_bench import Comparison, ServerRun
 
 DEFAULT_SWEEP = "250,500,1000,2000"
-COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "p50 ms", "p99 ms", "cpu %", "missed", "lost",
+COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "p50 ms", "p99 ms", "cpu %", "missed", "shed", "lost",
            "sensor Hz", "loadgen %", "other %", "steal %", "target")
 
 
@@ -135,7 +135,7 @@ def sweep_dict(comparisons: Sequence[Comparison]) -> dict[str, Any]:
     chosen = next((c for c in comparisons if c.server.drones == largest), comparisons[-1])
     body = comparison_dict(chosen)
     body["target"] = {"p99_ms_below": TARGET_P99_MS, "server_cpu_pct_below": TARGET_CPU_PCT,
-                      "missed_ticks": 0}
+                      "missed_ticks": 0, "shed_ticks": 0}
     body["largest_drones"] = largest
     if any(c.baseline is not None for c in comparisons):
         body["baseline_largest_drones"] = baseline_largest
@@ -161,7 +161,8 @@ def table(runs: Sequence[dict[str, object]]) -> str:
         rows.append((
             _cell(run["server"]), _cell(run["drones"]), _cell(run["control_hz"], 0),
             _cell(run["achieved_hz"]), _cell(run["p50_ms"], 2), _cell(run["p99_ms"], 2),
-            _cell(run["server_cpu_pct"]), _cell(run["missed_ticks"]), _cell(run["reports_lost"]),
+            _cell(run["server_cpu_pct"]), _cell(run["missed_ticks"]), _cell(run.get("shed_ticks", 0)),
+            _cell(run["reports_lost"]),
             _cell(run["loadgen_hz"], 2), _cell(run["loadgen_cpu_pct"], 0), _cell(run["other_cpu_pct"], 0),
             _cell(run["steal_pct"], 0),
             "met" if run["meets_target"] else "missed: " + ", ".join(_strings(run.get("shortfalls"))),

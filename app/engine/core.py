@@ -22,6 +22,7 @@ from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick, encode_motor_array
 from app.engine.models import build_groups
 from app.engine.recording import record_tick
+from app.engine.shedding import LoadShedder
 from app.engine.snapshot import DroneSnapshot, drone_snapshot
 from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, TransitionError, next_mode
@@ -95,6 +96,8 @@ class Engine(CommandMixin):
         #: registry for lost drones only once one could be. Every write of a drone's ``last_seen_s``
         #: (:meth:`_touch`, registration) lowers it when needed.
         self._heard_since_s = math.inf
+        #: Told by the real-time loop how late and busy its ticks are (the evaluation never is).
+        self.shedder = LoadShedder()
         self.auth: ServerAuth | None = None
         if settings.drone_keys is not None:
             self.auth = ServerAuth(KeyStore.load(settings.drone_keys), settings.allow_unauthenticated,
@@ -298,6 +301,7 @@ class Engine(CommandMixin):
             live = (d.last_seen_s for d in self.registry.drones() if d.mode not in _NOT_LIVE)
             self._heard_since_s = min(live, default=math.inf)
         for group in self.groups.values():
+            group.replay = not self.shedder.shedding
             self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
 
     def flush_pending(self, now_s: float) -> None:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
-from app.control.predictor import Predictor
+from app.control.predictor import Predictor, predict_state
 from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import NO_SEQ, OutboundLog
@@ -66,6 +66,8 @@ class ControlGroup:
         self.estimator = estimator
         self.predictor = predictor
         self.outbound = OutboundLog(controller.motor_count)
+        #: Latency compensation replays the commands in flight (off while the engine sheds load).
+        self.replay = True
         self.max_capacity = max_capacity
         self.capacity = 0
         self.drones: list[DroneRecord | None] = []
@@ -211,13 +213,17 @@ class ControlGroup:
         self, slots: NDArray[np.intp], now_s: float, compensate: bool
     ) -> tuple[StateBatch, NDArray[np.float64] | None]:
         """The state to control from: the newest estimate carried to now, or — with latency
-        compensation — predicted to when the command lands, replaying the commands in flight."""
+        compensation — predicted to when the command lands, replaying the commands in flight
+        (extrapolated at constant velocity instead while :attr:`replay` is off: load shedding)."""
         if not compensate:
             return self.estimator.state(slots, now_s), None
         reading, read_at_s = self.estimator.reading(slots)
         age_s = np.clip(np.nan_to_num(now_s - read_at_s, nan=0.0), 0.0, None)
         rtt_s = self.delay_s[slots]
-        predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
+        if self.replay:
+            predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
+        else:
+            predicted = predict_state(reading, age_s + rtt_s)
         return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:

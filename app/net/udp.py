@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from app.fleet.drone import Address
+from app.net.batchsend import BatchSender, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
 
@@ -51,6 +52,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         clock: Callable[[], float],
         lookup: DroneLookup,
         latency_sample_every: int = LATENCY_SAMPLE_EVERY,
+        batch_sends: bool = True,
     ) -> None:
         if latency_sample_every < 1:
             raise ValueError(f"latency_sample_every must be at least 1, got {latency_sample_every}")
@@ -61,6 +63,8 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._after_batch: Callable[[float], None] | None = None
         self._batch_scheduled = False
         self._transport: asyncio.DatagramTransport | None = None
+        self._batch_sends = batch_sends
+        self._batch: BatchSender | None = None
         self._loop = asyncio.get_running_loop()
         self._arrivals: dict[Address, float] = {}
         self._sample_every = latency_sample_every
@@ -87,6 +91,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = cast(asyncio.DatagramTransport, transport)  # uvloop's is not a subclass
         sock = transport.get_extra_info("socket")
+        self._batch = open_batch_sender(sock) if self._batch_sends else None
         if sock is not None:
             for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 try:
@@ -148,14 +153,37 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
                   now_s: float) -> None:
-        """:meth:`send` for a tick's commands; with nothing impaired, one tight loop of ``sendto``."""
+        """:meth:`send` for a tick's commands. With nothing impaired they leave in one ``sendmmsg``
+        call where the system has it (:mod:`app.net.batchsend`; their latency samples are taken when
+        the call returns), else — and for whatever the kernel did not take — one ``sendto`` each."""
         impairment, transport = self._impairment, self._transport
         if not impairment.all_clear or transport is None or transport.is_closing():
             for datagram, address, drone_id in zip(datagrams, addresses, drone_ids, strict=True):
                 self.send(datagram, address, drone_id, now_s)
             return
         impairment.counters.planned += len(datagrams)
-        sendto, arrivals, counters = transport.sendto, self._arrivals, self.counters
+        done = 0
+        if self._batch is not None and not cast(Any, transport).get_write_buffer_size():
+            done = self._batch.send(datagrams, addresses)
+            self.counters.sent += done
+            self._sample_sent(addresses[:done])
+        if done < len(datagrams):
+            self._send_each(datagrams[done:], addresses[done:])
+
+    def _sample_sent(self, addresses: list[Address]) -> None:
+        """Latency samples of the arrivals whose drone was just sent a command (all at one time)."""
+        arrivals = self._arrivals
+        if not arrivals:
+            return
+        sent_s = time.perf_counter()
+        for address in addresses:
+            arrived = arrivals.pop(address, None)
+            if arrived is not None:
+                self.latency.add((sent_s - arrived) * 1000.0)
+
+    def _send_each(self, datagrams: list[bytes], addresses: list[Address]) -> None:
+        assert self._transport is not None
+        sendto, arrivals, counters = self._transport.sendto, self._arrivals, self.counters
         for datagram, address in zip(datagrams, addresses, strict=True):
             try:
                 sendto(datagram, address)

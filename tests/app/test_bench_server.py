@@ -170,11 +170,12 @@ def test_bad_sweep_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture
     assert _parser().parse_args(["server", "--sweep"]).sweep == [250, 500, 1000, 2000]
 
 
-def _run(server: str, drones: int, p99_ms: float, cpu_pct: float, missed: int) -> ServerRun:
+def _run(server: str, drones: int, p99_ms: float, cpu_pct: float, missed: int, shed: int = 0) -> ServerRun:
     return ServerRun(
         server="dumbdrone" if server == "ours" else "naive", drones=drones, control_hz=50.0,
         achieved_hz=50.0 - missed, p50_ms=p99_ms / 2, p99_ms=p99_ms, server_cpu_pct=cpu_pct,
-        dropped=missed, missed_ticks=missed, reports_lost=0, lost_pct=0.0, latency_samples=100,
+        dropped=missed, missed_ticks=missed, shed_ticks=shed, reports_lost=0, lost_pct=0.0,
+        latency_samples=100,
         commands_per_s=1.0, cpu_us_per_drone_tick=cpu_pct, registration_s=0.1, loadgen_hz=20.0,
         loadgen_max_lag_ms=1.0, loadgen_cpu_pct=5.0, other_cpu_pct=0.0, steal_pct=0.0, warning=None,
     )
@@ -185,6 +186,7 @@ def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
     assert _run("ours", 10, 2.0, 50.0, 0).shortfalls == ("p99",)
     assert _run("ours", 10, 1.0, 100.0, 0).shortfalls == ("cpu",)
     assert _run("ours", 10, 1.0, 50.0, 1).shortfalls == ("missed ticks",)
+    assert _run("ours", 10, 1.0, 50.0, 0, shed=3).shortfalls == ("shed ticks",)
     assert not _run("ours", 10, 1.0, 50.0, 1).meets_target
     sweep = [
         Comparison(_run("ours", 250, 0.5, 20.0, 0), _run("naive", 250, 1.5, 80.0, 0)),

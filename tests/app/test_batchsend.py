@@ -1,0 +1,114 @@
+"""Batched sends over real loopback sockets: every datagram reaches its own address, in order."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import sys
+
+import pytest
+
+from app.fleet.drone import Address
+from app.net.batchsend import SOCKADDR_BYTES, open_batch_sender, pack_sockaddr
+from app.net.impairment import Impairment
+from app.net.udp import open_endpoint
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="sendmmsg is Linux's")
+
+
+def _receivers(count: int, host: str = "127.0.0.1") -> list[socket.socket]:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    receivers = []
+    for _ in range(count):
+        receiver = socket.socket(family, socket.SOCK_DGRAM)
+        receiver.bind((host, 0))
+        receiver.settimeout(2.0)
+        receivers.append(receiver)
+    return receivers
+
+
+def _address(receiver: socket.socket) -> Address:
+    host, port = receiver.getsockname()[:2]
+    return (host, port)
+
+
+def test_sockaddrs_are_packed_as_the_kernel_reads_them() -> None:
+    v4 = pack_sockaddr(("127.0.0.1", 14444))
+    assert len(v4) == SOCKADDR_BYTES and v4[2:8] == bytes([0x38, 0x6C, 127, 0, 0, 1])
+    v6 = pack_sockaddr(("::1", 14444))
+    assert int.from_bytes(v6[:2], sys.byteorder) == socket.AF_INET6 and v6[8:24] == bytes(15) + b"\x01"
+
+
+def test_one_call_delivers_every_datagram_to_its_own_address() -> None:
+    receivers = _receivers(5)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+        sender.setblocking(False)
+        batch = open_batch_sender(sender)
+        assert batch is not None
+        addresses = [_address(receiver) for receiver in receivers] * 2
+        datagrams = [b"M%d/0/0/0:q%d" % (index, index) for index in range(len(addresses))]
+        assert batch.send(datagrams, addresses) == len(datagrams) and batch.calls == 1
+        for index, receiver in enumerate(receivers):
+            assert receiver.recv(64) == datagrams[index]
+            assert receiver.recv(64) == datagrams[index + len(receivers)]
+        assert batch.send([], []) == 0
+    for receiver in receivers:
+        receiver.close()
+
+
+def test_ipv6_addresses_are_sent_too() -> None:
+    try:
+        receivers = _receivers(2, "::1")
+    except OSError:
+        pytest.skip("no IPv6 loopback on this machine")
+    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as sender:
+        batch = open_batch_sender(sender)
+        assert batch is not None
+        assert batch.send([b"a", b"bb"], [_address(receiver) for receiver in receivers]) == 2
+        assert [receiver.recv(8) for receiver in receivers] == [b"a", b"bb"]
+    for receiver in receivers:
+        receiver.close()
+
+
+def test_the_endpoint_sends_a_tick_in_one_call_and_counts_it() -> None:
+    receivers = _receivers(3)
+
+    async def run() -> tuple[int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        try:
+            addresses = [_address(receiver) for receiver in receivers]
+            endpoint.send_many([b"M1", b"M2", b"M3"], addresses, [1, 2, 3], 0.0)
+            assert endpoint._batch is not None
+            return endpoint.counters.sent, endpoint._batch.calls
+        finally:
+            endpoint.close()
+
+    assert asyncio.run(run()) == (3, 1)
+    assert [receiver.recv(8) for receiver in receivers] == [b"M1", b"M2", b"M3"]
+    for receiver in receivers:
+        receiver.close()
+
+
+def test_a_datagram_the_kernel_refuses_leaves_the_rest_to_one_send_each() -> None:
+    receivers = _receivers(2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+        sender.setblocking(False)
+        batch = open_batch_sender(sender)
+        assert batch is not None
+        addresses = [_address(receivers[0]), ("127.0.0.1", 0), _address(receivers[1])]
+        assert batch.send([b"one", b"bad", b"two"], addresses) == 1  # port 0 cannot be sent to
+        assert receivers[0].recv(8) == b"one"
+
+    async def run() -> int:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        try:
+            endpoint.send_many([b"one", b"bad", b"two"], addresses, [1, 2, 3], 0.0)
+            await asyncio.sleep(0)
+            return endpoint.counters.send_errors + endpoint.counters.receive_errors
+        finally:
+            endpoint.close()
+
+    assert asyncio.run(run()) == 1  # the refused one is counted (raised, or reported by the loop)
+    assert [receiver.recv(8) for receiver in receivers] == [b"one", b"two"]
+    for receiver in receivers:
+        receiver.close()

@@ -1,0 +1,55 @@
+"""Load shedding: entered after late ticks in a row, left after relaxed ones, never flapping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.engine.core import Engine
+from app.engine.shedding import LoadShedder
+from app.settings import ServerSettings
+from protocol import SensorReport, encode
+
+
+def test_sheds_after_late_ticks_in_a_row_and_recovers_after_relaxed_ones() -> None:
+    shedder = LoadShedder(enter_after=3, leave_after=4, relaxed_fraction=0.5)
+    assert [shedder.update(late, 0.9) for late in (True, True, False, True, True)] == [False] * 5
+    assert shedder.update(True, 0.9)  # the third late tick in a row
+    assert [shedder.update(False, 0.3) for _ in range(3)] == [True] * 3
+    assert shedder.update(False, 0.8)  # busy: the relaxed run starts again
+    assert [shedder.update(False, 0.3) for _ in range(4)] == [True, True, True, False]
+    assert shedder.shed_ticks == 8
+
+
+@pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(relaxed_fraction=0.0)])
+def test_rejects_settings_that_cannot_work(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError):
+        LoadShedder(**bad)  # type: ignore[arg-type]
+
+
+class _Quiet:
+    def send(self, datagram: bytes, address: tuple[str, int], drone_id: int | None, now_s: float) -> None:
+        pass
+
+
+def _motors_after(shedding: bool) -> np.ndarray:
+    engine = Engine(ServerSettings(console=False, view=False), _Quiet())
+    address = ("127.0.0.1", 40100)
+    engine.on_datagram(b"N/2/quad/4", address, 0.0)
+    engine.shedder.shedding = shedding
+    for tick in range(1, 30):
+        now_s = 0.02 * tick
+        report = SensorReport(position_m=(0.0, 2.0 + 0.01 * tick, 0.0), rotation_rad=(0.1, 0.0, 0.0),
+                              seq=tick)
+        engine.on_datagram(encode(report), address, now_s - 0.01)
+        engine.tick(now_s)
+    group = engine.group(engine.registry.by_id(1))
+    assert group.replay is not shedding
+    return np.array(engine.registry.by_id(1).last_motors_pct)
+
+
+def test_a_shedding_engine_still_flies_on_the_cheap_prediction() -> None:
+    full, cheap = _motors_after(False), _motors_after(True)
+    assert np.all((cheap > 0.0) & (cheap < 100.0))
+    assert not np.allclose(full, cheap)  # a different prediction, so a different command
+    assert np.allclose(full, cheap, atol=25.0)  # but still a command for the same drone and target
