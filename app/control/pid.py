@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import clamp, nan_to
+from app.control.frames import nan_to
 
 if TYPE_CHECKING:
     from app.airframes.gains import LoopGains
@@ -286,13 +286,15 @@ class PidBank:
         old = self._state[:, index]
         dt = dt_s[:, None]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            valid = np.isfinite(measurement + setpoint) & (dt > 0) & (dt < np.inf)
+            valid = np.isfinite(measurement + setpoint)
+            valid &= (dt > 0) & (dt < np.inf)
             new = self._step(
                 self._params[:, index], old, measurement, setpoint, dt, rate, saturation, gain_scale
             )
-        state = new if valid.all() else np.where(valid, new, old)
-        self._state[:, index] = state
-        return BankTerms(state[_ERROR], state[_P], state[_I], state[_D], state[_OUTPUT], state[_RATE])
+        if not valid.all():
+            np.copyto(new, old, where=~valid)
+        self._state[:, index] = new
+        return BankTerms(new[_ERROR], new[_P], new[_I], new[_D], new[_OUTPUT], new[_RATE])
 
     def _step(
         self,
@@ -305,12 +307,14 @@ class PidBank:
         saturation: NDArray[np.int8] | None,
         gain_scale: FloatArray | None,
     ) -> FloatArray:
-        """The new state block of every row (rows with bad inputs are discarded by the caller)."""
+        """The new state block of every row (rows with bad inputs are discarded by the caller).
+        Without a derivative the output is P + I (no + 0.0 for D: a −0.0 output may stay −0.0)."""
         uses_i, uses_d, filters = self._uses
         new = np.empty_like(old)
-        error = self._wrap(setpoint - measurement)
-        kp = par[_KP] if gain_scale is None else par[_KP] * gain_scale[:, None]
-        np.multiply(kp, error, out=new[_P])
+        error = np.subtract(setpoint, measurement, out=new[_ERROR])
+        self._wrap_in_place(error)
+        scale = None if gain_scale is None else gain_scale[:, None]
+        np.multiply(par[_KP] if scale is None else par[_KP] * scale, error, out=new[_P])
         if uses_d:
             new[_RATE] = self._filtered_rate(old, par, measurement, dt, rate, filters)
             np.multiply(par[_KD], new[_RATE], out=new[_D])
@@ -319,16 +323,17 @@ class PidBank:
             new[_RATE] = 0.0 if rate is None else nan_to(rate, 0.0)
             new[_D] = 0.0
         if uses_i:
-            ki = par[_KI] if gain_scale is None else par[_KI] * gain_scale[:, None]
-            new[_INTEGRAL] = self._integrate(
-                old[_INTEGRAL], par, ki, error, new[_P] + new[_D], dt, saturation
-            )
+            ki = par[_KI] if scale is None else par[_KI] * scale
+            self._integrate(new, old[_INTEGRAL], par, ki, dt, saturation, uses_d)
         else:
             new[_INTEGRAL] = 0.0
-        new[_OUTPUT] = clamp(new[_P] + new[_INTEGRAL] + new[_D], par[_OUT_MIN], par[_OUT_MAX])
+        output = np.add(new[_P], new[_INTEGRAL], out=new[_OUTPUT])
+        if uses_d:
+            output += new[_D]
+        np.maximum(output, par[_OUT_MIN], out=output)
+        np.minimum(output, par[_OUT_MAX], out=output)
         new[_PREVIOUS] = measurement
         new[_HAS_PREVIOUS] = 1.0
-        new[_ERROR] = error
         new[_I] = new[_INTEGRAL]
         return new
 
@@ -336,10 +341,16 @@ class PidBank:
         if not self._wraps:
             return delta
         wrapped = delta.copy()
+        self._wrap_in_place(wrapped)
+        return wrapped
+
+    def _wrap_in_place(self, delta: FloatArray) -> None:
         for axis in self._wrapped_axes:
             period = float(self._period[axis])
-            wrapped[:, axis] = np.mod(delta[:, axis] + 0.5 * period, period) - 0.5 * period
-        return wrapped
+            column = delta[:, axis]
+            column += 0.5 * period
+            np.mod(column, period, out=column)
+            column -= 0.5 * period
 
     def _filtered_rate(
         self,
@@ -351,29 +362,48 @@ class PidBank:
         filters: bool,
     ) -> FloatArray:
         has_previous = old[_HAS_PREVIOUS] > 0
-        differenced = np.where(has_previous, self._wrap(measurement - old[_PREVIOUS]) / dt, 0.0)
-        raw = differenced if rate is None else np.where(np.isfinite(rate), rate, differenced)
+        finite_rate = np.isfinite(rate) if rate is not None else None
+        if rate is not None and finite_rate is not None and finite_rate.all():
+            raw = rate  # the differenced rate would be unused
+        else:
+            raw = np.where(has_previous, self._wrap(measurement - old[_PREVIOUS]) / dt, 0.0)
+            if rate is not None and finite_rate is not None:
+                raw = np.where(finite_rate, rate, raw)
         if not filters:
             return raw
         alpha = dt / (dt + par[_TAU])
         previous_rate = old[_RATE]
         return np.where(has_previous, previous_rate + alpha * (raw - previous_rate), raw)
 
+    @staticmethod
     def _integrate(
-        self,
+        new: FloatArray,
         integral: FloatArray,
         par: FloatArray,
         ki: FloatArray,
-        error: FloatArray,
-        p_plus_d: FloatArray,
         dt: FloatArray,
         saturation: NDArray[np.int8] | None,
-    ) -> FloatArray:
-        unbounded = p_plus_d + integral
-        up = (error > 0) & (ki > 0)
-        down = (error < 0) & (ki > 0)
-        frozen = (up & (unbounded >= par[_OUT_MAX])) | (down & (unbounded <= par[_OUT_MIN]))
+        uses_d: bool,
+    ) -> None:
+        """new[_INTEGRAL] from the integral, frozen where growing would push further into a
+        saturation: of the output (P + D + I beyond its bounds) or the ``saturation`` flags."""
+        error = new[_ERROR]
+        unbounded = new[_P] + new[_D] if uses_d else new[_P].copy()
+        unbounded += integral
+        growing = ki > 0
+        up = (error > 0) & growing
+        down = (error < 0) & growing
+        up_stop = unbounded >= par[_OUT_MAX]
+        down_stop = unbounded <= par[_OUT_MIN]
         if saturation is not None:
-            frozen |= (up & (saturation > 0)) | (down & (saturation < 0))
-        grown = np.where(frozen, integral, integral + ki * error * dt)
-        return clamp(grown, par[_I_MIN], par[_I_MAX])
+            up_stop |= saturation > 0
+            down_stop |= saturation < 0
+        up &= up_stop
+        down &= down_stop
+        up |= down
+        grown = np.multiply(ki, error, out=new[_INTEGRAL])
+        grown *= dt
+        grown += integral
+        np.copyto(grown, integral, where=up)
+        np.maximum(grown, par[_I_MIN], out=grown)
+        np.minimum(grown, par[_I_MAX], out=grown)
