@@ -22,7 +22,6 @@ from app.airframes import Gains
 from app.control.frames import (
     Trig,
     body_to_euler_rates,
-    clamp,
     euler_rates_to_body,
     nan_to,
     rows_differ,
@@ -92,22 +91,25 @@ class AttitudeStage:
         """Rate setpoints for ``slots``; ``gyro_rad_s`` rows of NaN mean "no gyro"."""
         has_gyro = rows_finite(gyro_rad_s)
         body_rates = gyro_rad_s
-        if not has_gyro.all():
+        every_gyro = bool(has_gyro.all())  # then every rate is finite: NaN replacement is a no-op
+        if not every_gyro:
             rows = np.flatnonzero(~has_gyro)
             body_rates = gyro_rad_s.copy()
             derived = self.derivative.update(slots[rows], attitude_rad[rows], dt_s[rows])
             body_rates[rows] = euler_rates_to_body(attitude_rad[rows], derived)
-        euler_rates = (
-            body_to_euler_rates(attitude_rad, nan_to(body_rates, 0.0)) if self.bank.uses_derivative else None
-        )
+        measured = body_rates if every_gyro else nan_to(body_rates, 0.0)
+        euler_rates = body_to_euler_rates(attitude_rad, measured) if self.bank.uses_derivative else None
         terms = self.bank.update(
             slots, attitude_rad, setpoint_rad, dt_s, rate=euler_rates, gain_scale=gain_scale
         )
-        braking = np.sqrt(2.0 * self._braking[slots] * np.abs(terms.error))
-        rate_sp = clamp(terms.output, -braking, braking)
+        braking = np.abs(terms.error)
+        braking *= 2.0 * self._braking[slots]
+        np.sqrt(braking, out=braking)
+        rate_sp = np.maximum(terms.output, -braking)
+        np.minimum(rate_sp, braking, out=rate_sp)
         terms = BankTerms(terms.error, terms.p, terms.i, terms.d, rate_sp, terms.measured_rate)
         setpoint = euler_rates_to_body(attitude_rad, rate_sp, trig)
-        return AttitudeOutput(setpoint, nan_to(body_rates, 0.0), terms)
+        return AttitudeOutput(setpoint, measured, terms)
 
 
 class AttitudeDerivative:

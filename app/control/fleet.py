@@ -166,9 +166,10 @@ class FleetController:
         Rows with ``motors_on`` False get zero motors and their slot's state reset.
         """
         on = target.motors_on
-        if not on.all():
+        all_on = bool(on.all())
+        if not all_on:
             self._reset_slots(slots[~on])
-        dt = np.where(on, dt_s, np.nan)
+        dt = dt_s if all_on else np.where(on, dt_s, np.nan)
         scale = None if delay_s is None else self.gain_scale(slots, delay_s)
         trig = Trig.of(state.rotation_rad)
         position, tilt, attitude_sp = self._outer(slots, state, target, dt, scale, trig)
@@ -185,11 +186,11 @@ class FleetController:
         )
         wrench = np.concatenate((tilt.thrust_n[:, None], rate.torque_n_m), axis=1)
         mix = self.mixer.mix(nan_to(wrench, 0.0))
-        self._mix_saturation[slots] = np.where(on[:, None], mix.saturation, 0)
+        self._mix_saturation[slots] = mix.saturation if all_on else np.where(on[:, None], mix.saturation, 0)
         self._accel_saturation[slots] = np.where((on & target.hold_position)[:, None], tilt.saturation, 0)
-        motors = np.where(on[:, None], mix.motors_pct, 0.0)
+        motors = mix.motors_pct if all_on else np.where(on[:, None], mix.motors_pct, 0.0)
         loops = self._loops(position.position, position.velocity, attitude.terms, rate.terms)
-        return ControlOutput(motors, on & mix.saturated, loops)
+        return ControlOutput(motors, mix.saturated if all_on else on & mix.saturated, loops)
 
     def _outer(
         self,
@@ -202,7 +203,7 @@ class FleetController:
     ) -> tuple[PositionOutput, TiltThrust, FloatArray]:
         """Position stage → acceleration → tilt and collective; the attitude setpoint (n, 3) takes
         the operator's pitch and roll for drones that do not hold a position."""
-        saturation = self._accel_saturation[slots].copy()
+        saturation = self._accel_saturation[slots]
         saturation[:, 1] = self._mix_saturation[slots, THRUST]
         position = self.position.update(
             slots,

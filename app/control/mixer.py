@@ -75,35 +75,47 @@ class Mixer:
         tilt = self._tilt_columns.T @ wrench[:, PITCH:].T
         spread = tilt.max(axis=0) - tilt.min(axis=0)
         top = self.max_thrust_n
-        tilt_scale = np.where(spread > top, top / np.maximum(spread, _EPS_N), 1.0)
-        tilt *= tilt_scale
+        over = spread > top
+        any_limited = bool(over.any())
+        limited = over
+        if any_limited:
+            tilt_scale = np.where(over, top / np.maximum(spread, _EPS_N), 1.0)
+            tilt *= tilt_scale
+            limited = tilt_scale < 1.0
         yaw = self._yaw_column[:, None] * wrench[:, YAW]
         wanted = wrench[:, THRUST] / self.motor_count
         collective, yaw_scale = self._fit(wanted, tilt, yaw)
-        thrust = clamp(collective + tilt + yaw_scale * yaw, 0.0, top).T
+        thrust = collective + tilt
+        thrust += yaw if yaw_scale is None else yaw_scale * yaw
+        thrust = clamp(thrust, 0.0, top).T
         saturation = np.zeros((wrench.shape[0], 4), dtype=np.int8)
         shift = collective - wanted
         saturation[:, THRUST] = (shift < -_EPS_N).astype(np.int8) - (shift > _EPS_N)
-        saturation[:, YAW] = np.where(yaw_scale < 1.0 - 1e-9, np.sign(wrench[:, YAW]), 0)
-        limited = tilt_scale < 1.0
-        saturation[:, PITCH] = np.where(limited, np.sign(wrench[:, PITCH]), 0)
-        saturation[:, ROLL] = np.where(limited, np.sign(wrench[:, ROLL]), 0)
-        saturated = (saturation[:, THRUST] != 0) | (saturation[:, YAW] != 0) | limited
+        saturated = saturation[:, THRUST] != 0
+        if yaw_scale is not None:
+            saturation[:, YAW] = np.where(yaw_scale < 1.0 - 1e-9, np.sign(wrench[:, YAW]), 0)
+            saturated |= saturation[:, YAW] != 0
+        if any_limited:
+            saturation[:, PITCH:] = np.where(limited[:, None], np.sign(wrench[:, PITCH:]), 0)
+            saturated |= limited
         return MixResult(
             self.thrust_to_pct(thrust), thrust, thrust @ self.allocation.T, saturation, saturated
         )
 
-    def _fit(self, wanted: FloatArray, tilt: FloatArray, yaw: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _fit(
+        self, wanted: FloatArray, tilt: FloatArray, yaw: FloatArray
+    ) -> tuple[FloatArray, FloatArray | None]:
         """Collective per motor and yaw scale (both (n,)): the collective nearest ``wanted`` at
         which tilt and yaw fit; if there is none, the yaw scale that fits around the collective
-        placed best for yaw. ``tilt`` and ``yaw`` are (motors, n)."""
+        placed best for yaw. ``tilt`` and ``yaw`` are (motors, n). The yaw scale is None where
+        every row fits (all 1)."""
         top = self.max_thrust_n
         tilt_low, tilt_high = -tilt.min(axis=0), top - tilt.max(axis=0)
         both = tilt + yaw
         low, high = -both.min(axis=0), top - both.max(axis=0)
         fits = low <= high
         if fits.all():
-            return clamp(wanted, low, high), np.ones_like(wanted)
+            return clamp(wanted, low, high), None
         middle = clamp(0.5 * (low + high), tilt_low, tilt_high)
         with np.errstate(divide="ignore", invalid="ignore"):
             room = np.where(

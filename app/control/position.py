@@ -88,8 +88,8 @@ class PositionStage:
         gain_scale: FloatArray | None = None,
     ) -> PositionOutput:
         """Acceleration setpoints; x/z of rows that do not hold position are reset and zero."""
-        idle = ~hold_position[:, None] & _HORIZONTAL
-        if idle.any():  # reset, then skip (a NaN setpoint leaves a loop untouched at zero)
+        idle = None if hold_position.all() else ~hold_position[:, None] & _HORIZONTAL
+        if idle is not None:  # reset, then skip (a NaN setpoint leaves a loop untouched at zero)
             self.position.reset_where(slots, idle)
             self.velocity.reset_where(slots, idle)
             target_m = np.where(idle, np.nan, target_m)
@@ -97,13 +97,15 @@ class PositionStage:
             slots, position_m, target_m, dt_s, rate=velocity_m_s, gain_scale=gain_scale
         )
         speed_sp = self._limit_speed(slots, pos)
-        if idle.any():
+        if idle is not None:
             speed_sp = np.where(idle, np.nan, speed_sp)
         vel = self.velocity.update(
             slots, velocity_m_s, speed_sp, dt_s, saturation=saturation, gain_scale=gain_scale
         )
-        accel = vel.output + self.drag_per_kg * speed_sp
-        accel = np.where(idle, 0.0, accel)
+        accel = self.drag_per_kg * speed_sp
+        accel += vel.output
+        if idle is not None:
+            accel[idle] = 0.0
         return PositionOutput(accel, pos, vel)
 
     def _limit_speed(self, slots: NDArray[np.intp], position: BankTerms) -> FloatArray:
@@ -117,10 +119,11 @@ class PositionStage:
         speed = np.hypot(velocity[:, 0], velocity[:, 2])
         scale = np.where(speed > allowed, allowed / np.maximum(speed, 1e-12), 1.0)
         vertical = np.sqrt(2.0 * braking[:, 1] * np.abs(error[:, 1]))
-        return np.stack(
-            (velocity[:, 0] * scale, clamp(velocity[:, 1], -vertical, vertical), velocity[:, 2] * scale),
-            axis=1,
-        )
+        speed_sp = np.empty_like(velocity)
+        np.multiply(velocity[:, 0], scale, out=speed_sp[:, 0])
+        np.minimum(np.maximum(velocity[:, 1], -vertical), vertical, out=speed_sp[:, 1])
+        np.multiply(velocity[:, 2], scale, out=speed_sp[:, 2])
+        return speed_sp
 
 
 @dataclass(frozen=True, slots=True)
