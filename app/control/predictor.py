@@ -205,10 +205,13 @@ class Predictor:
         flight = _Flight(reading, rates, wrench[-1])
         leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
         longest: list[float] = inside.max(axis=1).tolist()
+        lead_decay = 1.0 - np.exp(-before / self._tau) if any(leads) else before
         for age in range(wrench.shape[0] - 1, -1, -1):
             command = wrench[age]
             if leads[age]:
-                flight.applied += (command - flight.applied) * (1.0 - np.exp(-before[age] / self._tau))
+                gap = command - flight.applied
+                gap *= lead_decay[age]
+                flight.applied += gap
             if longest[age] <= 0.0:
                 continue
             pieces = max(1, math.ceil(longest[age] / _MAX_STEP_S))
@@ -280,9 +283,11 @@ class _Flight:
     """The state being replayed, component-major (3, n) (mutable scratch of :meth:`Predictor._simulate`)."""
 
     def __init__(self, reading: StateBatch, rates: FloatArray, applied: FloatArray) -> None:
-        self.position = _finite_columns(reading.position_m)
-        self.velocity = _finite_columns(reading.velocity_m_s)
-        self.rotation = _finite_columns(reading.rotation_rad)
+        columns = np.concatenate((reading.position_m, reading.velocity_m_s, reading.rotation_rad), axis=1).T
+        start = np.ascontiguousarray(columns)
+        if not np.isfinite(start).all():
+            np.nan_to_num(start, copy=False)
+        self.position, self.velocity, self.rotation = start[0:3], start[3:6], start[6:9]
         self.has_gyro = rows_finite(rates)
         self.rates = np.where(self.has_gyro, rates.T, 0.0)
         self.applied = applied.copy()
@@ -291,6 +296,11 @@ class _Flight:
         """The replayed state, (n, 3) again, NaN wherever ``reading`` was."""
         self.rotation[0] = wrap_angle(self.rotation[0])
         rates = np.where(self.has_gyro[:, None], self.rates.T, math.nan)
+        given = reading.position_m + reading.velocity_m_s
+        given += reading.rotation_rad
+        given += reading.rates_rad_s
+        if not np.isnan(given).any():  # NaN anywhere in the reading makes its sum NaN there
+            return StateBatch(self.position.T, self.velocity.T, self.rotation.T, rates)
         return StateBatch(
             _nan_where(reading.position_m, self.position.T),
             _nan_where(reading.velocity_m_s, self.velocity.T),
@@ -321,14 +331,6 @@ def _spans(sent_at: FloatArray, start: FloatArray, now_s: float) -> tuple[FloatA
     if not np.isfinite(before).all():
         before = np.nan_to_num(before, posinf=1e3)
     return before, inside
-
-
-def _finite_columns(values: FloatArray) -> FloatArray:
-    """(n, 3) → (3, n), NaN as 0 and infinities as the largest floats (as np.nan_to_num)."""
-    columns = values.T.copy()
-    if not np.isfinite(columns).all():
-        np.nan_to_num(columns, copy=False)
-    return columns
 
 
 def _nan_where(given: FloatArray, new: FloatArray) -> FloatArray:
