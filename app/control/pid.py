@@ -337,13 +337,6 @@ class PidBank:
         new[_I] = new[_INTEGRAL]
         return new
 
-    def _wrap(self, delta: FloatArray) -> FloatArray:
-        if not self._wraps:
-            return delta
-        wrapped = delta.copy()
-        self._wrap_in_place(wrapped)
-        return wrapped
-
     def _wrap_in_place(self, delta: FloatArray) -> None:
         for axis in self._wrapped_axes:
             period = float(self._period[axis])
@@ -366,7 +359,9 @@ class PidBank:
         if rate is not None and finite_rate is not None and finite_rate.all():
             raw = rate  # the differenced rate would be unused
         else:
-            raw = np.where(has_previous, self._wrap(measurement - old[_PREVIOUS]) / dt, 0.0)
+            delta = measurement - old[_PREVIOUS]
+            self._wrap_in_place(delta)
+            raw = np.where(has_previous, delta / dt, 0.0)
             if rate is not None and finite_rate is not None:
                 raw = np.where(finite_rate, rate, raw)
         if not filters:
