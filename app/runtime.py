@@ -23,10 +23,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-#: A tick that starts more than this fraction of a period after its time counts as late.
-LATE_FRACTION = 0.25
-
-
 @dataclass(slots=True)
 class ControlLoopStats:
     ticks: int = 0
@@ -100,7 +96,7 @@ async def control_loop(runtime: Runtime) -> None:
         stats.ticks += 1
         busy_s = clock() - start_s
         stats.last_tick_ms = busy_s * 1000.0
-        runtime.engine.shedder.update(start_s - scheduled_s > LATE_FRACTION * period_s, busy_s / period_s)
+        runtime.engine.shedder.update(start_s - scheduled_s > period_s, busy_s / period_s)
 
 
 async def stop_runtime(runtime: Runtime) -> None:

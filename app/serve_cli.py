@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import logging
 import secrets
 import sys
@@ -100,6 +101,21 @@ def _check_keys(settings: ServerSettings) -> str:
     return ""
 
 
+#: Allocations between young-generation collections in the server (CPython's default is 700).
+GC_YOUNG_THRESHOLD = 50_000
+
+
+def quiet_garbage_collector() -> None:
+    """Fewer, cheaper collections for the real-time server: what exists once it is up (modules,
+    the app, the fleet's arrays) is frozen out of every collection, and the young generation is
+    collected every 50 000 allocations instead of 700. Every report allocates a few short-lived
+    objects; with the defaults, collecting them cost ~6 % of the server's CPU at 1000 drones."""
+    gc.collect()
+    gc.freeze()
+    _, middle, old = gc.get_threshold()
+    gc.set_threshold(GC_YOUNG_THRESHOLD, middle, old)
+
+
 def serve(settings: ServerSettings, log_level: str = "warning") -> int:
     import uvicorn
 
@@ -112,6 +128,7 @@ def serve(settings: ServerSettings, log_level: str = "warning") -> int:
             holder[0].should_exit = True
 
     def ready(runtime: Runtime) -> None:
+        quiet_garbage_collector()
         host, port = runtime.endpoint.local_address
         print(f"dumbdrone serve: drones on udp {host}:{port}, "
               f"API on http://{settings.http_host}:{settings.http_port}/", file=sys.stderr, flush=True)

@@ -11,17 +11,19 @@ from app.settings import ServerSettings
 from protocol import SensorReport, encode
 
 
-def test_sheds_after_late_ticks_in_a_row_and_recovers_after_relaxed_ones() -> None:
-    shedder = LoadShedder(enter_after=3, leave_after=4, relaxed_fraction=0.5)
-    assert [shedder.update(late, 0.9) for late in (True, True, False, True, True)] == [False] * 5
-    assert shedder.update(True, 0.9)  # the third late tick in a row
-    assert [shedder.update(False, 0.3) for _ in range(3)] == [True] * 3
-    assert shedder.update(False, 0.8)  # busy: the relaxed run starts again
-    assert [shedder.update(False, 0.3) for _ in range(4)] == [True, True, True, False]
+def test_sheds_after_busy_ticks_in_a_row_and_recovers_after_relaxed_ones() -> None:
+    shedder = LoadShedder(enter_after=3, leave_after=4, busy_fraction=0.6, relaxed_fraction=0.3)
+    assert [shedder.update(False, used) for used in (0.7, 0.9, 0.5, 0.8, 0.1)] == [False] * 5
+    assert not shedder.update(True, 0.1) and not shedder.update(False, 0.65)
+    assert shedder.update(True, 0.2)  # the third overloaded tick in a row: late counts as busy
+    assert [shedder.update(False, 0.2) for _ in range(3)] == [True] * 3
+    assert shedder.update(False, 0.4)  # neither busy nor relaxed: the relaxed run starts again
+    assert [shedder.update(False, 0.2) for _ in range(4)] == [True, True, True, False]
     assert shedder.shed_ticks == 8
 
 
-@pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(relaxed_fraction=0.0)])
+@pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(relaxed_fraction=0.0),
+                                 dict(relaxed_fraction=1.5)])
 def test_rejects_settings_that_cannot_work(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         LoadShedder(**bad)  # type: ignore[arg-type]
