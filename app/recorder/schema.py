@@ -12,8 +12,10 @@ A column is NULL when the drone did not send that sensor (and SQLite stores NaN 
     address TEXT                    the drone's UDP address, "host:port"
     airframe TEXT                   "quad", "hexa", "octo"
     protocol_version INTEGER        1 or 2
-    started_s REAL, ended_s REAL NULL, end_reason TEXT NULL   (NULL while flying, or if the
-                                    server died before the flight ended)
+    started_s REAL, ended_s REAL NULL, end_reason TEXT NULL   (NULL while flying; a flight
+                                    the server died in is closed by the next server that opens
+                                    the file: end_reason "server stopped", ended_s the time of
+                                    its last recorded row)
 
 ``sensor`` — one row per sensor report::
 
@@ -87,6 +89,15 @@ INSERT_FLIGHT = (
     "VALUES (?, ?, ?, ?, ?, ?)"
 )
 END_FLIGHT = "UPDATE flights SET ended_s = ?, end_reason = ? WHERE flight_id = ?"
+#: A recorder is the file's only writer: a flight still open when one starts was left by a server
+#: that died. It ends at its last row (each table's newest time, by its (flight_id, t_s) index).
+ORPHAN_REASON = "server stopped"
+CLOSE_ORPHANED_FLIGHTS = (
+    f"UPDATE flights SET end_reason = '{ORPHAN_REASON}', ended_s = max(started_s, "
+    + ", ".join(f"coalesce((SELECT max(t_s) FROM {table} WHERE {table}.flight_id = flights.flight_id), "
+                "started_s)" for table in ("sensor", "control", "motors", "events"))
+    + ") WHERE ended_s IS NULL"
+)
 INSERT_SENSOR = _insert("sensor", SENSOR_COLUMNS)
 INSERT_CONTROL = _insert("control", CONTROL_COLUMNS)
 INSERT_MOTORS = _insert("motors", MOTORS_COLUMNS)
@@ -122,6 +133,7 @@ def prepare(conn: sqlite3.Connection) -> int:
     try:
         for statement in DDL:
             conn.execute(statement)
+        conn.execute(CLOSE_ORPHANED_FLIGHTS)
         conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         conn.execute("COMMIT")
     except BaseException:

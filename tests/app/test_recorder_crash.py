@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from app.recorder import list_flights
+from app.recorder import Recorder, list_flights
+from app.recorder.schema import ORPHAN_REASON
 
 # Records a sensor report about every millisecond, stamped with the wall clock (which this test
 # shares), and prints the newest stamp every 50 reports.
@@ -65,3 +66,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
     assert rows == max_seq + 1  # what was committed has no holes
     [flight] = list_flights(db)
     assert flight.drone_id == 5 and flight.ended_s is None
+    with Recorder(db):  # the next server closes the flight the killed one left open
+        pass
+    [closed] = list_flights(db)
+    assert closed.end_reason == ORPHAN_REASON and closed.ended_s == newest_s
