@@ -154,11 +154,8 @@ Index = slice | NDArray[np.intp]
 def slot_index(slots: NDArray[np.intp]) -> Index:
     """``slots`` as a slice when they are one ascending run (views instead of copies), else as is."""
     count = len(slots)
-    if (
-        count
-        and int(slots[-1]) - int(slots[0]) == count - 1
-        and (count < 3 or bool(np.all(np.diff(slots) == 1)))
-    ):
+    ascending = count and int(slots[-1]) - int(slots[0]) == count - 1
+    if ascending and (count < 3 or bool(np.all(np.diff(slots) == 1))):
         return slice(int(slots[0]), int(slots[0]) + count)
     return slots
 
@@ -190,7 +187,6 @@ class PidBank:
         if len(periods) != axes:
             raise ValueError(f"need {axes} wrap periods, got {len(periods)}")
         self._period = np.asarray(periods, dtype=np.float64)
-        self._wraps = bool(np.any(self._period > 0))
         self._wrapped_axes = [axis for axis, period in enumerate(periods) if period > 0]
         self._params = np.zeros((_PARAMS, 0, axes))
         self._state = np.zeros((_STATES, 0, axes))
