@@ -205,31 +205,14 @@ class FleetController:
         the operator's pitch and roll for drones that do not hold a position."""
         saturation = self._accel_saturation[slots]
         saturation[:, 1] = self._mix_saturation[slots, THRUST]
-        position = self.position.update(
-            slots,
-            state.position_m,
-            state.velocity_m_s,
-            target.position_m,
-            target.hold_position,
-            dt,
-            saturation=saturation,
-            gain_scale=scale,
-        )
+        position = self.position.update(slots, state.position_m, state.velocity_m_s, target.position_m,
+                                        target.hold_position, dt, saturation=saturation, gain_scale=scale)
         rotation = state.rotation_rad
         max_tilt = self._max_tilt[slots]
         model = self.model
-        tilt = tilt_and_thrust(
-            position.accel_m_s2,
-            rotation[:, 0],
-            rotation[:, 1],
-            rotation[:, 2],
-            model.mass_kg,
-            model.gravity_m_s2,
-            max_tilt,
-            self._max_collective_n,
-            trig=trig,
-            tan_max_tilt=self._tan_max_tilt[slots],
-        )
+        tilt = tilt_and_thrust(position.accel_m_s2, rotation[:, 0], rotation[:, 1], rotation[:, 2],
+                               model.mass_kg, model.gravity_m_s2, max_tilt, self._max_collective_n,
+                               trig=trig, tan_max_tilt=self._tan_max_tilt[slots])
         hold = target.hold_position
         pitch_sp = np.where(hold, tilt.pitch_rad, clamp(target.pitch_rad, -max_tilt, max_tilt))
         roll_sp = np.where(hold, tilt.roll_rad, clamp(target.roll_rad, -max_tilt, max_tilt))
