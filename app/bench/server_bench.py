@@ -122,6 +122,12 @@ class ServerRun:
     def meets_target(self) -> bool:
         return not self.shortfalls
 
+    @property
+    def holds_rate(self) -> bool:
+        """Everything of the target but the latency: under one core, no tick missed or shed, and
+        (almost) every report received — the fleet is held at the control rate."""
+        return set(self.shortfalls) <= {"p99"} and self.lost_pct < LOST_WARNING_PCT
+
 
 @dataclass(frozen=True, slots=True)
 class Comparison:

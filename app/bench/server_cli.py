@@ -121,8 +121,10 @@ def run_dict(run: ServerRun) -> dict[str, Any]:
     return {**asdict(run), "meets_target": run.meets_target, "shortfalls": list(run.shortfalls)}
 
 
-def largest_meeting(runs: Sequence[ServerRun | None]) -> int | None:
-    held = [run.drones for run in runs if run is not None and run.meets_target]
+def largest_meeting(runs: Sequence[ServerRun | None], holding_only: bool = False) -> int | None:
+    """The largest fleet that meets the target (or, with ``holding_only``, that holds the rate)."""
+    held = [run.drones for run in runs
+            if run is not None and (run.holds_rate if holding_only else run.meets_target)]
     return max(held) if held else None
 
 
@@ -137,8 +139,10 @@ def sweep_dict(comparisons: Sequence[Comparison]) -> dict[str, Any]:
     body["target"] = {"p99_ms_below": TARGET_P99_MS, "server_cpu_pct_below": TARGET_CPU_PCT,
                       "missed_ticks": 0, "shed_ticks": 0}
     body["largest_drones"] = largest
+    body["largest_held_drones"] = largest_meeting([c.server for c in comparisons], holding_only=True)
     if any(c.baseline is not None for c in comparisons):
         body["baseline_largest_drones"] = baseline_largest
+        body["baseline_largest_held_drones"] = largest_meeting([c.baseline for c in comparisons], True)
         body.setdefault("gain", {})["largest_drones"] = _ratio(
             float(largest) if largest else None, float(baseline_largest) if baseline_largest else None)
     body["sweep"] = [comparison_dict(c) for c in comparisons]
@@ -193,9 +197,11 @@ def _runs_of(body: dict[str, object]) -> list[dict[str, object]]:
 def summary_lines(body: dict[str, object]) -> list[str]:
     lines = [table(_runs_of(body))]
     if "sweep" in body:
-        lines.append(f"largest fleet meeting the target: {_cell(body.get('largest_drones'))} drones"
-                     + (f" (naive baseline: {_cell(body.get('baseline_largest_drones'))})"
-                        if "baseline_largest_drones" in body else ""))
+        with_baseline = "baseline_largest_drones" in body
+        for key, what in (("largest_drones", "meeting the target"),
+                          ("largest_held_drones", "held at the control rate under one core, p99 aside")):
+            baseline = f" (naive baseline: {_cell(body.get('baseline_' + key))})" if with_baseline else ""
+            lines.append(f"largest fleet {what}: {_cell(body.get(key))} drones{baseline}")
     if "with_viewers" in body:
         rate, p99 = _cell(body["achieved_hz_ratio"], 2), _cell(body["p99_ms_ratio"], 2)
         lines.append(f"with a websocket client and a 3D-view client ({body['viewer_frames']} frames read): "

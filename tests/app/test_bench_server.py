@@ -16,7 +16,7 @@ from app.bench import server_cli
 from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
 from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
 from app.bench.server_bench import Comparison, ServerRun, http_json
-from app.bench.server_cli import gain, sweep_dict
+from app.bench.server_cli import gain, summary_lines, sweep_dict
 from app.cliutil import EXIT_USAGE, CliParser
 from protocol import DecodeError, Echo, SensorReport, decode
 
@@ -197,6 +197,12 @@ def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
     assert gain(sweep[0])["p99_ms"] == pytest.approx(3.0) and gain(sweep[0])["comparable"] is True
     body = sweep_dict(sweep)
     assert body["largest_drones"] == 500 and body["baseline_largest_drones"] == 250
+    assert body["largest_held_drones"] == 1000 and body["baseline_largest_held_drones"] == 250
+    assert _run("ours", 10, 30.0, 50.0, 0).holds_rate
+    assert not _run("ours", 10, 1.0, 50.0, 0, shed=1).holds_rate
+    held = ("largest fleet held at the control rate under one core, p99 aside: 1000 drones "
+            "(naive baseline: 250)")
+    assert held in summary_lines(body)
     assert body["drones"] == 500 and body["gain"]["largest_drones"] == pytest.approx(2.0)
     assert [run["drones"] for run in body["sweep"]] == [250, 500, 1000]
     assert all(field in body["baseline"] for field in RUN_FIELDS)
