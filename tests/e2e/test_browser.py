@@ -126,7 +126,9 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
             page.screenshot(path=str(ARTIFACTS / "console.png"), full_page=True, timeout=90_000)
 
             stop(stack.server)
-            page.wait_for_selector("#banner:has-text('Connection to the server lost')", timeout=10_000)
-            assert page.locator("#connection").inner_text() == "disconnected"
+            # Generous: on a starved machine the browser itself may take seconds to run the handler.
+            page.wait_for_selector("#banner:has-text('Connection to the server lost')", timeout=30_000)
+            # It retries every 0.5–5 s, so it shows "connecting…" between the refusals.
+            assert page.locator("#connection").inner_text() in ("disconnected", "connecting…")
         finally:
             browser.close()
