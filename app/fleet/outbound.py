@@ -27,7 +27,6 @@ class OutboundLog:
         self.command_seq = np.zeros(0, dtype=np.int64)
         self.commands_out = np.zeros(0, dtype=np.int64)
         self.motors_pct = np.zeros((0, motor_count))
-        self.has_motors = np.zeros(0, dtype=bool)
         self._ring_seq = np.full((0, RING), NO_SEQ, dtype=np.int64)
         self._ring_s = np.zeros((0, RING))
         self.grow(capacity)
@@ -41,7 +40,7 @@ class OutboundLog:
         if capacity <= old:
             return
         for name, fill in (("sequenced", False), ("command_seq", 0), ("commands_out", 0), ("motors_pct", 0.0),
-                           ("has_motors", False), ("_ring_seq", NO_SEQ), ("_ring_s", 0.0)):
+                           ("_ring_seq", NO_SEQ), ("_ring_s", 0.0)):
             array = getattr(self, name)
             grown = np.full((capacity, *array.shape[1:]), fill, dtype=array.dtype)
             grown[:old] = array
@@ -53,7 +52,6 @@ class OutboundLog:
         self.command_seq[slot] = 0
         self.commands_out[slot] = 0
         self.motors_pct[slot] = 0.0
-        self.has_motors[slot] = False
         self._ring_seq[slot] = NO_SEQ
 
     def next_seqs(self, slots: NDArray[np.intp]) -> NDArray[np.int64]:
@@ -67,7 +65,6 @@ class OutboundLog:
         """Commands with ``seqs`` (from :meth:`next_seqs`) and ``motors_pct`` were sent to ``slots``."""
         self.commands_out[slots] += 1
         self.motors_pct[slots] = motors_pct
-        self.has_motors[slots] = True
         sequenced = seqs != NO_SEQ
         if sequenced.any():
             rows, numbers = slots[sequenced], seqs[sequenced]
@@ -87,6 +84,6 @@ class OutboundLog:
 
     def last_motors(self, slot: int) -> tuple[float, ...]:
         """The motors of the last command sent to ``slot`` (empty before the first)."""
-        if not self.has_motors[slot]:
+        if not self.commands_out[slot]:
             return ()
         return tuple(self.motors_pct[slot].tolist())

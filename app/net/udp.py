@@ -167,8 +167,8 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             done = self._batch.send(datagrams, addresses)
             self.counters.sent += done
             self._sample_sent(addresses[:done])
-        if done < len(datagrams):
-            self._send_each(datagrams[done:], addresses[done:])
+        for datagram, address in zip(datagrams[done:], addresses[done:], strict=True):
+            self._sendto(datagram, address)
 
     def _sample_sent(self, addresses: list[Address]) -> None:
         """Latency samples of the arrivals whose drone was just sent a command (all at one time)."""
@@ -180,20 +180,6 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             arrived = arrivals.pop(address, None)
             if arrived is not None:
                 self.latency.add((sent_s - arrived) * 1000.0)
-
-    def _send_each(self, datagrams: list[bytes], addresses: list[Address]) -> None:
-        assert self._transport is not None
-        sendto, arrivals, counters = self._transport.sendto, self._arrivals, self.counters
-        for datagram, address in zip(datagrams, addresses, strict=True):
-            try:
-                sendto(datagram, address)
-            except OSError as exc:
-                counters.send_errors += 1
-                log.debug("send to %s failed: %s", address, exc)
-                continue
-            counters.sent += 1
-            if arrivals and address in arrivals:
-                self.latency.add((time.perf_counter() - arrivals.pop(address)) * 1000.0)
 
     def _sendto(self, datagram: bytes, address: Address) -> None:
         if self._transport is None or self._transport.is_closing():
