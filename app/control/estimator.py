@@ -33,9 +33,9 @@ from app.control.frames import (
     clamp,
     euler_rates_to_body,
     rows_finite,
+    slot_index,
     wrap_angle,
 )
-from app.control.pid import slot_index
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
 

@@ -133,3 +133,15 @@ def nan_to(values: FloatArray, replacement: float) -> FloatArray:
     """``values`` with NaN replaced (cheaper than np.nan_to_num; infinities are kept)."""
     replaced: FloatArray = np.where(np.isnan(values), replacement, values)
     return replaced
+
+
+Index = slice | NDArray[np.intp]
+
+
+def slot_index(slots: NDArray[np.intp]) -> Index:
+    """``slots`` as a slice when they are one ascending run (views instead of copies), else as is."""
+    count = len(slots)
+    ascending = count and int(slots[-1]) - int(slots[0]) == count - 1
+    if ascending and (count < 3 or bool(np.all(np.diff(slots) == 1))):
+        return slice(int(slots[0]), int(slots[0]) + count)
+    return slots

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import nan_to
+from app.control.frames import nan_to, slot_index
 
 if TYPE_CHECKING:
     from app.airframes.gains import LoopGains
@@ -147,18 +147,6 @@ class Pid:
 _KP, _KI, _KD, _TAU, _OUT_MIN, _OUT_MAX, _I_MIN, _I_MAX = range(8)
 _INTEGRAL, _PREVIOUS, _HAS_PREVIOUS, _RATE, _ERROR, _P, _I, _D, _OUTPUT = range(9)
 _PARAMS, _STATES = 8, 9
-
-Index = slice | NDArray[np.intp]
-
-
-def slot_index(slots: NDArray[np.intp]) -> Index:
-    """``slots`` as a slice when they are one ascending run (views instead of copies), else as is."""
-    count = len(slots)
-    ascending = count and int(slots[-1]) - int(slots[0]) == count - 1
-    if ascending and (count < 3 or bool(np.all(np.diff(slots) == 1))):
-        return slice(int(slots[0]), int(slots[0]) + count)
-    return slots
-
 
 @dataclass(frozen=True, slots=True)
 class BankTerms:

@@ -19,15 +19,16 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
 from app.control.frames import (
+    Index,
     body_to_euler_rates,
     clamp,
     euler_rates_to_body,
     rows_differ,
     rows_finite,
+    slot_index,
     wrap_angle,
 )
 from app.control.mixer import Mixer
-from app.control.pid import Index, slot_index
 
 FloatArray = NDArray[np.float64]
 

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from app.control.pid import Pid, PidBank, slot_index, wrap_error
+from app.control.frames import slot_index
+from app.control.pid import Pid, PidBank, wrap_error
 
 TWO_PI = 2.0 * math.pi
 
