@@ -165,12 +165,7 @@ class Gains:
 
         Without ``base`` every field is required. Raises :class:`GainsError` on anything else.
         """
-        if not isinstance(data, Mapping):
-            raise GainsError(f"gains: must be a mapping, got {type(data).__name__}")
-        sections = {field.name: field for field in dataclasses.fields(cls)}
-        unknown = sorted(set(map(str, data)) - set(sections))
-        if unknown:
-            raise GainsError(f"gains: unknown field {unknown[0]!r} (known: {', '.join(sections)})")
+        _, sections = _known_fields("gains", cls, data)
         values: dict[str, Any] = {}
         for name in sections:
             current = getattr(base, name) if base is not None else None
@@ -190,17 +185,25 @@ def _section_type(name: str) -> type[LoopGains] | type[Limits] | type[LatencySch
     return LoopGains
 
 
-def _section_from(path: str, kind: type[Any], data: object, current: object) -> Any:
-    if data is None:
-        if current is None:
-            raise GainsError(f"{path}: missing")
-        return current
+def _known_fields(path: str, kind: type[Any], data: object
+                  ) -> tuple[Mapping[str, Any], dict[str, dataclasses.Field[Any]]]:
+    """``data`` as a mapping and the fields of dataclass ``kind``, once ``data`` is known to be a
+    mapping of only those fields."""
     if not isinstance(data, Mapping):
         raise GainsError(f"{path}: must be a mapping, got {type(data).__name__}")
     fields = {field.name: field for field in dataclasses.fields(kind)}
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
         raise GainsError(f"{path}: unknown field {unknown[0]!r} (known: {', '.join(fields)})")
+    return data, fields
+
+
+def _section_from(path: str, kind: type[Any], data: object, current: object) -> Any:
+    if data is None:
+        if current is None:
+            raise GainsError(f"{path}: missing")
+        return current
+    data, fields = _known_fields(path, kind, data)
     merged: dict[str, Any] = {}
     for name, field in fields.items():
         if name in data:
