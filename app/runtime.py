@@ -22,6 +22,11 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+#: The least share of the fleet a shedding tick is taken to command, when scaling its cost up.
+MIN_SHARE = 0.1
+#: The share of a control period a tick's reading of the socket may take (the rest is the tick's).
+DRAIN_BUDGET = 0.5
+
 
 @dataclass(slots=True)
 class ControlLoopStats:
@@ -75,7 +80,10 @@ async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[],
 
 
 async def control_loop(runtime: Runtime) -> None:
-    """Tick the engine at the control rate on the loop's clock, counting ticks that came late."""
+    """Tick the engine at the control rate on the loop's clock, counting ticks that came late.
+    Before each tick the endpoint reads what waits in the socket (see :meth:`DroneEndpoint.drain`);
+    the load shedder is told how late each tick came and how much of the period the reading plus a
+    whole fleet's tick would use."""
     period_s = 1.0 / runtime.settings.control_hz
     clock = runtime.clock
     next_s = clock()
@@ -88,15 +96,25 @@ async def control_loop(runtime: Runtime) -> None:
             stats.missed_ticks += int(-delay_s / period_s)
             next_s = clock()
         await asyncio.sleep(max(0.0, delay_s))  # always yield, so a late tick never starves the UDP receive
+        drain_s = clock()
+        runtime.endpoint.drain(DRAIN_BUDGET * period_s)
         start_s = clock()
         try:
             runtime.engine.tick(start_s)
         except Exception:
             log.exception("control tick failed")
         stats.ticks += 1
-        busy_s = clock() - start_s
-        stats.last_tick_ms = busy_s * 1000.0
-        runtime.engine.shedder.update(start_s - scheduled_s > period_s, busy_s / period_s)
+        end_s = clock()
+        stats.last_tick_ms = (end_s - start_s) * 1000.0
+        load = load_fraction(start_s - drain_s, end_s - start_s, runtime.engine.tick_share, period_s)
+        runtime.engine.shedder.update(drain_s - scheduled_s > period_s, load)
+
+
+def load_fraction(read_s: float, tick_s: float, tick_share: float, period_s: float) -> float:
+    """The share of a period that reading the socket and a tick of the *whole* fleet use: a
+    shedding tick commands only ``tick_share`` of it, so its time is scaled up (else the shedder
+    would judge a load it sheds light, stop, and fall behind again at once)."""
+    return (read_s + tick_s / max(tick_share, MIN_SHARE)) / period_s
 
 
 async def stop_runtime(runtime: Runtime) -> None:

@@ -301,8 +301,14 @@ class Engine(CommandMixin):
             live = (d.last_seen_s for d in self.registry.drones() if d.mode not in _NOT_LIVE)
             self._heard_since_s = min(live, default=math.inf)
         for group in self.groups.values():
-            group.replay = not self.shedder.shedding
+            group.shed = self.shedder.shedding
             self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
+
+    @property
+    def tick_share(self) -> float:
+        """The share of the drones due a command that the last tick commanded: 1, or less while
+        shedding load (only the drones heard from since their last command)."""
+        return min((group.last_share for group in self.groups.values()), default=1.0)
 
     def flush_pending(self, now_s: float) -> None:
         """Compute-on-report mode: control the drones whose reports arrived since the last flush."""

@@ -34,7 +34,8 @@ JITTER_MARGIN = 4.0
 
 _SLOT_ARRAYS = (
     "target_position_m", "target_yaw_rad", "target_pitch_rad", "target_roll_rad", "hold_position",
-    "controlled", "idle", "descending", "has_state", "ground_m", "delay_s", "jitter_s", "last_tick_s",
+    "controlled", "idle", "descending", "has_state", "fresh", "ground_m", "delay_s", "jitter_s",
+    "last_tick_s",
 )
 _FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
 
@@ -66,8 +67,12 @@ class ControlGroup:
         self.estimator = estimator
         self.predictor = predictor
         self.outbound = OutboundLog(controller.motor_count)
-        #: Latency compensation replays the commands in flight (off while the engine sheds load).
-        self.replay = True
+        #: While the engine sheds load: no replay of the commands in flight (constant-velocity
+        #: prediction instead), and only the drones heard from since their last command are
+        #: controlled — each at its sensor rate rather than at every tick.
+        self.shed = False
+        #: The share of the drones due a command that the last tick commanded (1 unless shedding).
+        self.last_share = 1.0
         self.max_capacity = max_capacity
         self.capacity = 0
         self.drones: list[DroneRecord | None] = []
@@ -81,6 +86,8 @@ class ControlGroup:
         self.idle = np.zeros(0, dtype=bool)
         self.descending = np.zeros(0, dtype=bool)
         self.has_state = np.zeros(0, dtype=bool)
+        #: Per slot: a report reached the estimator since the slot's last command.
+        self.fresh = np.zeros(0, dtype=bool)
         self.ground_m = np.zeros(0)
         self.delay_s = np.zeros(0)
         self.jitter_s = np.zeros(0)
@@ -130,7 +137,7 @@ class ControlGroup:
         self.estimator.reset(slot)
         self.predictor.reset(slot)
         self._reported.pop(slot, None)
-        self.has_state[slot] = False
+        self.has_state[slot] = self.fresh[slot] = False
         self.last_tick_s[slot] = math.nan
 
     def sync_mode(self, drone: DroneRecord) -> None:
@@ -159,6 +166,7 @@ class ControlGroup:
         slots = np.fromiter(reported, dtype=np.intp, count=len(reported))
         values = np.array(list(reported.values()), dtype=np.float64)
         self.has_state[slots] = True
+        self.fresh[slots] = True
         self.delay_s[slots] = values[:, 0]
         self.jitter_s[slots] = values[:, 1]
 
@@ -184,6 +192,7 @@ class ControlGroup:
         have just reported, in compute-on-report mode, with no idle ones); ``skip_controlled``
         leaves the controlled drones to those report-driven calls and ticks only the idle ones."""
         self._apply_reports()
+        self.last_share = 1.0
         if only is not None:
             controlled = only[self.controlled[only] & self.has_state[only]]
             idle = np.zeros(0, dtype=np.intp)
@@ -192,6 +201,8 @@ class ControlGroup:
             idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
             if skip_controlled:
                 controlled = np.zeros(0, dtype=np.intp)
+            if self.shed:
+                controlled, idle = self._fresh_only(controlled, idle)
         output = None
         state = None
         touchdowns: tuple[int, ...] = ()
@@ -206,21 +217,31 @@ class ControlGroup:
             self.predictor.record(controlled, now_s, motors_ctrl)
             touchdowns = self._touchdowns(controlled, state)
         slots = np.concatenate([controlled, idle]).astype(np.intp)
+        self.fresh[slots] = False
         motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
         return GroupTick(slots, motors, output, state, controlled, touchdowns)
+
+    def _fresh_only(self, controlled: NDArray[np.intp],
+                    idle: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The drones of ``controlled`` and ``idle`` heard from since their last command; notes
+        in :attr:`last_share` which share of them that is."""
+        due = controlled.size + idle.size
+        controlled, idle = controlled[self.fresh[controlled]], idle[self.fresh[idle]]
+        self.last_share = (controlled.size + idle.size) / due if due else 1.0
+        return controlled, idle
 
     def _state(
         self, slots: NDArray[np.intp], now_s: float, compensate: bool
     ) -> tuple[StateBatch, NDArray[np.float64] | None]:
         """The state to control from: the newest estimate carried to now, or — with latency
         compensation — predicted to when the command lands, replaying the commands in flight
-        (extrapolated at constant velocity instead while :attr:`replay` is off: load shedding)."""
+        (extrapolated at constant velocity instead while the engine sheds load, :attr:`shed`)."""
         if not compensate:
             return self.estimator.state(slots, now_s), None
         reading, read_at_s = self.estimator.reading(slots)
         age_s = np.clip(np.nan_to_num(now_s - read_at_s, nan=0.0), 0.0, None)
         rtt_s = self.delay_s[slots]
-        if self.replay:
+        if not self.shed:
             predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
         else:
             predicted = predict_state(reading, age_s + rtt_s)

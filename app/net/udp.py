@@ -3,6 +3,11 @@
 The receive path does only what it must (impairment, then the engine's decode + registry update);
 sends go through the same impairment model in the other direction (skipped when nothing is impaired).
 
+The loop reads at most a few datagrams each time round (uvloop 32, asyncio's own loop one), so
+a loop kept busy — ticks that run long under load — would read only that many per tick and let the
+kernel drop the rest. The control loop therefore calls :meth:`DroneEndpoint.drain` before each tick:
+it reads and handles whatever waits in the socket, through a duplicate of its descriptor.
+
 Latency is sampled: one received datagram in ``latency_sample_every`` (8 by default) is stamped on
 arrival, and the next send to its drone adds the time in between to :attr:`DroneEndpoint.latency`.
 The others cost no clock read on either side; arrivals are spread evenly over the control period,
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import socket
 import time
 from collections.abc import Callable
@@ -28,6 +34,13 @@ log = logging.getLogger(__name__)
 
 SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 LATENCY_SAMPLE_EVERY = 8
+#: At most this many datagrams per :meth:`DroneEndpoint.drain` (more than a socket buffer holds).
+DRAIN_LIMIT = 8192
+#: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
+DRAIN_CLOCK_MASK = 31
+#: Read size of a drain: far above the protocol's 180 bytes, so a longer datagram is still seen
+#: (and refused) as too long rather than cut to a valid length.
+DRAIN_READ_BYTES = 4096
 
 DatagramHandler = Callable[[bytes, Address, float], None]
 DroneLookup = Callable[[Address], int | None]
@@ -41,6 +54,7 @@ class UdpCounters:
     receive_errors: int = 0
     dropped_in: int = 0
     dropped_out: int = 0
+    drained: int = 0
 
 
 class DroneEndpoint(asyncio.DatagramProtocol):
@@ -65,6 +79,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._transport: asyncio.DatagramTransport | None = None
         self._batch_sends = batch_sends
         self._batch: BatchSender | None = None
+        self._reader: socket.socket | None = None
         self._loop = asyncio.get_running_loop()
         self._arrivals: dict[Address, float] = {}
         self._sample_every = latency_sample_every
@@ -93,6 +108,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         sock = transport.get_extra_info("socket")
         self._batch = open_batch_sender(sock) if self._batch_sends else None
         if sock is not None:
+            self._reader = _duplicate(sock)
             for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 try:
                     sock.setsockopt(socket.SOL_SOCKET, option, SOCKET_BUFFER_BYTES)
@@ -131,6 +147,30 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if self._after_batch is not None and not self._batch_scheduled:
             self._batch_scheduled = True
             self._loop.call_soon(self._run_after_batch)
+
+    def drain(self, budget_s: float, limit: int = DRAIN_LIMIT) -> int:
+        """Read and handle (as :meth:`datagram_received`) what waits in the socket now, for at most
+        about ``budget_s`` of the loop's clock (an overloaded server must still tick); how many."""
+        reader = self._reader
+        if reader is None:
+            return 0
+        count = 0
+        receive = reader.recvfrom
+        until_s = self._clock() + budget_s
+        while count < limit:
+            if count & DRAIN_CLOCK_MASK == DRAIN_CLOCK_MASK and self._clock() > until_s:
+                break
+            try:
+                data, addr = receive(DRAIN_READ_BYTES)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:
+                self.error_received(exc)
+                break
+            count += 1
+            self.datagram_received(data, addr)
+        self.counters.drained += count
+        return count
 
     def error_received(self, exc: Exception) -> None:
         self.counters.receive_errors += 1
@@ -202,6 +242,21 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def close(self) -> None:
         if self._transport is not None:
             self._transport.close()
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+
+def _duplicate(sock: Any) -> socket.socket | None:
+    """A non-blocking socket on a duplicate of ``sock``'s descriptor (the loop's own socket object
+    does not read), or None if it cannot be made."""
+    try:
+        reader = socket.socket(fileno=os.dup(sock.fileno()))
+    except (OSError, AttributeError, ValueError) as exc:
+        log.warning("cannot drain the UDP socket directly: %s", exc)
+        return None
+    reader.setblocking(False)
+    return reader
 
 
 async def open_endpoint(

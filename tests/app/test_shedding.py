@@ -7,6 +7,7 @@ import pytest
 
 from app.engine.core import Engine
 from app.engine.shedding import LoadShedder
+from app.runtime import MIN_SHARE, load_fraction
 from app.settings import ServerSettings
 from protocol import SensorReport, encode
 
@@ -46,7 +47,7 @@ def _motors_after(shedding: bool) -> np.ndarray:
         engine.on_datagram(encode(report), address, now_s - 0.01)
         engine.tick(now_s)
     group = engine.group(engine.registry.by_id(1))
-    assert group.replay is not shedding
+    assert group.shed is shedding
     return np.array(engine.registry.by_id(1).last_motors_pct)
 
 
@@ -55,3 +56,47 @@ def test_a_shedding_engine_still_flies_on_the_cheap_prediction() -> None:
     assert np.all((cheap > 0.0) & (cheap < 100.0))
     assert not np.allclose(full, cheap)  # a different prediction, so a different command
     assert np.allclose(full, cheap, atol=25.0)  # but still a command for the same drone and target
+
+
+def _shedding_fleet(reporting: set[int]) -> tuple[Engine, list[int]]:
+    """Three hovering drones, the engine shedding; then only the ``reporting`` ones report."""
+    engine = Engine(ServerSettings(console=False, view=False), _Quiet())
+    addresses = [("127.0.0.1", 40200 + index) for index in range(3)]
+    for address in addresses:
+        engine.on_datagram(b"N/2/quad/4", address, 0.0)
+    for seq, address in enumerate(addresses, start=1):
+        engine.on_datagram(encode(SensorReport(position_m=(0.0, 2.0, 0.0), seq=seq)), address, 0.01)
+    engine.tick(0.02)
+    engine.shedder.shedding = True
+    sent_before = [engine.registry.by_address(address).packets_out for address in addresses]
+    for index in sorted(reporting):
+        engine.on_datagram(encode(SensorReport(position_m=(0.0, 2.0, 0.0), seq=10)), addresses[index], 0.03)
+    engine.tick(0.04)
+    engine.tick(0.06)  # nobody reported since the last tick
+    sent = [engine.registry.by_address(address).packets_out - before
+            for address, before in zip(addresses, sent_before, strict=True)]
+    return engine, sent
+
+
+def test_a_shedding_engine_commands_each_drone_once_per_report() -> None:
+    engine, sent = _shedding_fleet(reporting={0, 2})
+    assert sent == [1, 0, 1]
+    assert engine.tick_share == 0.0  # the last tick had nobody to command
+    engine.shedder.shedding = False
+    engine.tick(0.08)
+    assert engine.tick_share == 1.0
+
+
+def test_a_shedding_tick_notes_the_share_it_commanded() -> None:
+    engine = _shedding_fleet(reporting={1})[0]
+    group = engine.group(engine.registry.by_id(1))
+    group.fresh[:] = False
+    group.fresh[group.drones.index(engine.registry.by_id(2))] = True
+    engine.tick(0.1)
+    assert engine.tick_share == pytest.approx(1 / 3)
+
+
+def test_the_load_of_a_shedding_tick_is_judged_for_the_whole_fleet() -> None:
+    assert load_fraction(0.002, 0.004, 1.0, 0.02) == pytest.approx(0.3)
+    assert load_fraction(0.002, 0.004, 0.4, 0.02) == pytest.approx(0.6)
+    assert load_fraction(0.0, 0.004, 0.0, 0.02) == pytest.approx(0.004 / MIN_SHARE / 0.02)

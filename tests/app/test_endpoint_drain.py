@@ -1,0 +1,69 @@
+"""The endpoint's drain over a real socket: a busy loop reads a few datagrams per turn, a drain the rest."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import pytest
+import uvloop
+
+from app.net.impairment import Impairment
+from app.net.udp import DRAIN_CLOCK_MASK, open_endpoint
+
+WAITING = 300
+
+
+def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
+    return uvloop.run(main()) if use_uvloop else asyncio.run(main())
+
+
+@pytest.mark.parametrize("use_uvloop", [False, True])
+def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool) -> None:
+    async def main() -> tuple[int, int, int, list[bytes]]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        got: list[bytes] = []
+        endpoint.set_handler(lambda data, address, now_s: got.append(data))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(WAITING):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            await asyncio.sleep(0)  # one turn of the loop: it reads a few at most
+            by_loop = len(got)
+            drained = endpoint.drain(budget_s=10.0)
+            sender.sendto(b"X" * 1000, endpoint.local_address)
+            drained_long = endpoint.drain(budget_s=10.0)
+        endpoint.close()
+        return by_loop, drained, drained_long, got
+
+    by_loop, drained, drained_long, got = _run(use_uvloop, main)
+    assert by_loop <= 32 and by_loop + drained == WAITING and drained_long == 1
+    assert got[:WAITING] == [b"S%d" % index for index in range(WAITING)]
+    assert got[WAITING] == b"X" * 1000  # read whole, so the engine refuses it as too long
+
+
+def test_a_drain_keeps_to_its_time_budget() -> None:
+    async def main() -> tuple[int, int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        endpoint.set_handler(lambda data, address, now_s: None)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(WAITING):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            spent = endpoint.drain(budget_s=-1.0)  # over budget at its first look at the clock
+            rest = endpoint.drain(budget_s=10.0)
+        counted = endpoint.counters.drained
+        endpoint.close()
+        return spent, rest, counted
+
+    spent, rest, counted = asyncio.run(main())
+    assert spent == DRAIN_CLOCK_MASK and rest == WAITING - spent and counted == WAITING
+
+
+def test_a_closed_endpoint_drains_nothing() -> None:
+    async def main() -> int:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        endpoint.close()
+        return endpoint.drain(budget_s=10.0)
+
+    assert asyncio.run(main()) == 0
