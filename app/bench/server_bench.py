@@ -22,7 +22,10 @@ The figures of a run (:class:`ServerRun`):
   full socket buffer), and ``missed_ticks`` the control periods the server skipped in the window.
 
 - ``shed_ticks``: ticks in the window that our server ran with load shedding (constant-velocity
-  prediction instead of the replay, :mod:`app.engine.shedding`); the naive baseline never sheds.
+  prediction instead of the replay, and each drone commanded once per report rather than at every
+  tick, :mod:`app.engine.shedding`); the naive baseline never sheds.
+- ``commands_per_s``: commands the server sent per second; the table shows it per drone ("cmd
+  Hz"): the control rate while every tick commands every drone, about the sensor rate while shedding.
 
 A run meets the target when p99 < 2 ms, CPU < 100 % of one core, no tick was missed and none shed.
 """

@@ -21,8 +21,8 @@ if TYPE_CHECKING:
     from app.bench.server_bench import Comparison, ServerRun
 
 DEFAULT_SWEEP = "250,500,1000,2000"
-COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "p50 ms", "p99 ms", "cpu %", "missed", "shed", "lost",
-           "sensor Hz", "loadgen %", "other %", "steal %", "target")
+COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "cmd Hz", "p50 ms", "p99 ms", "cpu %", "missed", "shed",
+           "lost", "sensor Hz", "loadgen %", "other %", "steal %", "target")
 
 
 def drone_counts(text: str) -> list[int]:
@@ -164,7 +164,8 @@ def table(runs: Sequence[dict[str, object]]) -> str:
     for run in runs:
         rows.append((
             _cell(run["server"]), _cell(run["drones"]), _cell(run["control_hz"], 0),
-            _cell(run["achieved_hz"]), _cell(run["p50_ms"], 2), _cell(run["p99_ms"], 2),
+            _cell(run["achieved_hz"]), _cell(_per_drone(run, "commands_per_s")),
+            _cell(run["p50_ms"], 2), _cell(run["p99_ms"], 2),
             _cell(run["server_cpu_pct"]), _cell(run["missed_ticks"]), _cell(run.get("shed_ticks", 0)),
             _cell(run["reports_lost"]),
             _cell(run["loadgen_hz"], 2), _cell(run["loadgen_cpu_pct"], 0), _cell(run["other_cpu_pct"], 0),
@@ -174,6 +175,15 @@ def table(runs: Sequence[dict[str, object]]) -> str:
     widths = [max(len(row[col]) for row in rows) for col in range(len(COLUMNS))]
     return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(row, widths, strict=True))
                      for row in rows)
+
+
+def _per_drone(run: dict[str, object], key: str) -> float | None:
+    """``run[key]`` per drone: the commands each drone was sent per second (the control rate when
+    every tick commands every drone; less while shedding, or where ticks were missed)."""
+    value, drones = run.get(key), run.get("drones")
+    if not isinstance(value, int | float) or not isinstance(drones, int) or drones <= 0:
+        return None
+    return float(value) / drones
 
 
 def _strings(value: object) -> list[str]:

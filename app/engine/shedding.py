@@ -1,12 +1,15 @@
-"""Load shedding: when the control loop falls behind, predict the cheap way until it has room again.
+"""Load shedding: when the control loop falls behind, control the cheap way until it has room again.
 
 The latency predictor replays every command in flight, so its cost grows with the round trip; a
 loop that falls behind sees longer round trips (its own queues), replays more and falls further
 behind. Missed ticks hurt a drone more than a rougher prediction, so after ``enter_after`` ticks in
 a row that were overloaded — a tick that used more than ``busy_fraction`` of the period, or one
-that came a whole period late — the engine predicts by constant-velocity extrapolation
-(:func:`app.control.predictor.predict_state`, no replay), until ``leave_after`` ticks in a row have
-each used under ``relaxed_fraction`` of the period and come in time. Pure: the caller measures.
+that came a whole period late — the engine sheds: it predicts by constant-velocity extrapolation
+(:func:`app.control.predictor.predict_state`, no replay) and commands only the drones heard from
+since their last command (each at its sensor rate, 20 Hz, instead of at every 50 Hz tick; sensor
+reports are still read first, for up to half of each period). It stops once ``leave_after`` ticks in a
+row came in time and would each have used under ``relaxed_fraction`` of the period with the whole
+fleet commanded (:func:`app.runtime.load_fraction`). Pure: the caller measures.
 """
 
 from __future__ import annotations

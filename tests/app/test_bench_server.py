@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import socket
 import threading
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -236,3 +238,10 @@ def test_short_bench_run_writes_sane_figures_and_leaves_no_process(tmp_path: Pat
     assert body["dropped"] == body["reports_lost"] + body["missed_ticks"] >= 0
     assert body["loadgen_hz"] > 15.0 and "baseline" not in body
     assert _children() == []
+
+
+def test_the_table_shows_each_drones_command_rate() -> None:
+    shedding = replace(_run("ours", 400, 20.0, 80.0, 0, shed=5), commands_per_s=8000.0)
+    header, row = server_cli.table([server_cli.run_dict(shedding)]).splitlines()
+    cells = dict(zip(re.split(r"\s{2,}", header.strip()), row.split(), strict=False))
+    assert cells["cmd Hz"] == "20.0" and cells["ticks/s"] == "50.0" and cells["shed"] == "5"
