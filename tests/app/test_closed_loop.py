@@ -99,3 +99,22 @@ def test_low_battery_message_lands_the_drone_and_stops_its_motors(harness: Locks
     assert max(truth.motors_pct) < 1.0
     refused = harness.engine.set_setpoint(None, harness.now_s, altitude_m=3.0)
     assert refused == []
+
+
+def test_a_shedding_server_still_holds_a_drone_commanding_it_at_the_sensor_rate(
+    harness: LockstepHarness,
+) -> None:
+    """Load shedding (forced on): constant-velocity prediction and one command per report."""
+    drone_id = _drone_id(harness)
+    harness.engine.shedder.shedding = True
+    harness.engine.set_setpoint(drone_id, harness.now_s, altitude_m=3.0)
+    harness.run(8.0)
+    drone = harness.engine.registry.by_id(drone_id)
+    sent_before, reports_before = drone.packets_out, drone.reports
+    worst_altitude_m = 0.0
+    for _ in range(100):
+        harness.run(0.1)
+        worst_altitude_m = max(worst_altitude_m, abs(harness.sim.truth(0).position_m[1] - 3.0))
+    commands, reports = drone.packets_out - sent_before, drone.reports - reports_before
+    assert worst_altitude_m < 0.2
+    assert commands <= reports + 1 and commands < 0.6 * 50 * 10.0  # not one per 50 Hz tick
