@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import nan_to, slot_index
+from app.control.frames import Index, nan_to, slot_index
 
 if TYPE_CHECKING:
     from app.airframes.gains import LoopGains
@@ -267,13 +267,13 @@ class PidBank:
         """One step for ``slots`` (n,): measurement, setpoint, rate, saturation are (n, axes),
         ``dt_s`` and ``gain_scale`` (n,). ``gain_scale`` multiplies kp and ki (not kd)."""
         index = slot_index(slots)
-        old = self._state[:, index]
+        old = _columns(self._state, index)
         dt = dt_s[:, None]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             valid = np.isfinite(measurement + setpoint)
             valid &= (dt > 0) & (dt < np.inf)
             new = self._step(
-                self._params[:, index], old, measurement, setpoint, dt, rate, saturation, gain_scale
+                _columns(self._params, index), old, measurement, setpoint, dt, rate, saturation, gain_scale
             )
         if not valid.all():
             np.copyto(new, old, where=~valid)
@@ -386,3 +386,12 @@ class PidBank:
         np.copyto(grown, integral, where=up)
         np.maximum(grown, par[_I_MIN], out=grown)
         np.minimum(grown, par[_I_MAX], out=grown)
+
+
+def _columns(array: FloatArray, index: Index) -> FloatArray:
+    """``array[:, index]``: a view for a slice; for slots, ``np.take`` (over twice as fast as fancy
+    indexing on the middle axis, the same values)."""
+    if isinstance(index, slice):
+        return array[:, index]
+    taken: FloatArray = np.take(array, index, axis=1)
+    return taken
