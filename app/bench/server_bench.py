@@ -61,6 +61,9 @@ STOP_TIMEOUT_S = 5.0
 PR_SET_PDEATHSIG = 1
 LOG_TAIL_CHARS = 1500
 LOST_WARNING_PCT = 1.0
+#: A fleet is held at the sensor rate when each drone was commanded at least this share of the
+#: rate the load generator reported at.
+SENSOR_RATE_FRACTION = 0.95
 
 
 class BenchError(RuntimeError):
@@ -130,6 +133,14 @@ class ServerRun:
         """Everything of the target but the latency: under one core, no tick missed or shed, and
         (almost) every report received — the fleet is held at the control rate."""
         return set(self.shortfalls) <= {"p99"} and self.lost_pct < LOST_WARNING_PCT
+
+    @property
+    def holds_sensor_rate(self) -> bool:
+        """:attr:`holds_rate`, but shed ticks allowed as long as every drone was still commanded at
+        about the rate it reports (a shedding server commands each drone once per report)."""
+        commanded_hz = self.commands_per_s / self.drones if self.drones else 0.0
+        return (set(self.shortfalls) <= {"p99", "shed ticks"} and self.lost_pct < LOST_WARNING_PCT
+                and commanded_hz >= SENSOR_RATE_FRACTION * self.loadgen_hz)
 
 
 @dataclass(frozen=True, slots=True)

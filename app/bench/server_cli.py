@@ -9,7 +9,7 @@ import argparse
 import json
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from types import FrameType
@@ -121,10 +121,19 @@ def run_dict(run: ServerRun) -> dict[str, Any]:
     return {**asdict(run), "meets_target": run.meets_target, "shortfalls": list(run.shortfalls)}
 
 
-def largest_meeting(runs: Sequence[ServerRun | None], holding_only: bool = False) -> int | None:
-    """The largest fleet that meets the target (or, with ``holding_only``, that holds the rate)."""
-    held = [run.drones for run in runs
-            if run is not None and (run.holds_rate if holding_only else run.meets_target)]
+#: What a sweep names the largest fleet for: (key, the words of the summary, the test of a run).
+HOLDS: tuple[tuple[str, str, Callable[[ServerRun], bool]], ...] = (
+    ("largest_drones", "meeting the target", lambda run: run.meets_target),
+    ("largest_held_drones", "held at the control rate under one core, p99 aside",
+     lambda run: run.holds_rate),
+    ("largest_held_shedding_drones", "held at the sensor rate or better under one core (shedding "
+     "allowed), p99 aside", lambda run: run.holds_sensor_rate),
+)
+
+
+def largest_where(runs: Sequence[ServerRun | None], holds: Callable[[ServerRun], bool]) -> int | None:
+    """The largest fleet of ``runs`` whose run ``holds``."""
+    held = [run.drones for run in runs if run is not None and holds(run)]
     return max(held) if held else None
 
 
@@ -132,17 +141,18 @@ def sweep_dict(comparisons: Sequence[Comparison]) -> dict[str, Any]:
     """The run at the largest N that meets the target (else the largest N), plus every run."""
     from app.bench.server_bench import TARGET_CPU_PCT, TARGET_P99_MS
 
-    largest = largest_meeting([c.server for c in comparisons])
-    baseline_largest = largest_meeting([c.baseline for c in comparisons])
+    largest = largest_where([c.server for c in comparisons], HOLDS[0][2])
+    baseline_largest = largest_where([c.baseline for c in comparisons], HOLDS[0][2])
     chosen = next((c for c in comparisons if c.server.drones == largest), comparisons[-1])
     body = comparison_dict(chosen)
     body["target"] = {"p99_ms_below": TARGET_P99_MS, "server_cpu_pct_below": TARGET_CPU_PCT,
                       "missed_ticks": 0, "shed_ticks": 0}
-    body["largest_drones"] = largest
-    body["largest_held_drones"] = largest_meeting([c.server for c in comparisons], holding_only=True)
-    if any(c.baseline is not None for c in comparisons):
-        body["baseline_largest_drones"] = baseline_largest
-        body["baseline_largest_held_drones"] = largest_meeting([c.baseline for c in comparisons], True)
+    with_baseline = any(c.baseline is not None for c in comparisons)
+    for key, _, holds in HOLDS:
+        body[key] = largest_where([c.server for c in comparisons], holds)
+        if with_baseline:
+            body["baseline_" + key] = largest_where([c.baseline for c in comparisons], holds)
+    if with_baseline:
         body.setdefault("gain", {})["largest_drones"] = _ratio(
             float(largest) if largest else None, float(baseline_largest) if baseline_largest else None)
     body["sweep"] = [comparison_dict(c) for c in comparisons]
@@ -208,8 +218,7 @@ def summary_lines(body: dict[str, object]) -> list[str]:
     lines = [table(_runs_of(body))]
     if "sweep" in body:
         with_baseline = "baseline_largest_drones" in body
-        for key, what in (("largest_drones", "meeting the target"),
-                          ("largest_held_drones", "held at the control rate under one core, p99 aside")):
+        for key, what, _ in HOLDS:
             baseline = f" (naive baseline: {_cell(body.get('baseline_' + key))})" if with_baseline else ""
             lines.append(f"largest fleet {what}: {_cell(body.get(key))} drones{baseline}")
     if "with_viewers" in body:

@@ -177,8 +177,8 @@ def _run(server: str, drones: int, p99_ms: float, cpu_pct: float, missed: int, s
         server="dumbdrone" if server == "ours" else "naive", drones=drones, control_hz=50.0,
         achieved_hz=50.0 - missed, p50_ms=p99_ms / 2, p99_ms=p99_ms, server_cpu_pct=cpu_pct,
         dropped=missed, missed_ticks=missed, shed_ticks=shed, reports_lost=0, lost_pct=0.0,
-        latency_samples=100,
-        commands_per_s=1.0, cpu_us_per_drone_tick=cpu_pct, registration_s=0.1, loadgen_hz=20.0,
+        latency_samples=100, commands_per_s=drones * (50.0 - missed),
+        cpu_us_per_drone_tick=cpu_pct, registration_s=0.1, loadgen_hz=20.0,
         loadgen_max_lag_ms=1.0, loadgen_cpu_pct=5.0, other_cpu_pct=0.0, steal_pct=0.0, warning=None,
     )
 
@@ -202,6 +202,12 @@ def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
     assert body["largest_held_drones"] == 1000 and body["baseline_largest_held_drones"] == 250
     assert _run("ours", 10, 30.0, 50.0, 0).holds_rate
     assert not _run("ours", 10, 1.0, 50.0, 0, shed=1).holds_rate
+    shedding = replace(_run("ours", 10, 30.0, 50.0, 0, shed=5), commands_per_s=10 * 19.5)
+    assert shedding.holds_sensor_rate and not shedding.holds_rate
+    assert not replace(shedding, commands_per_s=10 * 18.0).holds_sensor_rate  # below the sensor rate
+    assert not replace(shedding, missed_ticks=1).holds_sensor_rate
+    assert body["largest_held_shedding_drones"] == 1000
+    assert body["baseline_largest_held_shedding_drones"] == 250
     held = ("largest fleet held at the control rate under one core, p99 aside: 1000 drones "
             "(naive baseline: 250)")
     assert held in summary_lines(body)
