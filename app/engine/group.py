@@ -7,6 +7,7 @@ the drones whose mode changes (touchdown) and over the datagrams to send.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -163,8 +164,10 @@ class ControlGroup:
         if not reported:
             return
         self._reported = {}
-        slots = np.fromiter(reported, dtype=np.intp, count=len(reported))
-        values = np.array(list(reported.values()), dtype=np.float64)
+        count = len(reported)
+        slots = np.fromiter(reported, dtype=np.intp, count=count)
+        values = np.fromiter(itertools.chain.from_iterable(reported.values()), dtype=np.float64,
+                             count=2 * count).reshape(count, 2)
         self.has_state[slots] = True
         self.fresh[slots] = True
         self.delay_s[slots] = values[:, 0]
