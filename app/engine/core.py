@@ -307,7 +307,8 @@ class Engine(CommandMixin):
     @property
     def tick_share(self) -> float:
         """The share of the drones due a command that the last tick commanded: 1, or less while
-        shedding load (only the drones heard from since their last command)."""
+        shedding load (only the drones heard from since their last command); with several airframes
+        the least of their groups' shares, so a cost scaled up by it is not underestimated."""
         return min((group.last_share for group in self.groups.values()), default=1.0)
 
     def flush_pending(self, now_s: float) -> None:
