@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from app.fleet.drone import Address
+from app.net.batchrecv import BatchReceiver, open_batch_receiver
 from app.net.batchsend import BatchSender, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
@@ -38,8 +39,8 @@ LATENCY_SAMPLE_EVERY = 8
 DRAIN_LIMIT = 8192
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31
-#: Read size of a drain: far above the protocol's 180 bytes, so a longer datagram is still seen
-#: (and refused) as too long rather than cut to a valid length.
+#: Read size of a drain without ``recvmmsg``: far above the protocol's 180 bytes, so a longer
+#: datagram is still seen (and refused) as too long rather than cut to a valid length.
 DRAIN_READ_BYTES = 4096
 
 DatagramHandler = Callable[[bytes, Address, float], None]
@@ -66,7 +67,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         clock: Callable[[], float],
         lookup: DroneLookup,
         latency_sample_every: int = LATENCY_SAMPLE_EVERY,
-        batch_sends: bool = True,
+        batch_calls: bool = True,
     ) -> None:
         if latency_sample_every < 1:
             raise ValueError(f"latency_sample_every must be at least 1, got {latency_sample_every}")
@@ -77,9 +78,10 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._after_batch: Callable[[float], None] | None = None
         self._batch_scheduled = False
         self._transport: asyncio.DatagramTransport | None = None
-        self._batch_sends = batch_sends
+        self._batch_calls = batch_calls
         self._batch: BatchSender | None = None
         self._reader: socket.socket | None = None
+        self._batch_reader: BatchReceiver | None = None
         self._loop = asyncio.get_running_loop()
         self._arrivals: dict[Address, float] = {}
         self._sample_every = latency_sample_every
@@ -106,9 +108,10 @@ class DroneEndpoint(asyncio.DatagramProtocol):
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = cast(asyncio.DatagramTransport, transport)  # uvloop's is not a subclass
         sock = transport.get_extra_info("socket")
-        self._batch = open_batch_sender(sock) if self._batch_sends else None
+        self._batch = open_batch_sender(sock) if self._batch_calls else None
         if sock is not None:
             self._reader = _duplicate(sock)
+            self._batch_reader = open_batch_receiver(self._reader) if self._batch_calls else None
             for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 try:
                     sock.setsockopt(socket.SOL_SOCKET, option, SOCKET_BUFFER_BYTES)
@@ -116,13 +119,14 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                     log.warning("could not enlarge UDP buffer: %s", exc)
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self._received(data, addr if len(addr) == 2 else (addr[0], addr[1]), self._clock())
+
+    def _received(self, data: bytes, address: Address, now_s: float) -> None:
         self.counters.received += 1
-        address: Address = addr if len(addr) == 2 else (addr[0], addr[1])
         self._until_sample -= 1
         if not self._until_sample:
             self._until_sample = self._sample_every
             self._arrivals[address] = time.perf_counter()
-        now_s = self._clock()
         if self._impairment.all_clear:
             self._deliver(data, address, now_s)
             return
@@ -150,13 +154,41 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def drain(self, budget_s: float, limit: int = DRAIN_LIMIT) -> int:
         """Read and handle (as :meth:`datagram_received`) what waits in the socket now, for at most
-        about ``budget_s`` of the loop's clock (an overloaded server must still tick); how many."""
-        reader = self._reader
-        if reader is None:
+        about ``budget_s`` of the loop's clock (an overloaded server must still tick); how many.
+        Batches of ``recvmmsg`` where the system has it (:mod:`app.net.batchrecv`), else one
+        ``recvfrom`` each."""
+        if self._reader is None:
             return 0
+        until_s = self._clock() + budget_s
+        if self._batch_reader is not None:
+            count = self._drain_batches(self._batch_reader, until_s, limit)
+        else:
+            count = self._drain_each(self._reader, until_s, limit)
+        self.counters.drained += count
+        return count
+
+    def _drain_batches(self, reader: BatchReceiver, until_s: float, limit: int) -> int:
+        """At least one batch, then more while the budget lasts; a batch's datagrams share a time."""
+        count = 0
+        while count < limit:
+            now_s = self._clock()
+            if count and now_s > until_s:
+                break
+            try:
+                datagrams, senders = reader.receive()
+            except OSError as exc:
+                self.error_received(exc)
+                break
+            if not datagrams:
+                break
+            for data, address in zip(datagrams, senders, strict=True):
+                self._received(data, address, now_s)
+            count += len(datagrams)
+        return count
+
+    def _drain_each(self, reader: socket.socket, until_s: float, limit: int) -> int:
         count = 0
         receive = reader.recvfrom
-        until_s = self._clock() + budget_s
         while count < limit:
             if count & DRAIN_CLOCK_MASK == DRAIN_CLOCK_MASK and self._clock() > until_s:
                 break
@@ -169,7 +201,6 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                 break
             count += 1
             self.datagram_received(data, addr)
-        self.counters.drained += count
         return count
 
     def error_received(self, exc: Exception) -> None:
@@ -244,7 +275,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             self._transport.close()
         if self._reader is not None:
             self._reader.close()
-            self._reader = None
+            self._reader = self._batch_reader = None
 
 
 def _duplicate(sock: Any) -> socket.socket | None:
@@ -260,13 +291,14 @@ def _duplicate(sock: Any) -> socket.socket | None:
 
 
 async def open_endpoint(
-    host: str, port: int, impairment: Impairment, lookup: DroneLookup
+    host: str, port: int, impairment: Impairment, lookup: DroneLookup, batch_calls: bool = True
 ) -> DroneEndpoint:
-    """Bind the drone endpoint on the running loop (the loop's clock is the engine's clock)."""
+    """Bind the drone endpoint on the running loop (the loop's clock is the engine's clock);
+    ``batch_calls`` False keeps to one system call per datagram (``sendto``/``recvfrom``)."""
     loop = asyncio.get_running_loop()
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     _, protocol = await loop.create_datagram_endpoint(
-        lambda: DroneEndpoint(impairment, loop.time, lookup),
+        lambda: DroneEndpoint(impairment, loop.time, lookup, batch_calls=batch_calls),
         local_addr=(host, port),
         family=family,
     )

@@ -1,4 +1,5 @@
-"""Batched sends over real loopback sockets: every datagram reaches its own address, in order."""
+"""Batched sends and receives over real loopback sockets: every datagram to or from its own address,
+in order."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 import pytest
 
 from app.fleet.drone import Address
+from app.net.batchrecv import BATCH, open_batch_receiver, unpack_sockaddr
 from app.net.batchsend import SOCKADDR_BYTES, open_batch_sender, pack_sockaddr
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
@@ -112,3 +114,32 @@ def test_a_datagram_the_kernel_refuses_leaves_the_rest_to_one_send_each() -> Non
     assert [receiver.recv(8) for receiver in receivers] == [b"one", b"two"]
     for receiver in receivers:
         receiver.close()
+
+
+def test_sockaddrs_unpack_to_the_addresses_they_were_packed_from() -> None:
+    for address in (("127.0.0.1", 14444), ("10.1.2.3", 1), ("::1", 14444), ("fe80::1:2", 65535)):
+        assert unpack_sockaddr(pack_sockaddr(address)) == address
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "::1"])
+def test_one_call_reads_a_batch_with_every_sender(host: str) -> None:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_DGRAM) as server:
+        server.bind((host, 0))
+        server.setblocking(False)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # the default holds ~250
+        receiver = open_batch_receiver(server)
+        assert receiver is not None
+        assert receiver.receive() == ([], [])
+        senders = _receivers(3, host)
+        expected = []
+        for round_ in range(BATCH // 3 + 1):
+            for index, sender in enumerate(senders):
+                sender.sendto(b"S%d/%d" % (round_, index), server.getsockname()[:2])
+                expected.append((b"S%d/%d" % (round_, index), _address(sender)))
+        first, second = receiver.receive(), receiver.receive()
+        assert len(first[0]) == BATCH and receiver.receive() == ([], [])
+        got = list(zip(first[0] + second[0], first[1] + second[1], strict=True))
+        assert got == expected and receiver.calls == 4
+        for sender in senders:
+            sender.close()

@@ -10,8 +10,10 @@ from typing import Any
 import pytest
 import uvloop
 
+from app.net.batchrecv import BATCH
 from app.net.impairment import Impairment
 from app.net.udp import DRAIN_CLOCK_MASK, open_endpoint
+from protocol import MAX_DATAGRAM_BYTES
 
 WAITING = 300
 
@@ -20,10 +22,10 @@ def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
     return uvloop.run(main()) if use_uvloop else asyncio.run(main())
 
 
-@pytest.mark.parametrize("use_uvloop", [False, True])
-def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool) -> None:
+@pytest.mark.parametrize(("use_uvloop", "batch_calls"), [(False, True), (True, True), (True, False)])
+def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_calls: bool) -> None:
     async def main() -> tuple[int, int, int, list[bytes]]:
-        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None, batch_calls)
         got: list[bytes] = []
         endpoint.set_handler(lambda data, address, now_s: got.append(data))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
@@ -40,12 +42,13 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool) -> None
     by_loop, drained, drained_long, got = _run(use_uvloop, main)
     assert by_loop <= 32 and by_loop + drained == WAITING and drained_long == 1
     assert got[:WAITING] == [b"S%d" % index for index in range(WAITING)]
-    assert got[WAITING] == b"X" * 1000  # read whole, so the engine refuses it as too long
+    assert got[WAITING].strip(b"X") == b"" and len(got[WAITING]) > MAX_DATAGRAM_BYTES  # refused: too long
 
 
-def test_a_drain_keeps_to_its_time_budget() -> None:
+@pytest.mark.parametrize("batch_calls", [True, False])
+def test_a_drain_keeps_to_its_time_budget(batch_calls: bool) -> None:
     async def main() -> tuple[int, int, int]:
-        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None, batch_calls)
         endpoint.set_handler(lambda data, address, now_s: None)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             for index in range(WAITING):
@@ -57,7 +60,8 @@ def test_a_drain_keeps_to_its_time_budget() -> None:
         return spent, rest, counted
 
     spent, rest, counted = asyncio.run(main())
-    assert spent == DRAIN_CLOCK_MASK and rest == WAITING - spent and counted == WAITING
+    assert 0 < spent < WAITING and spent == (BATCH if batch_calls else DRAIN_CLOCK_MASK)
+    assert rest == WAITING - spent and counted == WAITING
 
 
 def test_a_closed_endpoint_drains_nothing() -> None:
