@@ -16,14 +16,13 @@ from __future__ import annotations
 import ctypes
 import errno
 import socket
-import struct
 import sys
 from collections.abc import Callable
 
 import numpy as np
 
 from app.fleet.drone import Address
-from app.net.batchsend import MMSGHDR_BYTES, SOCKADDR_BYTES
+from app.net.batchsend import MMSGHDR_BYTES, SOCKADDR_BYTES, linux_call
 
 BATCH = 256
 READ_BYTES = 512
@@ -102,13 +101,6 @@ class BatchReceiver:
 
 def open_batch_receiver(sock: socket.socket | None) -> BatchReceiver | None:
     """A :class:`BatchReceiver` for ``sock``, or ``None`` where ``recvmmsg`` is not available."""
-    if sock is None or not sys.platform.startswith("linux") or struct.calcsize("P") != 8:
-        return None
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        recvmmsg = libc.recvmmsg
-    except (OSError, AttributeError):
-        return None
-    recvmmsg.argtypes = (ctypes.c_int, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_void_p)
-    recvmmsg.restype = ctypes.c_int
-    return BatchReceiver(sock.fileno(), recvmmsg)
+    recvmmsg = linux_call("recvmmsg",
+                          (ctypes.c_int, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_void_p))
+    return BatchReceiver(sock.fileno(), recvmmsg) if sock is not None and recvmmsg is not None else None

@@ -17,6 +17,7 @@ import socket
 import struct
 import sys
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -107,15 +108,21 @@ def _name_lengths(names: bytes, count: int) -> NDArray[np.uint64]:
     return np.where(families == socket.AF_INET6, _SOCKADDR_IN6, _SOCKADDR_IN).astype(np.uint64)
 
 
-def open_batch_sender(sock: socket.socket | None) -> BatchSender | None:
-    """A :class:`BatchSender` for ``sock``, or ``None`` where ``sendmmsg`` is not available."""
-    if sock is None or not sys.platform.startswith("linux") or struct.calcsize("P") != 8:
+def linux_call(name: str, argtypes: tuple[type, ...]) -> Callable[..., int] | None:
+    """libc's ``name`` returning an int, with errno kept, on 64-bit Linux (the struct layouts here
+    are that ABI's); ``None`` elsewhere or where libc lacks it."""
+    if not sys.platform.startswith("linux") or struct.calcsize("P") != 8:
         return None
     try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        sendmmsg = libc.sendmmsg
+        function = getattr(ctypes.CDLL(None, use_errno=True), name)
     except (OSError, AttributeError):
         return None
-    sendmmsg.argtypes = (ctypes.c_int, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int)
-    sendmmsg.restype = ctypes.c_int
-    return BatchSender(sock.fileno(), sendmmsg)
+    function.argtypes = argtypes
+    function.restype = ctypes.c_int
+    return cast(Callable[..., int], function)
+
+
+def open_batch_sender(sock: socket.socket | None) -> BatchSender | None:
+    """A :class:`BatchSender` for ``sock``, or ``None`` where ``sendmmsg`` is not available."""
+    sendmmsg = linux_call("sendmmsg", (ctypes.c_int, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int))
+    return BatchSender(sock.fileno(), sendmmsg) if sock is not None and sendmmsg is not None else None
