@@ -138,6 +138,30 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         else:
             self._loop.call_at(deliver_s, self._deliver_later, data, address)
 
+    def _received_batch(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
+        """:meth:`_received` for a drained batch: with nothing impaired, the handler is called
+        straight from one loop (the same sampling, counting and after-batch scheduling)."""
+        handler = self._handler
+        if not self._impairment.all_clear or handler is None:
+            for data, address in zip(datagrams, senders, strict=True):
+                self._received(data, address, now_s)
+            return
+        count, every, until = len(datagrams), self._sample_every, self._until_sample
+        self.counters.received += count
+        if until <= count:
+            stamp = time.perf_counter()
+            for row in range(until - 1, count, every):
+                self._arrivals[senders[row]] = stamp
+        self._until_sample = (until - count - 1) % every + 1
+        for data, address in zip(datagrams, senders, strict=True):
+            try:
+                handler(data, address, now_s)
+            except Exception:
+                log.exception("engine failed on a datagram from %s", address)
+        if self._after_batch is not None and not self._batch_scheduled:
+            self._batch_scheduled = True
+            self._loop.call_soon(self._run_after_batch)
+
     def _deliver_later(self, data: bytes, address: Address) -> None:
         self._deliver(data, address, self._clock())
 
@@ -181,8 +205,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                 break
             if not datagrams:
                 break
-            for data, address in zip(datagrams, senders, strict=True):
-                self._received(data, address, now_s)
+            self._received_batch(datagrams, senders, now_s)
             count += len(datagrams)
         return count
 

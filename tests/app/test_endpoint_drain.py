@@ -12,10 +12,11 @@ import uvloop
 
 from app.net.batchrecv import BATCH
 from app.net.impairment import Impairment
-from app.net.udp import DRAIN_CLOCK_MASK, open_endpoint
+from app.net.udp import DRAIN_CLOCK_MASK, LATENCY_SAMPLE_EVERY, open_endpoint
 from protocol import MAX_DATAGRAM_BYTES
 
 WAITING = 300
+SENDERS = 301  # more than one recvmmsg batch
 
 
 def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
@@ -71,3 +72,27 @@ def test_a_closed_endpoint_drains_nothing() -> None:
         return endpoint.drain(budget_s=10.0)
 
     assert asyncio.run(main()) == 0
+
+
+@pytest.mark.parametrize("batch_calls", [True, False])
+def test_a_drain_samples_latency_as_the_loop_does(batch_calls: bool) -> None:
+    """The first report and every eighth after it are stamped on arrival; a command to their drone
+    closes the sample — in the drain's batches as one by one."""
+    async def main() -> tuple[int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None, batch_calls)
+        endpoint.set_handler(lambda data, address, now_s: None)
+        senders = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(SENDERS)]
+        for sender in senders:
+            sender.bind(("127.0.0.1", 0))
+            sender.sendto(b"S", endpoint.local_address)
+        drained = endpoint.drain(budget_s=10.0)
+        addresses = [sender.getsockname() for sender in senders]
+        endpoint.send_many([b"M0/0/0/0"] * SENDERS, addresses, list(range(SENDERS)), 0.0)
+        for sender in senders:
+            sender.close()
+        samples = endpoint.latency.summary().count
+        endpoint.close()
+        return drained, samples
+
+    drained, samples = asyncio.run(main())
+    assert drained == SENDERS and samples == len(range(0, SENDERS, LATENCY_SAMPLE_EVERY))  # 1st, 9th, …
