@@ -64,6 +64,8 @@ LOST_WARNING_PCT = 1.0
 #: A fleet is held at the sensor rate when each drone was commanded at least this share of the
 #: rate the load generator reported at.
 SENSOR_RATE_FRACTION = 0.95
+#: Above this share of one CPU stolen by the hypervisor during a run, the run says so.
+STEAL_WARNING_PCT = 10.0
 
 
 class BenchError(RuntimeError):
@@ -298,6 +300,7 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
     latency = end.stats["latency"]
     commands = int(end.stats["udp"]["sent"]) - int(start.stats["udp"]["sent"])
     drone_ticks = ticks * config.drones
+    steal_pct = 100.0 * (end.machine_steal_s - start.machine_steal_s) / wall_s
     return ServerRun(
         server=kind, drones=config.drones, control_hz=config.control_hz, achieved_hz=ticks / clock_s,
         p50_ms=latency["p50_ms"], p99_ms=latency["p99_ms"], server_cpu_pct=100.0 * server_cpu_s / wall_s,
@@ -308,18 +311,22 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
         registration_s=float(loadgen["registration_s"]), loadgen_hz=float(loadgen["achieved_hz"]),
         loadgen_max_lag_ms=float(loadgen["max_lag_ms"]),
         loadgen_cpu_pct=100.0 * loadgen_cpu_s / wall_s, other_cpu_pct=max(100.0 * other_s / wall_s, 0.0),
-        steal_pct=100.0 * (end.machine_steal_s - start.machine_steal_s) / wall_s,
-        warning=_warning(loadgen, lost), viewer_frames=int(loadgen.get("viewer_frames", 0)),
+        steal_pct=steal_pct, warning=_warning(loadgen, lost, steal_pct),
+        viewer_frames=int(loadgen.get("viewer_frames", 0)),
     )
 
 
-def _warning(loadgen: dict[str, Any], lost: int) -> str | None:
-    """The load generator's own warning, and one when the server dropped many reports."""
+def _warning(loadgen: dict[str, Any], lost: int, steal_pct: float) -> str | None:
+    """The load generator's own warning, one when the server dropped many reports, and one when
+    the hypervisor took much of the machine (the run then understates what the server can do)."""
     notes = [str(loadgen["warning"])] if loadgen.get("warning") else []
     sent = int(loadgen["sent"])
     if sent and lost > LOST_WARNING_PCT / 100.0 * sent:
         notes.append(f"the server never received {100.0 * lost / sent:.0f} % of the datagrams sent to it; "
                      "its latency figures cover only the ones it did")
+    if steal_pct > STEAL_WARNING_PCT:
+        notes.append(f"the hypervisor stole {steal_pct:.0f} % of one CPU's time from this machine during "
+                     "the run: its figures understate the server; compare only runs of one sweep")
     return "; ".join(notes) or None
 
 

@@ -17,7 +17,7 @@ import pytest
 from app.bench import server_cli
 from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
 from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
-from app.bench.server_bench import Comparison, ServerRun, http_json
+from app.bench.server_bench import BenchConfig, Comparison, ServerRun, Snapshot, http_json, summarize
 from app.bench.server_cli import gain, summary_lines, sweep_dict
 from app.cliutil import EXIT_USAGE, CliParser
 from protocol import DecodeError, Echo, SensorReport, decode
@@ -251,3 +251,23 @@ def test_the_table_shows_each_drones_command_rate() -> None:
     header, row = server_cli.table([server_cli.run_dict(shedding)]).splitlines()
     cells = dict(zip(re.split(r"\s{2,}", header.strip()), row.split(), strict=False))
     assert cells["cmd Hz"] == "20.0" and cells["ticks/s"] == "50.0" and cells["shed"] == "5"
+
+
+def _window(steal_s: float) -> ServerRun:
+    """A 10-second window of 500 ticks at 100 drones, ``steal_s`` of it stolen by the hypervisor."""
+    stats = {"ticks": 0, "t_s": 0.0, "missed_ticks": 0, "shed_ticks": 0, "udp": {"sent": 0},
+             "latency": {"p50_ms": 9.0, "p99_ms": 19.0, "count": 10}}
+    later = {**stats, "ticks": 500, "t_s": 10.0, "udp": {"sent": 50_000}}
+    start = Snapshot(stats, 0.0, 0.0, 0.0, 0.0, 0.0)
+    end = Snapshot(later, 10.0, 5.0, 2.0, 8.0, steal_s)
+    loadgen = {"sent": 20_000, "registration_s": 0.5, "achieved_hz": 20.0, "max_lag_ms": 1.0}
+    config = BenchConfig(drones=100, duration_s=10.0)
+    return summarize("dumbdrone", config, start, end, loadgen, {"udp": {"received": 20_000}})
+
+
+def test_a_run_the_hypervisor_robbed_says_so() -> None:
+    quiet, robbed = _window(0.2), _window(3.0)
+    assert quiet.steal_pct == pytest.approx(2.0) and quiet.warning is None
+    assert robbed.steal_pct == pytest.approx(30.0)
+    assert robbed.warning is not None and "stole 30 %" in robbed.warning
+    assert quiet.achieved_hz == robbed.achieved_hz == pytest.approx(50.0)
