@@ -86,6 +86,9 @@ class Engine(CommandMixin):
     ) -> None:
         self.settings = settings
         self.transport = transport
+        #: Whether the transport sends a tick in one call (an ``isinstance`` of a runtime-checkable
+        #: protocol costs ~90 µs: judged once, not per tick or report-driven step).
+        self._batch_transport = isinstance(transport, BatchTransport)
         self.recorder = recorder
         self.registry = Registry(settings.max_drones)
         self.groups: dict[Airframe, ControlGroup] = build_groups(settings.max_drones)
@@ -361,8 +364,8 @@ class Engine(CommandMixin):
         if self.auth is not None:
             seal = self.auth.outbound
             datagrams = [seal(datagram, to) for datagram, to in zip(datagrams, addresses, strict=True)]
-        if isinstance(self.transport, BatchTransport):
-            self.transport.send_many(datagrams, addresses, ids, now_s)
+        if self._batch_transport:
+            cast(BatchTransport, self.transport).send_many(datagrams, addresses, ids, now_s)
             return
         send = self.transport.send
         for datagram, address, drone_id in zip(datagrams, addresses, ids, strict=True):
