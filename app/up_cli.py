@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import urllib.request
 from types import FrameType
 
 from app.cliutil import Subparsers, positive_float, positive_int
+from app.formation import assign_places, circle
 
 READY_TIMEOUT_S = 60.0
 
@@ -66,21 +66,32 @@ def wait_for_fleet(
     raise TimeoutError(f"the fleet of {drones} did not come up within {timeout_s:.0f} s")
 
 
-def formation(count: int, radius_m: float, altitude_m: float) -> list[dict[str, float]]:
-    """Setpoints on a circle around the origin, one per drone."""
-    angles = [2.0 * math.pi * k / count for k in range(count)]
+def formation(
+    fleet: list[dict[str, object]], radius_m: float, altitude_m: float
+) -> list[tuple[int, dict[str, float]]]:
+    """(drone id, setpoint) per drone: a place on a circle around the origin, handed out so that no
+    two drones' paths cross (:mod:`app.formation`)."""
+    ordered = sorted(fleet, key=lambda d: int(str(d["id"])))
+    starts = [_xz(d["position_m"]) for d in ordered]
+    places = circle(len(ordered), radius_m)
+    chosen = assign_places(starts, places)
     return [
-        {"x_m": radius_m * math.cos(a), "z_m": radius_m * math.sin(a), "altitude_m": altitude_m}
-        for a in angles
+        (int(str(d["id"])), {"x_m": places[k][0], "z_m": places[k][1], "altitude_m": altitude_m})
+        for d, k in zip(ordered, chosen, strict=True)
     ]
+
+
+def _xz(position_m: object) -> tuple[float, float]:
+    if not isinstance(position_m, list) or len(position_m) != 3:
+        raise ValueError(f"a drone's position is not [x, y, z]: {position_m!r}")
+    return float(position_m[0]), float(position_m[2])
 
 
 def take_off(api: str, args: argparse.Namespace, children: tuple[subprocess.Popen[bytes], ...] = ()) -> int:
     """Wait for the fleet, send each drone to its place in the formation; returns how many."""
     fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S, children)
-    ordered = sorted(fleet, key=lambda d: int(str(d["id"])))
-    for drone, setpoint in zip(ordered, formation(len(fleet), args.radius_m, args.altitude_m), strict=True):
-        _put_json(f"{api}/api/drones/{drone['id']}/setpoint", setpoint)
+    for drone_id, setpoint in formation(fleet, args.radius_m, args.altitude_m):
+        _put_json(f"{api}/api/drones/{drone_id}/setpoint", setpoint)
     return len(fleet)
 
 
@@ -88,7 +99,7 @@ def run_up(args: argparse.Namespace) -> int:
     if args.attach:
         try:
             count = take_off(args.attach.rstrip("/"), args)
-        except (TimeoutError, urllib.error.URLError) as exc:
+        except (TimeoutError, ValueError, urllib.error.URLError) as exc:
             print(f"dumbdrone up: error: {exc}", file=sys.stderr)
             return 1
         print(f"dumbdrone up: {count} drones taking off — console at {args.attach}", flush=True)
@@ -113,7 +124,7 @@ def run_up(args: argparse.Namespace) -> int:
         return 1
     except KeyboardInterrupt:
         return 0
-    except (TimeoutError, ChildProcessError, urllib.error.URLError) as exc:
+    except (TimeoutError, ChildProcessError, ValueError, urllib.error.URLError) as exc:
         print(f"dumbdrone up: error: {exc}", file=sys.stderr)
         return 1
     finally:
