@@ -110,8 +110,8 @@ def test_server_restart_mid_flight_regains_control(tmp_path: Path) -> None:
         stop(server, signal.SIGKILL)
         server = start(serve_args(udp, http), tmp_path / "serve2.log", stdin=subprocess.PIPE)
         _stdin_when_ready(server, api, sim, f"all a {ALTITUDE_M}")
-        fleet = drones(api)
-        assert {d["id"] for d in fleet} == {1, 2} and all(d["mode"] == "flying" for d in fleet)
+        fleet = wait_for("both registered again and flying", lambda: _all_flying(drones(api), {1, 2}), 10,
+                         (server, sim))
         upright = [d["id"] for d in fleet if abs(d["pitch_rad"]) < 0.5 and abs(d["roll_rad"]) < 0.5]
         assert upright, "no drone landed on its feet"
         back = wait_for("the upright drones flown again",
@@ -120,6 +120,12 @@ def test_server_restart_mid_flight_regains_control(tmp_path: Path) -> None:
     finally:
         stop(sim)
         stop(server)
+
+
+def _all_flying(fleet: list[dict[str, Any]], ids: set[int]) -> list[dict[str, Any]] | None:
+    """The fleet, once it is exactly ``ids`` and every one of them flies (the console's line is read
+    by the server a moment after it is written)."""
+    return fleet if {d["id"] for d in fleet} == ids and all(d["mode"] == "flying" for d in fleet) else None
 
 
 def _stdin_when_ready(
