@@ -26,6 +26,8 @@ FLAGS: tuple[tuple[str, type, str], ...] = (
     ("viser_port", int, "3D view port (default 8080)"),
     ("max_drones", int, "largest fleet accepted (default 4096)"),
     ("control_hz", float, "control rate in Hz (default 50)"),
+    ("report_batch_ms", float, "with --control-on-report: wait this long after a batch's first report "
+                               "for more before computing (default 0: each burst at once)"),
     ("latency_ms", float, "artificial one-way latency, both directions (default 0)"),
     ("jitter_ms", float, "artificial jitter, ± ms uniform (default 0)"),
     ("loss_pct", float, "artificial packet loss per direction, %% (default 0)"),

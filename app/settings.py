@@ -25,6 +25,10 @@ class ServerSettings(BaseSettings):
     max_drones: int = Field(4096, ge=1, le=100_000)
     control_hz: float = Field(50.0, gt=0.0, le=1000.0)
     control_on_report: bool = False
+    #: With ``control_on_report``: how long a report-driven step waits after the first report of a
+    #: batch for more (0: each burst the loop reads at once). More wait, fewer steps: less CPU,
+    #: more latency.
+    report_batch_ms: float = Field(0.0, ge=0.0, le=100.0)
     latency_ms: float = Field(0.0, ge=0.0, le=10_000.0)
     jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)
     loss_pct: float = Field(0.0, ge=0.0, le=100.0)

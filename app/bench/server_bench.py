@@ -82,6 +82,7 @@ class BenchConfig:
     start_timeout_s: float = 30.0
     register_timeout_s: float = 10.0
     control_on_report: bool = False
+    report_batch_ms: float = 0.0
     drone_keys: Path | None = None
     viewers: bool = False
 
@@ -241,7 +242,8 @@ def server_command(kind: ServerKind, config: BenchConfig, udp_port: int, http_po
     command = [sys.executable, "-m", "app.cli", "serve", *common,
                "--viser-port", str(free_port(socket.SOCK_STREAM)), "--no-console"]
     keys = ["--drone-keys", str(config.drone_keys)] if config.drone_keys is not None else []
-    return command + keys + (["--control-on-report"] if config.control_on_report else [])
+    on_report = ["--control-on-report", "--report-batch-ms", f"{config.report_batch_ms:g}"]
+    return command + keys + (on_report if config.control_on_report else [])
 
 
 def loadgen_command(config: BenchConfig, udp_port: int, json_path: Path, ready_path: Path) -> list[str]:

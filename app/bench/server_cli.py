@@ -60,6 +60,8 @@ def register(bench_targets: Subparsers) -> None:
                              "the largest that meets the target")
     server.add_argument("--control-on-report", action="store_true",
                         help="run the server with --control-on-report")
+    server.add_argument("--report-batch-ms", type=float, default=0.0, metavar="MS",
+                        help="with --control-on-report: the server's --report-batch-ms (default 0)")
     server.add_argument("--drone-keys", type=Path, metavar="FILE",
                         help="authenticated mode: the server and the synthetic drones use this key store "
                              "(keys new --drones N); the naive baseline stays unauthenticated")
@@ -246,10 +248,13 @@ def run_bench_server(args: argparse.Namespace) -> int:
     if args.warmup < 0:
         print("dumbdrone bench server: error: --warmup must be >= 0", file=sys.stderr)
         return EXIT_USAGE
+    if not 0.0 <= args.report_batch_ms <= 100.0:
+        print("dumbdrone bench server: error: --report-batch-ms must be within 0..100", file=sys.stderr)
+        return EXIT_USAGE
     config = BenchConfig(
         drones=args.drones or 2000, duration_s=args.duration, control_hz=args.control_hz,
         sensor_hz=args.sensor_hz, warmup_s=args.warmup, control_on_report=args.control_on_report,
-        drone_keys=args.drone_keys,
+        report_batch_ms=args.report_batch_ms, drone_keys=args.drone_keys,
     )
     baseline = args.baseline == "naive"
     previous = signal.signal(signal.SIGTERM, _terminate)

@@ -76,6 +76,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._lookup = lookup
         self._handler: DatagramHandler | None = None
         self._after_batch: Callable[[float], None] | None = None
+        self._batch_wait_s = 0.0
         self._batch_scheduled = False
         self._transport: asyncio.DatagramTransport | None = None
         self._batch_calls = batch_calls
@@ -90,12 +91,24 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self.latency = LatencyWindow()
 
     def set_handler(
-        self, handler: DatagramHandler, after_batch: Callable[[float], None] | None = None
+        self, handler: DatagramHandler, after_batch: Callable[[float], None] | None = None,
+        batch_wait_s: float = 0.0,
     ) -> None:
         """``handler`` gets every datagram; ``after_batch`` (optional) runs once after each burst of
-        datagrams the loop delivered together (compute-on-report control)."""
+        datagrams the loop delivered together (compute-on-report control) — or, with
+        ``batch_wait_s``, that long after the first datagram of a batch, gathering more."""
+        if not batch_wait_s >= 0.0:
+            raise ValueError(f"batch_wait_s must be at least 0, got {batch_wait_s}")
         self._handler = handler
         self._after_batch = after_batch
+        self._batch_wait_s = batch_wait_s
+
+    def _schedule_after_batch(self) -> None:
+        self._batch_scheduled = True
+        if self._batch_wait_s:
+            self._loop.call_later(self._batch_wait_s, self._run_after_batch)
+        else:
+            self._loop.call_soon(self._run_after_batch)
 
     def _run_after_batch(self) -> None:
         self._batch_scheduled = False
@@ -159,8 +172,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             except Exception:
                 log.exception("engine failed on a datagram from %s", address)
         if self._after_batch is not None and not self._batch_scheduled:
-            self._batch_scheduled = True
-            self._loop.call_soon(self._run_after_batch)
+            self._schedule_after_batch()
 
     def _deliver_later(self, data: bytes, address: Address) -> None:
         self._deliver(data, address, self._clock())
@@ -173,8 +185,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         except Exception:
             log.exception("engine failed on a datagram from %s", address)
         if self._after_batch is not None and not self._batch_scheduled:
-            self._batch_scheduled = True
-            self._loop.call_soon(self._run_after_batch)
+            self._schedule_after_batch()
 
     def drain(self, budget_s: float, limit: int = DRAIN_LIMIT) -> int:
         """Read and handle (as :meth:`datagram_received`) what waits in the socket now, for at most

@@ -17,7 +17,15 @@ import pytest
 from app.bench import server_cli
 from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
 from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
-from app.bench.server_bench import BenchConfig, Comparison, ServerRun, Snapshot, http_json, summarize
+from app.bench.server_bench import (
+    BenchConfig,
+    Comparison,
+    ServerRun,
+    Snapshot,
+    http_json,
+    server_command,
+    summarize,
+)
 from app.bench.server_cli import gain, summary_lines, sweep_dict
 from app.cliutil import EXIT_USAGE, CliParser
 from protocol import DecodeError, Echo, SensorReport, decode
@@ -271,3 +279,13 @@ def test_a_run_the_hypervisor_robbed_says_so() -> None:
     assert robbed.steal_pct == pytest.approx(30.0)
     assert robbed.warning is not None and "stole 30 %" in robbed.warning
     assert quiet.achieved_hz == robbed.achieved_hz == pytest.approx(50.0)
+
+
+def test_a_report_batch_beyond_range_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parser().parse_args(["server", "--drones", "5", "--control-on-report",
+                                 "--report-batch-ms", "200"])
+    assert args.handler(args) == EXIT_USAGE
+    assert capsys.readouterr().err.strip().count("\n") == 0
+    config = BenchConfig(drones=5, control_on_report=True, report_batch_ms=4.0)
+    command = server_command("dumbdrone", config, 14444, 8000)
+    assert command[command.index("--report-batch-ms") + 1] == "4" and "--control-on-report" in command
