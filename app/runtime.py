@@ -98,7 +98,10 @@ async def control_loop(runtime: Runtime) -> None:
             next_s = clock()
         await asyncio.sleep(max(0.0, delay_s))  # always yield, so a late tick never starves the UDP receive
         drain_s = clock()
-        runtime.endpoint.drain(DRAIN_BUDGET * period_s)
+        try:
+            runtime.endpoint.drain(DRAIN_BUDGET * period_s)
+        except Exception:
+            log.exception("reading the socket before a tick failed")
         start_s = clock()
         try:
             runtime.engine.tick(start_s)
