@@ -14,8 +14,15 @@ from collections.abc import Sequence
 Point = tuple[float, float]
 
 
-def circle(count: int, radius_m: float) -> list[Point]:
-    """``count`` places (x, z) evenly spaced on a circle around the origin."""
+#: Neighbouring places on the circle are at least this far apart (the circle grows to keep it).
+MIN_GAP_M = 2.0
+
+
+def circle(count: int, radius_m: float, min_gap_m: float = MIN_GAP_M) -> list[Point]:
+    """``count`` places (x, z) evenly spaced on a circle around the origin, of ``radius_m`` or
+    the larger radius that keeps neighbours ``min_gap_m`` apart."""
+    if count > 1:
+        radius_m = max(radius_m, min_gap_m / (2.0 * math.sin(math.pi / count)))
     angles = [2.0 * math.pi * k / count for k in range(count)]
     return [(radius_m * math.cos(a), radius_m * math.sin(a)) for a in angles]
 

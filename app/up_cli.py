@@ -26,7 +26,8 @@ def register(subparsers: Subparsers) -> None:
     up.add_argument("--http-port", type=int, default=8000, help="console and API port (default 8000)")
     up.add_argument("--viser-port", type=int, default=8080, help="3D view port (default 8080)")
     up.add_argument("--altitude-m", type=positive_float, default=2.5, help="take-off altitude (default 2.5)")
-    up.add_argument("--radius-m", type=positive_float, default=3.0, help="formation radius (default 3)")
+    up.add_argument("--radius-m", type=positive_float, default=3.0,
+                    help="formation radius (default 3; grown so neighbours are 2 m apart)")
     up.add_argument("--airframe", choices=["quad", "hexa", "octo"], default="quad")
     up.add_argument("--attach", metavar="URL",
                     help="start nothing: wait for the fleet of a running server at URL and take it off")

@@ -50,6 +50,14 @@ def test_no_two_paths_from_a_grid_to_the_circle_cross(count: int) -> None:
     assert crossings == []
 
 
+@pytest.mark.parametrize("count", [2, 3, 4, 12, 40])
+def test_the_circle_keeps_neighbours_two_metres_apart(count: int) -> None:
+    places = circle(count, 3.0)
+    gaps = [math.dist(places[k], places[(k + 1) % count]) for k in range(count)]
+    assert min(gaps) >= 2.0 - 1e-9
+    assert math.hypot(*places[0]) == pytest.approx(3.0 if count <= 9 else 1.0 / math.sin(math.pi / count))
+
+
 def test_a_mismatched_count_is_refused() -> None:
     with pytest.raises(ValueError, match="3 starts for 2 places"):
         assign_places([(0.0, 0.0)] * 3, circle(2, 1.0))
