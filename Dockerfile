@@ -2,12 +2,16 @@
 FROM python:3.11-slim
 
 WORKDIR /opt/dumbdrone
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY protocol ./protocol
 COPY app ./app
 COPY sim ./sim
 COPY web ./web
-RUN pip install --no-cache-dir . && useradd --create-home dumbdrone
+# gcc builds the codec's compiled fast path (protocol/_speedups.c), then leaves the image.
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && pip install --no-cache-dir . \
+    && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
+    && useradd --create-home dumbdrone
 USER dumbdrone
 
 # Inside a container the listeners must face the container network; the compose file publishes

@@ -5,7 +5,9 @@
 
 Decoding has two paths. :mod:`protocol.fastpath` decodes a sensor report or a motor command
 written in the canonical field order with a handful of C-level calls (a report in another
-order is sorted into it first); anything it does not accept goes to the general path here
+order is sorted into it first; a canonical report goes first to the compiled twin of that
+path, ``protocol/_speedups.c``, where the install built it); anything the fast path does not
+accept goes to the general path here
 (:func:`decode_general`), which accepts every valid datagram and names what is wrong with an
 invalid one. Both apply the same checks; the tests run them side by side on fuzzed input.
 """
@@ -16,7 +18,12 @@ import re
 
 from protocol.encoding import encode, format_number
 from protocol.errors import DecodeError
-from protocol.fastpath import decode_motors_fast, decode_report_fast, decode_report_reordered
+from protocol.fastpath import (
+    compiled_report_decoder,
+    decode_motors_fast,
+    decode_report_fast,
+    decode_report_reordered,
+)
 from protocol.limits import (
     AUTH_RESERVE_BYTES,
     MAX_BATTERY_PCT,
@@ -70,6 +77,10 @@ _REJECT_RE = re.compile(rb"NO/([a-z]{1,16})\Z")
 _META_LETTERS = frozenset("qeb")
 
 
+#: The compiled fast path for canonical reports, where the install built it (else None).
+_decode_report_compiled = compiled_report_decoder()
+
+
 def decode(data: bytes) -> Message:
     """Decode one datagram, raising :class:`DecodeError` if it is not valid per SPEC.md."""
     if type(data) is not bytes:
@@ -79,6 +90,10 @@ def decode(data: bytes) -> Message:
     if 0 < len(data) <= MAX_DATAGRAM_BYTES:
         kind = data[0]
         if kind == 0x53:  # S
+            if _decode_report_compiled is not None:
+                report = _decode_report_compiled(data)
+                if report is not None:
+                    return report
             return decode_report_fast(data) or decode_report_reordered(data) or _decode_sensor_report(data)
         if kind == 0x4D:  # M
             return decode_motors_fast(data) or _decode_motors(data)

@@ -30,7 +30,14 @@ import re
 from collections.abc import Callable
 from typing import Any, cast
 
-from protocol.limits import MAX_BATTERY_PCT, MAX_HELD_MS, MAX_MOTOR_PCT, MAX_SEQ, MOTOR_COUNTS
+from protocol.limits import (
+    MAX_BATTERY_PCT,
+    MAX_DATAGRAM_BYTES,
+    MAX_HELD_MS,
+    MAX_MOTOR_PCT,
+    MAX_SEQ,
+    MOTOR_COUNTS,
+)
 from protocol.messages import Echo, MotorCommand, SensorReport
 from protocol.sensors import SENSORS
 
@@ -223,3 +230,24 @@ def decode_motors_fast(data: bytes) -> MotorCommand | None:
     command.seq = seq
     command.__class__ = MotorCommand
     return cast(MotorCommand, command)
+
+
+def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
+    """The compiled twin of :func:`decode_report_fast` (``protocol/_speedups.c``), configured with
+    this package's sensor table and limits; ``None`` where the install could not build it (no C
+    compiler): the Python paths then decode the same reports, several times slower."""
+    try:
+        from protocol import _speedups
+    except ImportError:
+        return None
+    meta = ("seq", "echo", "battery_pct")
+    if set(SensorReport.__slots__) != {spec.field for spec in SENSORS} | set(meta):
+        return None  # it fills exactly these slots
+    if tuple(Echo.__slots__) != ("command_seq", "held_ms"):
+        return None
+    table = tuple(
+        (spec.letter, spec.field, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS
+    )
+    limits = (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT)
+    _speedups.configure(table, limits, SensorReport, Echo)
+    return _speedups.decode_report

@@ -1,0 +1,368 @@
+/* The decoder's compiled fast path for canonical sensor reports (protocol/fastpath.py, SPEC.md §2).
+ *
+ * decode_report(data) returns the SensorReport that protocol.decode_general would return for a
+ * report whose fields come in the canonical order (q, e, b, then the sensors in the table's
+ * order), or None for anything else: the caller then tries the Python paths, which decide, and
+ * name the error. It never raises on a peer's bytes. The sensor table, the limits and the classes
+ * come from Python through configure(), so protocol/sensors.py stays the one table.
+ *
+ * Numbers follow the grammar -?DIGIT+("."DIGIT+)?; the integer fields (q, e, b) take digits only.
+ * Sensor values are converted by PyOS_string_to_double, the routine Python's float() uses, so
+ * the values are bit-identical to the Python paths'. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <string.h>
+#include <structmember.h>
+
+#define MAX_SENSORS 16
+#define MAX_ARITY 4
+#define MAX_TOKEN 256
+
+typedef struct {
+    char letter;
+    int arities_mask;            /* bit n set: n values allowed */
+    int scalar;                  /* one value stored as a float, not a tuple */
+    double low[MAX_ARITY], high[MAX_ARITY];
+} Sensor;
+
+static Sensor sensors[MAX_SENSORS];
+static int sensor_count = 0;
+static unsigned long long max_seq = 0, max_held_ms = 0, max_battery = 0;
+static Py_ssize_t max_bytes = 0;
+static PyTypeObject *report_type = NULL, *echo_type = NULL;
+/* Byte offsets of the slots inside a SensorReport and an Echo (read from their member descriptors). */
+static Py_ssize_t sensor_offset[MAX_SENSORS];
+static Py_ssize_t seq_offset, echo_offset, battery_offset, command_seq_offset, held_ms_offset;
+#define SLOT(object, offset) (*(PyObject **)((char *)(object) + (offset)))
+
+typedef struct {
+    const char *p, *end;
+} Cursor;
+
+/* An unsigned integer of digits only, at most `maximum`; -1 if there is none or it is too big. */
+static long long parse_uint(Cursor *c, unsigned long long maximum)
+{
+    const char *start = c->p;
+    unsigned long long value = 0;
+    while (c->p < c->end && *c->p >= '0' && *c->p <= '9') {
+        value = value * 10 + (unsigned long long)(*c->p - '0');
+        if (value > maximum)
+            return -1;
+        c->p++;
+    }
+    return c->p == start ? -1 : (long long)value;
+}
+
+/* float()'s conversion of the token [start, end) (already checked against the grammar). */
+static int slow_number(const char *start, const char *end, double *out)
+{
+    char token[MAX_TOKEN];
+    if (end - start >= MAX_TOKEN)
+        return 0;
+    memcpy(token, start, (size_t)(end - start));
+    token[end - start] = '\0';
+    *out = PyOS_string_to_double(token, NULL, NULL);
+    if (*out == -1.0 && PyErr_Occurred()) {
+        PyErr_Clear();
+        return 0;
+    }
+    return 1;
+}
+
+/* Powers of ten a double holds exactly. */
+static const double exact_power_of_ten[] = {
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
+    1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+};
+#define MAX_EXACT_DIGITS 15  /* any integer of 15 digits is exact in a double */
+#define MAX_EXACT_POWER 22
+
+/* A number -?DIGIT+("."DIGIT+)? as a double in *out; 0 if the grammar does not match.
+ * Where the digits (leading zeros aside) fit 15 and the decimals 22, the value is the exact
+ * integer of its digits divided by an exact power of ten: one correctly rounded division, the
+ * double float() gives (Clinger's fast path); otherwise PyOS_string_to_double, float()'s own. */
+static int parse_number(Cursor *c, double *out)
+{
+    const char *start = c->p, *digits;
+    unsigned long long mantissa = 0;
+    int significant = 0, decimals = 0, negative = 0;
+    if (c->p < c->end && *c->p == '-')
+        c->p++, negative = 1;
+    digits = c->p;
+    for (; c->p < c->end && *c->p >= '0' && *c->p <= '9'; c->p++) {
+        mantissa = mantissa * 10 + (unsigned long long)(*c->p - '0');
+        significant += mantissa != 0;
+    }
+    if (c->p == digits)
+        return 0;
+    if (c->p < c->end && *c->p == '.') {
+        digits = ++c->p;
+        for (; c->p < c->end && *c->p >= '0' && *c->p <= '9'; c->p++, decimals++) {
+            mantissa = mantissa * 10 + (unsigned long long)(*c->p - '0');
+            significant += mantissa != 0;
+        }
+        if (c->p == digits)
+            return 0;
+    }
+    if (significant <= MAX_EXACT_DIGITS && decimals <= MAX_EXACT_POWER) {
+        double value = (double)mantissa / exact_power_of_ten[decimals];
+        *out = negative ? -value : value;
+        return 1;
+    }
+    return slow_number(start, c->p, out);
+}
+
+/* After a value: the next is another value of the same field ('/'), or the field ended. */
+static int another_value(Cursor *c)
+{
+    if (c->p < c->end && *c->p == '/') {
+        c->p++;
+        return 1;
+    }
+    return 0;
+}
+
+/* The values of one sensor field into a new float or tuple; NULL (no error set) if invalid. */
+static PyObject *sensor_values(Cursor *c, const Sensor *sensor)
+{
+    double values[MAX_ARITY];
+    int count = 0;
+    do {
+        if (count == MAX_ARITY || !parse_number(c, &values[count]))
+            return NULL;
+        if (!(sensor->low[count] <= values[count] && values[count] <= sensor->high[count]))
+            return NULL;
+        count++;
+    } while (another_value(c));
+    if (!(sensor->arities_mask & (1 << count)))
+        return NULL;
+    if (sensor->scalar)
+        return PyFloat_FromDouble(values[0]);
+    PyObject *tuple = PyTuple_New(count);
+    if (tuple == NULL)
+        return NULL;
+    for (int i = 0; i < count; i++) {
+        PyObject *item = PyFloat_FromDouble(values[i]);
+        if (item == NULL) {
+            Py_DECREF(tuple);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(tuple, i, item);
+    }
+    return tuple;
+}
+
+typedef struct {
+    long long seq, echo_seq, held_ms, battery;  /* -1: absent */
+    PyObject *values[MAX_SENSORS];              /* new references, NULL: absent */
+} Parsed;
+
+static void parsed_clear(Parsed *parsed)
+{
+    for (int i = 0; i < sensor_count; i++)
+        Py_CLEAR(parsed->values[i]);
+}
+
+/* The q, e and b fields that lead a canonical report; 0 if one is malformed. */
+static int parse_meta(Cursor *c, Parsed *parsed)
+{
+    if (c->p < c->end && *c->p == 'q') {
+        c->p++;
+        if ((parsed->seq = parse_uint(c, max_seq)) < 0 || (c->p < c->end && *c->p++ != ':'))
+            return 0;
+    }
+    if (c->p < c->end && *c->p == 'e') {
+        c->p++;
+        if ((parsed->echo_seq = parse_uint(c, max_seq)) < 0 || !another_value(c))
+            return 0;
+        if ((parsed->held_ms = parse_uint(c, max_held_ms)) < 0 || (c->p < c->end && *c->p++ != ':'))
+            return 0;
+    }
+    if (c->p < c->end && *c->p == 'b') {
+        c->p++;
+        if ((parsed->battery = parse_uint(c, max_battery)) < 0 || (c->p < c->end && *c->p++ != ':'))
+            return 0;
+    }
+    return 1;
+}
+
+/* The sensor fields, each at most once and in the table's order, at least one; 0 if invalid. */
+static int parse_sensors(Cursor *c, Parsed *parsed)
+{
+    int next = 0;
+    if (c->p == c->end)
+        return 0;
+    for (;;) {
+        while (next < sensor_count && sensors[next].letter != *c->p)
+            next++;
+        if (next == sensor_count)
+            return 0;
+        c->p++;
+        parsed->values[next] = sensor_values(c, &sensors[next]);
+        if (parsed->values[next] == NULL)
+            return 0;
+        next++;
+        if (c->p == c->end)
+            return 1;
+        if (*c->p++ != ':' || c->p == c->end)
+            return 0;
+    }
+}
+
+static PyObject *make_echo(const Parsed *parsed)
+{
+    PyObject *command_seq = PyLong_FromLongLong(parsed->echo_seq);
+    PyObject *held_ms = PyLong_FromLongLong(parsed->held_ms);
+    PyObject *echo = command_seq && held_ms ? echo_type->tp_alloc(echo_type, 0) : NULL;
+    if (echo == NULL) {
+        Py_XDECREF(command_seq);
+        Py_XDECREF(held_ms);
+        return NULL;
+    }
+    SLOT(echo, command_seq_offset) = command_seq;
+    SLOT(echo, held_ms_offset) = held_ms;
+    return echo;
+}
+
+static PyObject *optional_int(long long value)
+{
+    if (value < 0)
+        return Py_NewRef(Py_None);
+    return PyLong_FromLongLong(value);
+}
+
+/* The frozen SensorReport of a parsed report: allocated and its slots written directly, as the
+ * dataclass's own __init__ would leave them (its frozen __setattr__ is for Python code). The
+ * parsed values are moved into it. */
+static PyObject *make_report(Parsed *parsed)
+{
+    PyObject *seq = optional_int(parsed->seq), *battery = optional_int(parsed->battery);
+    PyObject *echo = parsed->echo_seq >= 0 ? make_echo(parsed) : Py_NewRef(Py_None);
+    PyObject *report = seq && battery && echo ? report_type->tp_alloc(report_type, 0) : NULL;
+    if (report == NULL) {
+        Py_XDECREF(seq);
+        Py_XDECREF(battery);
+        Py_XDECREF(echo);
+        return NULL;
+    }
+    for (int i = 0; i < sensor_count; i++) {
+        SLOT(report, sensor_offset[i]) = parsed->values[i] != NULL ? parsed->values[i] : Py_NewRef(Py_None);
+        parsed->values[i] = NULL;
+    }
+    SLOT(report, seq_offset) = seq;
+    SLOT(report, battery_offset) = battery;
+    SLOT(report, echo_offset) = echo;
+    return report;
+}
+
+static PyObject *decode_report(PyObject *module, PyObject *data)
+{
+    if (report_type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "protocol._speedups is not configured");
+        return NULL;
+    }
+    if (!PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < 2 || PyBytes_GET_SIZE(data) > max_bytes
+        || PyBytes_AS_STRING(data)[0] != 'S')
+        Py_RETURN_NONE;
+    Cursor cursor = {PyBytes_AS_STRING(data) + 1, PyBytes_AS_STRING(data) + PyBytes_GET_SIZE(data)};
+    Parsed parsed = {-1, -1, -1, -1, {NULL}};
+    if (!parse_meta(&cursor, &parsed) || !parse_sensors(&cursor, &parsed)) {
+        parsed_clear(&parsed);
+        if (PyErr_Occurred())  /* out of memory, not the peer's bytes */
+            return NULL;
+        Py_RETURN_NONE;
+    }
+    PyObject *report = make_report(&parsed);
+    parsed_clear(&parsed);
+    return report;
+}
+
+/* The byte offset of slot `name` of `type` (a __slots__ class), or -1 with an error set. */
+static Py_ssize_t slot_offset(PyTypeObject *type, const char *name)
+{
+    PyObject *descriptor = PyDict_GetItemString(type->tp_dict, name);
+    if (descriptor == NULL || !PyObject_TypeCheck(descriptor, &PyMemberDescr_Type)
+        || ((PyMemberDescrObject *)descriptor)->d_member->type != T_OBJECT_EX) {
+        PyErr_Format(PyExc_TypeError, "%s.%s is not an object slot", type->tp_name, name);
+        return -1;
+    }
+    return ((PyMemberDescrObject *)descriptor)->d_member->offset;
+}
+
+static int read_sensor(PyObject *row, Sensor *sensor, Py_ssize_t *offset)
+{
+    const char *letter, *field;
+    PyObject *arities, *bounds;
+    int scalar;
+    if (!PyArg_ParseTuple(row, "ssO!O!p", &letter, &field, &PyTuple_Type, &arities, &PyTuple_Type,
+                          &bounds, &scalar))
+        return -1;
+    sensor->letter = letter[0];
+    sensor->scalar = scalar;
+    sensor->arities_mask = 0;
+    for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(arities); i++) {
+        long arity = PyLong_AsLong(PyTuple_GET_ITEM(arities, i));
+        if (arity < 1 || arity > MAX_ARITY) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_ValueError, "arity out of range");
+            return -1;
+        }
+        sensor->arities_mask |= 1 << arity;
+    }
+    for (int i = 0; i < MAX_ARITY; i++)
+        sensor->low[i] = 1.0, sensor->high[i] = 0.0;  /* no value there: always refused */
+    for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(bounds) && i < MAX_ARITY; i++)
+        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(bounds, i), "dd", &sensor->low[i], &sensor->high[i]))
+            return -1;
+    *offset = slot_offset(report_type, field);
+    return *offset < 0 ? -1 : 0;
+}
+
+/* configure(table, limits, report_class, echo_class): table rows are (letter, field, arities,
+ * bounds, scalar) in canonical order; limits are (max_datagram_bytes, max_seq, max_held_ms,
+ * max_battery_pct). */
+static PyObject *configure(PyObject *module, PyObject *args)
+{
+    PyObject *table;
+    PyTypeObject *report, *echo;
+    if (!PyArg_ParseTuple(args, "O!(nKKK)O!O!", &PyTuple_Type, &table, &max_bytes, &max_seq, &max_held_ms,
+                          &max_battery, &PyType_Type, &report, &PyType_Type, &echo))
+        return NULL;
+    if (PyTuple_GET_SIZE(table) > MAX_SENSORS) {
+        PyErr_SetString(PyExc_ValueError, "too many sensors");
+        return NULL;
+    }
+    Py_INCREF(report);
+    Py_INCREF(echo);
+    Py_XSETREF(report_type, report);
+    Py_XSETREF(echo_type, echo);
+    sensor_count = 0;
+    for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(table); i++)
+        if (read_sensor(PyTuple_GET_ITEM(table, i), &sensors[i], &sensor_offset[i]) < 0)
+            return NULL;
+    if ((seq_offset = slot_offset(report, "seq")) < 0 || (echo_offset = slot_offset(report, "echo")) < 0
+        || (battery_offset = slot_offset(report, "battery_pct")) < 0
+        || (command_seq_offset = slot_offset(echo, "command_seq")) < 0
+        || (held_ms_offset = slot_offset(echo, "held_ms")) < 0)
+        return NULL;
+    sensor_count = (int)PyTuple_GET_SIZE(table);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"decode_report", decode_report, METH_O,
+     "The SensorReport of a canonical report, or None to leave it to the Python paths."},
+    {"configure", configure, METH_VARARGS, "Give the sensor table, the limits and the classes."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module_def = {
+    PyModuleDef_HEAD_INIT, "protocol._speedups", "Compiled fast path of the sensor-report decoder.",
+    -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__speedups(void)
+{
+    return PyModule_Create(&module_def);
+}
