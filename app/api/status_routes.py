@@ -47,6 +47,7 @@ def runtime_stats(runtime: Runtime, hub: FleetHub | None = None) -> dict[str, ob
         "ticks": runtime.stats.ticks,
         "missed_ticks": runtime.stats.missed_ticks,
         "shed_ticks": engine.shedder.shed_ticks,
+        "shed_probes": engine.shedder.probes,
         "last_tick_ms": runtime.stats.last_tick_ms,
         "latency": asdict(latency),
         "engine": asdict(engine.counters),

@@ -304,7 +304,7 @@ class Engine(CommandMixin):
             live = (d.last_seen_s for d in self.registry.drones() if d.mode not in _NOT_LIVE)
             self._heard_since_s = min(live, default=math.inf)
         for group in self.groups.values():
-            group.shed = self.shedder.shedding
+            group.shed = self.shedder.next_tick_sheds
             self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
 
     @property

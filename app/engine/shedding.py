@@ -9,7 +9,11 @@ that came a whole period late — the engine sheds: it predicts by constant-velo
 since their last command (each at its sensor rate, 20 Hz, instead of at every 50 Hz tick; sensor
 reports are still read first, for up to half of each period). It stops once ``leave_after`` ticks in a
 row came in time and would each have used under ``relaxed_fraction`` of the period with the whole
-fleet commanded (:func:`app.runtime.load_fraction`). Pure: the caller measures.
+fleet commanded (:func:`app.runtime.load_fraction` scales a shed tick's time up to the whole
+fleet), or as soon as a *probe* does: every ``probe_every`` shed ticks one tick runs in full, and
+if that real measurement is relaxed, shedding ends. (A tick's cost has a large part that does not
+grow with the drones commanded, so the scaled estimate alone overstates the whole fleet's and
+kept a fleet the loop could carry shedding for good.) Pure: the caller measures.
 """
 
 from __future__ import annotations
@@ -23,16 +27,25 @@ class LoadShedder:
     leave_after: int = 50
     busy_fraction: float = 1.0
     relaxed_fraction: float = 0.75
+    probe_every: int = 50
     shedding: bool = False
     shed_ticks: int = 0
+    probes: int = 0
     _busy_run: int = 0
     _relaxed_run: int = 0
+    _since_probe: int = 0
+    _probing: bool = False
 
     def __post_init__(self) -> None:
-        if self.enter_after < 1 or self.leave_after < 1:
-            raise ValueError("enter_after and leave_after must be at least 1")
+        if self.enter_after < 1 or self.leave_after < 1 or self.probe_every < 1:
+            raise ValueError("enter_after, leave_after and probe_every must be at least 1")
         if not 0.0 < self.relaxed_fraction < self.busy_fraction:
             raise ValueError("need 0 < relaxed_fraction < busy_fraction")
+
+    @property
+    def next_tick_sheds(self) -> bool:
+        """Whether the next tick sheds (not while shedding if it is a probe)."""
+        return self.shedding and not self._probing
 
     def update(self, came_late: bool, used_fraction: float) -> bool:
         """After one tick: whether it came a whole period late, and what fraction of the period it
@@ -41,12 +54,19 @@ class LoadShedder:
         relaxed = not came_late and used_fraction < self.relaxed_fraction
         self._busy_run = self._busy_run + 1 if busy else 0
         self._relaxed_run = self._relaxed_run + 1 if relaxed else 0
+        probed, self._probing = self._probing, False
         if not self.shedding and self._busy_run >= self.enter_after:
             self.shedding = True
-            self._relaxed_run = 0
-        elif self.shedding and self._relaxed_run >= self.leave_after:
+            self._relaxed_run = self._since_probe = 0
+        elif self.shedding and (self._relaxed_run >= self.leave_after or (probed and relaxed)):
             self.shedding = False
             self._busy_run = 0
         if self.shedding:
-            self.shed_ticks += 1
-        return self.shedding
+            self._since_probe += 1
+            if self._since_probe >= self.probe_every:
+                self._since_probe = 0
+                self._probing = True
+                self.probes += 1
+            else:
+                self.shed_ticks += 1
+        return self.next_tick_sheds

@@ -23,8 +23,21 @@ def test_sheds_after_busy_ticks_in_a_row_and_recovers_after_relaxed_ones() -> No
     assert shedder.shed_ticks == 8
 
 
-@pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(relaxed_fraction=0.0),
-                                 dict(relaxed_fraction=1.5)])
+def test_a_probe_every_few_shed_ticks_measures_a_whole_tick_and_ends_shedding_if_it_fits() -> None:
+    """A shed tick judged for the whole fleet looks busy (0.9), but the probe's real whole tick
+    fits (0.5): shedding ends at the first probe; a probe that does not fit changes nothing."""
+    shedder = LoadShedder(enter_after=1, leave_after=100, probe_every=4, relaxed_fraction=0.75)
+    assert shedder.update(True, 1.2) and shedder.next_tick_sheds
+    assert [shedder.update(False, 0.9) for _ in range(3)] == [True, True, False]
+    assert shedder.shedding and not shedder.next_tick_sheds and shedder.probes == 1
+    assert shedder.update(False, 0.8)  # the probe was too slow: shed on
+    assert [shedder.update(False, 0.9) for _ in range(3)] == [True, True, False]
+    assert not shedder.update(False, 0.5)  # this probe fits
+    assert not shedder.shedding and shedder.probes == 2 and shedder.shed_ticks == 6
+
+
+@pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(probe_every=0),
+                                 dict(relaxed_fraction=0.0), dict(relaxed_fraction=1.5)])
 def test_rejects_settings_that_cannot_work(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         LoadShedder(**bad)  # type: ignore[arg-type]
