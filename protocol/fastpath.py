@@ -26,8 +26,10 @@ handle). The tests run both paths on the same fuzzed datagrams and require equal
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any, cast
 
 from protocol.limits import (
@@ -232,12 +234,12 @@ def decode_motors_fast(data: bytes) -> MotorCommand | None:
     return cast(MotorCommand, command)
 
 
-def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
-    """The compiled twin of :func:`decode_report_fast` (``protocol/_speedups.c``), configured with
-    this package's sensor table and limits; ``None`` where the install could not build it (no C
-    compiler): the Python paths then decode the same reports, several times slower."""
+@functools.cache
+def _speedups() -> ModuleType | None:
+    """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
+    ``None`` where the install could not build it (no C compiler) or it would not fit them."""
     try:
-        from protocol import _speedups
+        from protocol import _speedups as module
     except ImportError:
         return None
     meta = ("seq", "echo", "battery_pct")
@@ -249,5 +251,26 @@ def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
         (spec.letter, spec.field, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS
     )
     limits = (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT)
-    _speedups.configure(table, limits, SensorReport, Echo)
-    return _speedups.decode_report
+    module.configure(table, limits, SensorReport, Echo)
+    return module
+
+
+def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
+    """The compiled twin of :func:`decode_report_fast` (``protocol/_speedups.c``); ``None`` where it
+    was not built: the Python paths then decode the same reports, several times slower."""
+    module = _speedups()
+    return module.decode_report if module is not None else None
+
+
+#: ``(motors, seqs, rows, columns, tie_margin)``: C-contiguous float64 and int64 buffers.
+MotorRowsEncoder = Callable[[Any, Any, int, int, float], list[bytes | None]]
+
+
+def compiled_motor_encoder() -> MotorRowsEncoder | None:
+    """``encode(motors, seqs, rows, columns, tie_margin)``: the motor command ``M…[:q<seq>]`` of
+    every row of ``motors`` (percent, rows × columns float64), ``seqs`` (int64, −1: none); ``None``
+    for a row with a value outside [0, 100] or within ``tie_margin`` of a rounding tie at four
+    decimals, or a sequence number the wire cannot carry — the caller encodes those with the codec.
+    ``None`` where the compiled module was not built."""
+    module = _speedups()
+    return module.encode_motor_rows if module is not None else None

@@ -13,8 +13,9 @@ from app.airframes import quad_model
 from app.control.estimator import FleetEstimator
 from app.control.fleet import StateBatch
 from app.control.predictor import Predictor
+from app.engine import group
 from app.engine.core import Engine
-from app.engine.group import ControlGroup, GroupTick, encode_motor_rows
+from app.engine.group import ControlGroup, GroupTick, encode_motor_array_numpy, encode_motor_rows
 from app.fleet.drone import Address, Reading
 from app.net.impairment import Impairment, ImpairmentConfig
 from app.net.udp import DroneEndpoint
@@ -37,6 +38,30 @@ def _tricky_motors(rng: np.random.Generator, rows: int, count: int) -> np.ndarra
     return motors
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def motor_encoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Each batch-encoding test runs with the codec's compiled encoder and with the numpy one."""
+    if request.param == "numpy":
+        monkeypatch.setattr(group, "_compiled_motor_encoder", lambda: None)
+    else:
+        assert group._compiled_motor_encoder() is not None, "the install did not build protocol/_speedups.c"
+    return str(request.param)
+
+
+def test_the_compiled_and_numpy_encoders_write_the_same_bytes() -> None:
+    rng = np.random.default_rng(7)
+    for count in (4, 6, 8):
+        motors = _tricky_motors(rng, 2000, count)
+        seqs = rng.integers(-3, MAX_SEQ + 3, 2000)
+        seqs[:4] = [-1, 0, MAX_SEQ, MAX_SEQ + 1]
+        motors[:4] = 12.5
+        compiled = group.encode_motor_array(motors, seqs)
+        assert compiled == encode_motor_array_numpy(motors, np.where(seqs > MAX_SEQ, -2, seqs))
+        assert compiled[:4] == [b"M" + b"/".join([b"12.5"] * count) + tail
+                                for tail in (b"", b":q0", b":q4294967295")] + [None]
+
+
+@pytest.mark.usefixtures("motor_encoder")
 @pytest.mark.parametrize("count", [4, 6, 8])
 def test_batch_motor_encoding_matches_the_codec_byte_for_byte(count: int) -> None:
     rng = np.random.default_rng(count)
@@ -56,6 +81,7 @@ def test_batch_motor_encoding_matches_the_codec_byte_for_byte(count: int) -> Non
             assert datagram == encode(MotorCommand(tuple(row.tolist()), seq=seq))
 
 
+@pytest.mark.usefixtures("motor_encoder")
 def test_batch_motor_encoding_leaves_bad_rows_to_the_codec() -> None:
     motors = np.array([[50.0] * 4, [np.nan, 1.0, 1.0, 1.0], [-0.5, 1.0, 1.0, 1.0], [100.5, 0, 0, 0],
                        [1.0] * 4, [2.0] * 4])
