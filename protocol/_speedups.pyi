@@ -1,5 +1,3 @@
-from typing import Any
-
 from protocol.messages import Echo, SensorReport
 
 def decode_report(data: bytes) -> SensorReport | None: ...
@@ -9,6 +7,3 @@ def configure(
     report_class: type[SensorReport],
     echo_class: type[Echo],
 ) -> None: ...
-def encode_motor_rows(
-    motors: Any, seqs: Any, rows: int, columns: int, tie_margin: float
-) -> list[bytes | None]: ...

@@ -271,6 +271,13 @@ def compiled_motor_encoder() -> MotorRowsEncoder | None:
     every row of ``motors`` (percent, rows × columns float64), ``seqs`` (int64, −1: none); ``None``
     for a row with a value outside [0, 100] or within ``tie_margin`` of a rounding tie at four
     decimals, or a sequence number the wire cannot carry — the caller encodes those with the codec.
-    ``None`` where the compiled module was not built."""
-    module = _speedups()
-    return module.encode_motor_rows if module is not None else None
+    ``None`` where the install could not build ``protocol/_motors.c``."""
+    try:
+        from protocol._motors import encode_motor_rows
+    except ImportError:
+        return None
+
+    def encode(motors: Any, seqs: Any, rows: int, columns: int, tie_margin: float) -> list[bytes | None]:
+        return encode_motor_rows(motors, seqs, rows, columns, tie_margin, MAX_SEQ)
+
+    return encode

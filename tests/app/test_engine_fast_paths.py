@@ -44,7 +44,7 @@ def motor_encoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatc
     if request.param == "numpy":
         monkeypatch.setattr(group, "_compiled_motor_encoder", lambda: None)
     else:
-        assert group._compiled_motor_encoder() is not None, "the install did not build protocol/_speedups.c"
+        assert group._compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
     return str(request.param)
 
 
