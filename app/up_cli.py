@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -17,6 +18,10 @@ from app.cliutil import Subparsers, positive_float, positive_int
 from app.formation import assign_places, circle
 
 READY_TIMEOUT_S = 60.0
+#: How high every drone climbs straight up before the fleet spreads out (at most half the
+#: take-off altitude), and how long that may take.
+CLEARANCE_M = 1.0
+CLIMB_TIMEOUT_S = 15.0
 
 
 def register(subparsers: Subparsers) -> None:
@@ -82,18 +87,66 @@ def formation(
     ]
 
 
+def _height(position_m: object) -> float:
+    return _position(position_m)[1]
+
+
 def _xz(position_m: object) -> tuple[float, float]:
+    x_m, _, z_m = _position(position_m)
+    return x_m, z_m
+
+
+def _position(position_m: object) -> tuple[float, float, float]:
     if not isinstance(position_m, list) or len(position_m) != 3:
         raise ValueError(f"a drone's position is not [x, y, z]: {position_m!r}")
-    return float(position_m[0]), float(position_m[2])
+    return float(position_m[0]), float(position_m[1]), float(position_m[2])
 
 
 def take_off(api: str, args: argparse.Namespace, children: tuple[subprocess.Popen[bytes], ...] = ()) -> int:
-    """Wait for the fleet, send each drone to its place in the formation; returns how many."""
+    """Wait for the fleet, lift every drone straight up, then send each to its place in the
+    formation once clear of the ground (a drone tilting towards its place just above the ground
+    could touch it with a rotor); returns how many."""
     fleet = wait_for_fleet(api, args.drones, READY_TIMEOUT_S, children)
-    for drone_id, setpoint in formation(fleet, args.radius_m, args.altitude_m):
+    places = formation(fleet, args.radius_m, args.altitude_m)
+    for drone_id, _ in places:
+        _put_json(f"{api}/api/drones/{drone_id}/setpoint", {"altitude_m": args.altitude_m})
+    above_m = {int(str(d["id"])): _height(d["position_m"]) + min(CLEARANCE_M, 0.5 * args.altitude_m)
+               for d in fleet}
+    wait_until_clear(api, above_m, CLIMB_TIMEOUT_S, children)
+    for drone_id, setpoint in places:
         _put_json(f"{api}/api/drones/{drone_id}/setpoint", setpoint)
     return len(fleet)
+
+
+def wait_until_clear(
+    api: str, above_m: dict[int, float], timeout_s: float, children: tuple[subprocess.Popen[bytes], ...] = (),
+) -> bool:
+    """Poll until every drone of ``above_m`` flies above its altitude there; False if the time ran
+    out first (the formation is sent anyway: one slow drone should not hold the rest)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for child in children:
+            if child.poll() is not None:
+                raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
+        try:
+            fleet = _get_json(f"{api}/api/drones")
+        except (OSError, ValueError):
+            fleet = []
+        if isinstance(fleet, list) and set(above_m) <= _clear_ids(fleet, above_m):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _clear_ids(fleet: list[object], above_m: dict[int, float]) -> set[int]:
+    """The ids of the drones of ``fleet`` (API snapshots) above their altitude in ``above_m``."""
+    clear = set()
+    for drone in fleet:
+        if isinstance(drone, dict) and isinstance(drone.get("altitude_m"), int | float):
+            drone_id = int(drone["id"])
+            if drone["altitude_m"] >= above_m.get(drone_id, math.inf):
+                clear.add(drone_id)
+    return clear
 
 
 def run_up(args: argparse.Namespace) -> int:

@@ -5,13 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 import random
+import time
 
 import pytest
 
 from app.formation import assign_places, circle, least_cost_assignment
 from app.lockstep import LockstepHarness
 from app.settings import ServerSettings
-from app.up_cli import formation
+from app.up_cli import _clear_ids, formation, wait_until_clear
 from sim.lockstep import SimConfig
 
 Point = tuple[float, float]
@@ -83,3 +84,19 @@ def test_a_fleet_taking_its_formation_never_comes_within_a_metre() -> None:
         heights = [world.sim.truth(k).position_m[1] for k in range(4)]
     assert closest_m > 1.0
     assert all(abs(h - 2.5) < 0.3 for h in heights)
+
+
+def test_the_fleet_spreads_out_only_once_every_drone_is_clear_of_the_ground() -> None:
+    above_m = {1: 1.05, 2: 1.05, 3: 1.55}
+    fleet: list[object] = [
+        {"id": 1, "altitude_m": 1.2}, {"id": 2, "altitude_m": 0.9}, {"id": 3, "altitude_m": 1.6},
+        {"id": 4, "altitude_m": 3.0}, {"id": 5, "altitude_m": None}, "not a drone",
+    ]
+    assert _clear_ids(fleet, above_m) == {1, 3}
+    assert not set(above_m) <= _clear_ids(fleet, above_m)
+
+
+def test_waiting_for_the_climb_gives_up_after_its_timeout_without_an_answer() -> None:
+    started_s = time.monotonic()
+    assert not wait_until_clear("http://127.0.0.1:9", {1: 1.0}, 0.3)
+    assert 0.3 <= time.monotonic() - started_s < 5.0
