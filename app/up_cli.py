@@ -12,10 +12,14 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Callable
 from types import FrameType
+from typing import TypeVar
 
 from app.cliutil import Subparsers, positive_float, positive_int
 from app.formation import assign_places, circle
+
+T = TypeVar("T")
 
 READY_TIMEOUT_S = 60.0
 #: How high every drone climbs straight up before the fleet spreads out (at most half the
@@ -51,10 +55,12 @@ def _put_json(url: str, body: dict[str, float]) -> None:
         pass
 
 
-def wait_for_fleet(
-    api: str, drones: int, timeout_s: float, children: tuple[subprocess.Popen[bytes], ...] = ()
-) -> list[dict[str, object]]:
-    """Poll the API until ``drones`` drones have registered and reported (or a child has died)."""
+def _poll_fleet(
+    api: str, check: Callable[[list[object]], T | None], timeout_s: float,
+    children: tuple[subprocess.Popen[bytes], ...], interval_s: float,
+) -> T | None:
+    """Poll ``/api/drones`` until ``check`` of the fleet gives something (returned), a child has
+    died (ChildProcessError) or the time runs out (None)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         for child in children:
@@ -62,14 +68,27 @@ def wait_for_fleet(
                 raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
         try:
             fleet = _get_json(f"{api}/api/drones")
-            if isinstance(fleet, list):
-                ready = [d for d in fleet if isinstance(d, dict) and d.get("position_m") is not None]
-                if len(ready) >= drones:
-                    return ready
         except (OSError, ValueError):
-            pass
-        time.sleep(0.25)
-    raise TimeoutError(f"the fleet of {drones} did not come up within {timeout_s:.0f} s")
+            fleet = None
+        found = check(fleet) if isinstance(fleet, list) else None
+        if found:
+            return found
+        time.sleep(interval_s)
+    return None
+
+
+def wait_for_fleet(
+    api: str, drones: int, timeout_s: float, children: tuple[subprocess.Popen[bytes], ...] = ()
+) -> list[dict[str, object]]:
+    """Poll the API until ``drones`` drones have registered and reported (or a child has died)."""
+    def ready(fleet: list[object]) -> list[dict[str, object]] | None:
+        reported = [d for d in fleet if isinstance(d, dict) and d.get("position_m") is not None]
+        return reported if len(reported) >= drones else None
+
+    found = _poll_fleet(api, ready, timeout_s, children, 0.25)
+    if found is None:
+        raise TimeoutError(f"the fleet of {drones} did not come up within {timeout_s:.0f} s")
+    return found
 
 
 def formation(
@@ -123,19 +142,10 @@ def wait_until_clear(
 ) -> bool:
     """Poll until every drone of ``above_m`` flies above its altitude there; False if the time ran
     out first (the formation is sent anyway: one slow drone should not hold the rest)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for child in children:
-            if child.poll() is not None:
-                raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
-        try:
-            fleet = _get_json(f"{api}/api/drones")
-        except (OSError, ValueError):
-            fleet = []
-        if isinstance(fleet, list) and set(above_m) <= _clear_ids(fleet, above_m):
-            return True
-        time.sleep(0.1)
-    return False
+    def clear(fleet: list[object]) -> bool:
+        return set(above_m) <= _clear_ids(fleet, above_m)
+
+    return bool(_poll_fleet(api, clear, timeout_s, children, 0.1))
 
 
 def _clear_ids(fleet: list[object], above_m: dict[int, float]) -> set[int]:
