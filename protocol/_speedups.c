@@ -7,8 +7,8 @@
  * come from Python through configure(), so protocol/sensors.py stays the one table.
  *
  * Numbers follow the grammar -?DIGIT+("."DIGIT+)?; the integer fields (q, e, b) take digits only.
- * Sensor values are converted by PyOS_string_to_double, the routine Python's float() uses, so
- * the values are bit-identical to the Python paths'. */
+ * Sensor values are converted exactly as Python's float() converts them (parse_number), so the
+ * values are bit-identical to the Python paths'. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -164,26 +164,32 @@ static void parsed_clear(Parsed *parsed)
         Py_CLEAR(parsed->values[i]);
 }
 
+/* After a field's last value: the datagram ends there, or a ':' (passed) leads to the next. */
+static int field_ends(Cursor *c)
+{
+    return c->p == c->end || *c->p++ == ':';
+}
+
+/* Whether the next field has the letter `letter` (passed if so). */
+static int field_is(Cursor *c, char letter)
+{
+    if (c->p < c->end && *c->p == letter) {
+        c->p++;
+        return 1;
+    }
+    return 0;
+}
+
 /* The q, e and b fields that lead a canonical report; 0 if one is malformed. */
 static int parse_meta(Cursor *c, Parsed *parsed)
 {
-    if (c->p < c->end && *c->p == 'q') {
-        c->p++;
-        if ((parsed->seq = parse_uint(c, max_seq)) < 0 || (c->p < c->end && *c->p++ != ':'))
-            return 0;
-    }
-    if (c->p < c->end && *c->p == 'e') {
-        c->p++;
-        if ((parsed->echo_seq = parse_uint(c, max_seq)) < 0 || !another_value(c))
-            return 0;
-        if ((parsed->held_ms = parse_uint(c, max_held_ms)) < 0 || (c->p < c->end && *c->p++ != ':'))
-            return 0;
-    }
-    if (c->p < c->end && *c->p == 'b') {
-        c->p++;
-        if ((parsed->battery = parse_uint(c, max_battery)) < 0 || (c->p < c->end && *c->p++ != ':'))
-            return 0;
-    }
+    if (field_is(c, 'q') && ((parsed->seq = parse_uint(c, max_seq)) < 0 || !field_ends(c)))
+        return 0;
+    if (field_is(c, 'e') && ((parsed->echo_seq = parse_uint(c, max_seq)) < 0 || !another_value(c)
+                             || (parsed->held_ms = parse_uint(c, max_held_ms)) < 0 || !field_ends(c)))
+        return 0;
+    if (field_is(c, 'b') && ((parsed->battery = parse_uint(c, max_battery)) < 0 || !field_ends(c)))
+        return 0;
     return 1;
 }
 
