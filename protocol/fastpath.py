@@ -266,6 +266,7 @@ def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
 MotorRowsEncoder = Callable[[Any, Any, int, int, float], list[bytes | None]]
 
 
+@functools.cache
 def compiled_motor_encoder() -> MotorRowsEncoder | None:
     """``encode(motors, seqs, rows, columns, tie_margin)``: the motor command ``M…[:q<seq>]`` of
     every row of ``motors`` (percent, rows × columns float64), ``seqs`` (int64, −1: none); ``None``

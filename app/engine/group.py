@@ -21,7 +21,7 @@ from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import NO_SEQ, OutboundLog
 from protocol import PROTOCOL_V1
-from protocol.fastpath import MotorRowsEncoder, compiled_motor_encoder
+from protocol.fastpath import compiled_motor_encoder
 from protocol.limits import MAX_SEQ
 
 TWO_PI = 2.0 * math.pi
@@ -311,17 +311,12 @@ def encode_motor_array(motors_pct: NDArray[np.float64], seq: NDArray[np.int64]) 
     """:func:`encode_motor_rows` with the sequence numbers as an array: :data:`NO_SEQ` for none, any
     other negative value for one the caller must encode itself. The codec's compiled encoder does
     it where it was built (the same arithmetic in C), else numpy (:func:`encode_motor_array_numpy`)."""
-    compiled = _compiled_motor_encoder()
+    compiled = compiled_motor_encoder()
     if compiled is None:
         return encode_motor_array_numpy(motors_pct, seq)
     motors = np.ascontiguousarray(motors_pct, dtype=np.float64)
     rows, columns = motors.shape
     return compiled(motors, np.ascontiguousarray(seq, dtype=np.int64), rows, columns, _TIE_MARGIN)
-
-
-@functools.cache
-def _compiled_motor_encoder() -> MotorRowsEncoder | None:
-    return compiled_motor_encoder()
 
 
 def encode_motor_array_numpy(motors_pct: NDArray[np.float64], seq: NDArray[np.int64]) -> list[bytes | None]:

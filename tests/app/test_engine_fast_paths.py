@@ -42,9 +42,9 @@ def _tricky_motors(rng: np.random.Generator, rows: int, count: int) -> np.ndarra
 def motor_encoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """Each batch-encoding test runs with the codec's compiled encoder and with the numpy one."""
     if request.param == "numpy":
-        monkeypatch.setattr(group, "_compiled_motor_encoder", lambda: None)
+        monkeypatch.setattr(group, "compiled_motor_encoder", lambda: None)
     else:
-        assert group._compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
+        assert group.compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
     return str(request.param)
 
 
