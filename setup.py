@@ -1,8 +1,10 @@
-"""Build of the two compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c)
-and the motor-command batch encoder (protocol/_motors.c).
+"""Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
+the motor-command batch encoder (protocol/_motors.c) and the latency predictor's replay loop
+(app/control/_replay.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
-and numpy paths give exactly the same results, slower (the rest of the metadata is in pyproject.toml).
+and numpy paths give the same results, slower — the same bytes for the codec's two, the same state
+to within libm's rounding for the replay (the rest of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
@@ -10,4 +12,5 @@ from setuptools import Extension, setup
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
+    Extension("app.control._replay", ["app/control/_replay.c"], libraries=["m"], optional=True),
 ])

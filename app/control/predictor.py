@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
+from app.control.fastreplay import compiled_replay
 from app.control.fleet import StateBatch
 from app.control.frames import (
     Index,
@@ -52,6 +53,8 @@ class Predictor:
         self._hover = np.array([model.weight_n, 0.0, 0.0, 0.0])
         self._tau = max(model.motor_lag_s, 1e-6)
         self._drag_per_kg = model.drag_n_s_m / model.mass_kg
+        #: The replay loop compiled (app/control/_replay.c), or None: then numpy runs it.
+        self._compiled = compiled_replay(model, _MAX_STEP_S)
         self._sent_at = np.full((history, 0), -np.inf)
         self._wrench = np.zeros((history, 4, 0))
         self._head = np.zeros(0, dtype=np.intp)
@@ -207,6 +210,9 @@ class Predictor:
         leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
         longest: list[float] = inside.max(axis=1).tolist()
         lead_decay = 1.0 - np.exp(-before / self._tau) if any(leads) else before
+        if self._compiled is not None:
+            self._compiled(flight, wrench, lead_decay, inside, leads, longest)
+            return flight.result(reading)
         for age in range(wrench.shape[0] - 1, -1, -1):
             command = wrench[age]
             if leads[age]:
@@ -290,7 +296,7 @@ class _Flight:
             np.nan_to_num(start, copy=False)
         self.position, self.velocity, self.rotation = start[0:3], start[3:6], start[6:9]
         self.has_gyro = rows_finite(rates)
-        self.rates = np.where(self.has_gyro, rates.T, 0.0)
+        self.rates = np.ascontiguousarray(np.where(self.has_gyro, rates.T, 0.0))
         self.applied = applied.copy()
 
     def result(self, reading: StateBatch) -> StateBatch:

@@ -9,11 +9,24 @@ import pytest
 from control_plant import Plant
 
 from app.airframes import quad_model
+from app.control import predictor as predictor_module
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
 from app.control.predictor import Predictor, predict_state
 
 ONE = np.zeros(1, dtype=np.intp)
+STATE_FIELDS = ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s")
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def replay_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """A test with this fixture runs with the compiled replay loop and with the numpy one."""
+    if request.param == "numpy":
+        monkeypatch.setattr(predictor_module, "compiled_replay", lambda *_: None)
+    else:
+        built = Predictor(quad_model(), 1)._compiled is not None
+        assert built, "the install did not build app/control/_replay.c"
+    return str(request.param)
 
 
 def test_predict_state_carries_velocity_and_rates_forward() -> None:
@@ -58,6 +71,7 @@ def test_without_history_the_drone_is_assumed_to_hover_on() -> None:
     assert out.velocity_m_s[0, 0] == pytest.approx(1.0 * math.exp(-0.25 / 1.5 * 0.5), abs=0.01)
 
 
+@pytest.mark.usefixtures("replay_path")
 @pytest.mark.parametrize(("uplink_s", "downlink_s"), [(0.0, 0.0), (0.1, 0.15), (0.4, 0.4)])
 def test_replaying_the_sent_commands_matches_the_plant(uplink_s: float, downlink_s: float) -> None:
     """Commands sent at s reach the drone at s + downlink; a reading taken at t arrives at
@@ -115,3 +129,43 @@ def test_drones_without_gyro_keep_nan_rates_and_get_derived_ones() -> None:
     predictor.reset(0)
     again = predictor.predict(ONE, second, np.array([0.0]), np.array([0.2]), 0.2)
     assert again.rotation_rad[0, 0] == pytest.approx(1.1)
+
+
+def _random_window(rng: np.random.Generator, count: int) -> tuple[list[Predictor], float]:
+    """Two predictors, compiled and numpy, given the same history: some slots commanded at every
+    tick, others now and then (their heads differ), with jittered send times."""
+    compiled, plain = Predictor(quad_model(), count), Predictor(quad_model(), count)
+    plain._compiled = None
+    assert compiled._compiled is not None, "the install did not build app/control/_replay.c"
+    now = 0.0
+    for tick in range(50):
+        now += 0.02 + rng.uniform(-0.004, 0.004)
+        slots = np.flatnonzero(rng.random(count) < (1.0 if tick % 3 else 0.6))
+        motors = rng.uniform(10.0, 90.0, (slots.size, 4))
+        for predictor in (compiled, plain):
+            predictor.record(slots, now, motors)
+    return [compiled, plain], now
+
+
+def test_the_compiled_and_numpy_replays_agree() -> None:
+    rng = np.random.default_rng(11)
+    count = 300
+    predictors, now = _random_window(rng, count)
+    reading = StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 1.0, (count, 3)),
+                         rng.uniform(-0.6, 0.6, (count, 3)), rng.normal(0.0, 1.0, (count, 3)))
+    reading.rates_rad_s[::5] = np.nan  # no gyro: rates derived from the attitude
+    reading.position_m[::17] = np.nan
+    age_s, rtt_s = rng.uniform(0.0, 0.1, count), rng.uniform(0.0, 0.5, count)
+    rtt_s[::9] = 0.0
+    rtt_s[::23] = np.inf  # no round trip known
+    slots = np.arange(count, dtype=np.intp)
+    compiled, plain = (predictor.predict(slots, reading, age_s, rtt_s, now) for predictor in predictors)
+    for name in STATE_FIELDS:
+        np.testing.assert_allclose(getattr(compiled, name), getattr(plain, name), rtol=1e-12, atol=1e-12)
+    assert not np.allclose(np.nan_to_num(compiled.position_m), np.nan_to_num(reading.position_m))
+    subset = slots[rng.random(count) < 0.3]
+    rows = StateBatch(*(getattr(reading, name)[subset] for name in STATE_FIELDS))
+    part = [predictor.predict(subset, rows, age_s[subset], rtt_s[subset], now + 0.01)
+            for predictor in predictors]
+    for name in STATE_FIELDS:
+        np.testing.assert_allclose(getattr(part[0], name), getattr(part[1], name), rtol=1e-12, atol=1e-12)
