@@ -228,15 +228,16 @@ class PidBank:
         i_min, i_max = (
             (max(output_min, -i_limit), min(output_max, i_limit)) if i_limit > 0 else (output_min, output_max)
         )
+        params, terms = self._params, (_KI, _KD, _TAU)
+        had = [_used(term, params[term, slot, axis]) for term in terms]
         values = (kp, ki, kd, cutoff_tau_s(d_cutoff_hz), output_min, output_max, i_min, i_max)
         for field, value in enumerate(values):
-            self._params[field, slot, axis] = value
-        params = self._params
-        self._uses = (
-            bool(np.any(params[_KI] != 0)),
-            bool(np.any(params[_KD] != 0)),
-            bool(np.any(params[_TAU] > 0)),
-        )
+            params[field, slot, axis] = value
+        # A term stays in use if this loop uses it now; else as before, unless this loop used it:
+        # only then is every loop asked (configuring slot after slot must not scan them all each time).
+        uses = [_used(term, params[term, slot, axis]) or (used and (not was or _used(term, params[term])))
+                for term, used, was in zip(terms, self._uses, had, strict=True)]
+        self._uses = (uses[0], uses[1], uses[2])
 
     def reset(self, slot: int | NDArray[np.intp]) -> None:
         """Forget the integrals, previous measurements, filters and outputs of ``slot`` (or slots)."""
@@ -386,6 +387,11 @@ class PidBank:
         np.copyto(grown, integral, where=up)
         np.maximum(grown, par[_I_MIN], out=grown)
         np.minimum(grown, par[_I_MAX], out=grown)
+
+
+def _used(term: int, values: FloatArray | float) -> bool:
+    """Whether a gain (``_KI``, ``_KD``) is nonzero or a filter (``_TAU``) on, anywhere in ``values``."""
+    return bool(np.any(np.greater(values, 0.0) if term == _TAU else np.not_equal(values, 0.0)))
 
 
 def _columns(array: FloatArray, index: Index) -> FloatArray:

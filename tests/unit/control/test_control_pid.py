@@ -221,3 +221,21 @@ def test_bank_reset_where_grow_and_slot_index() -> None:
     assert slot_index(np.array([2, 3, 4], dtype=np.intp)) == slice(2, 5)
     odd = np.array([2, 4, 3, 5], dtype=np.intp)
     assert slot_index(odd) is odd
+
+
+def test_bank_knows_which_terms_any_loop_uses_as_gains_change() -> None:
+    """Configuring one loop keeps the bank's term flags what a scan of every loop gives, also when
+    the last loop with a gain turns it off (then the integral and derivative stop being computed)."""
+    bank = PidBank(6, 2)
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        slot = int(rng.integers(0, 6)) if rng.random() < 0.8 else slice(0, int(rng.integers(1, 7)))
+        ki, kd = (float(rng.choice([0.0, 0.5])) for _ in range(2))
+        bank.configure(slot, int(rng.integers(0, 2)), 1.0, ki, kd, d_cutoff_hz=float(rng.choice([0.0, 20.0])))
+        params = bank._params
+        scanned = (bool((params[1] != 0).any()), bool((params[2] != 0).any()), bool((params[3] > 0).any()))
+        assert bank._uses == scanned
+    for slot in range(6):
+        for axis in range(2):
+            bank.configure(slot, axis, 1.0)
+    assert bank._uses == (False, False, False) and not bank.uses_derivative
