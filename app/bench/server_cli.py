@@ -15,6 +15,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
+from app.bench.floor import SendFloor, measure_send_floor
 from app.cliutil import EXIT_USAGE, Subparsers, positive_float, positive_int
 
 if TYPE_CHECKING:
@@ -232,10 +233,37 @@ def summary_lines(body: dict[str, object]) -> list[str]:
         parts = [f"{name} ×{value:.1f}" for name, value in gains.items() if isinstance(value, float)]
         caveat = "" if gains.get("comparable") else " (not comparable: a server lost reports)"
         lines.append(f"gain over the naive baseline at {body['drones']} drones{caveat}: " + ", ".join(parts))
+    floor = send_floor_line(body)
+    if floor is not None:
+        lines.append(floor)
     for run in _runs_of(body):
         if run.get("warning"):
             lines.append(f"warning ({run['server']}, {run['drones']} drones): {run['warning']}")
     return lines
+
+
+def add_send_floor(body: dict[str, Any], floor: SendFloor) -> None:
+    """The kernel's floor under every run of ``body``: its cost per command datagram, and per run
+    the share of a core the run's commands cost at it (drones × control rate)."""
+    shares: dict[str, float] = {}
+    for run in _runs_of(body):
+        drones, rate = run.get("drones"), run.get("control_hz")
+        if run.get("server") == "dumbdrone" and isinstance(drones, int) and isinstance(rate, int | float):
+            shares[str(drones)] = floor.core_pct(drones, float(rate))
+    body["send_floor"] = {**asdict(floor), "core_pct": shares}
+
+
+def send_floor_line(body: dict[str, object]) -> str | None:
+    floor = body.get("send_floor")
+    if not isinstance(floor, dict):
+        return None
+    shares = floor.get("core_pct")
+    at = ", ".join(f"{drones} drones {pct:.0f} %" for drones, pct in shares.items()) if isinstance(
+        shares, dict) else ""
+    how = "sendmmsg" if floor.get("batched") else "sendto"
+    return (f"kernel floor: one command over loopback costs the sender {floor['us_per_datagram']:.1f} µs of "
+            f"CPU ({how}, measured before the runs); every command at the control rate is then, "
+            f"before any control work, {at} of a core")
 
 
 def _terminate(signum: int, frame: FrameType | None) -> None:
@@ -259,6 +287,7 @@ def run_bench_server(args: argparse.Namespace) -> int:
     baseline = args.baseline == "naive"
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
+        floor = _send_floor()
         if args.sweep:
             body = sweep_dict(run_sweep(config, args.sweep, baseline, _progress))
         elif args.viewers:
@@ -274,11 +303,21 @@ def run_bench_server(args: argparse.Namespace) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+    if floor is not None:
+        add_send_floor(body, floor)
     print("\n".join(summary_lines(body)))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(body, handle, indent=2)
     return 0
+
+
+def _send_floor() -> SendFloor | None:
+    try:
+        return measure_send_floor()
+    except OSError as exc:
+        _progress(f"the kernel floor was not measured: {exc}")
+        return None
 
 
 def _progress(text: str) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from app.bench import server_cli
+from app.bench.floor import SendFloor, measure_send_floor
 from app.bench.loadgen import LoadGenConfig, hover_tail, report_datagram, run_loadgen
 from app.bench.naive import NaiveServer, PidController, make_http_server, typr_to_motors
 from app.bench.server_bench import (
@@ -219,6 +220,11 @@ def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
     held = ("largest fleet held at the control rate under one core, p99 aside: 1000 drones "
             "(naive baseline: 250)")
     assert held in summary_lines(body)
+    server_cli.add_send_floor(body, SendFloor(us_per_datagram=5.0, datagrams=100, batched=True))
+    assert body["send_floor"]["core_pct"] == {"250": 6.25, "500": 12.5, "1000": 25.0}  # N × 50 Hz × 5 µs
+    assert ("one command over loopback costs the sender 5.0 µs of CPU (sendmmsg, measured before the runs); "
+            "every command at the control rate is then, before any control work, 250 drones 6 %, "
+            "500 drones 12 %, 1000 drones 25 % of a core") in " ".join(summary_lines(body))
     assert body["drones"] == 500 and body["gain"]["largest_drones"] == pytest.approx(2.0)
     assert [run["drones"] for run in body["sweep"]] == [250, 500, 1000]
     assert all(field in body["baseline"] for field in RUN_FIELDS)
@@ -251,7 +257,16 @@ def test_short_bench_run_writes_sane_figures_and_leaves_no_process(tmp_path: Pat
     assert 0.0 < body["server_cpu_pct"] < 200.0
     assert body["dropped"] == body["reports_lost"] + body["missed_ticks"] >= 0
     assert body["loadgen_hz"] > 15.0 and "baseline" not in body
+    assert body["send_floor"]["us_per_datagram"] > 0.0 and set(body["send_floor"]["core_pct"]) == {"20"}
     assert _children() == []
+
+
+def test_the_send_floor_is_measured_on_real_loopback_sockets() -> None:
+    floor = measure_send_floor(sockets=40, rounds=3)
+    assert floor.datagrams == 120 and floor.us_per_datagram > 0.0
+    assert floor.core_pct(2000, 50.0) == pytest.approx(floor.us_per_datagram * 10.0)
+    with pytest.raises(ValueError, match="at least 1"):
+        measure_send_floor(sockets=0)
 
 
 def test_the_table_shows_each_drones_command_rate() -> None:
