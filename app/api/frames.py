@@ -71,14 +71,13 @@ class SnapshotFrame(BaseModel):
 
 
 def _row(drone: DroneRecord, now_s: float) -> tuple[float, ...]:
-    readings = drone.readings
-    position = readings.get("position_m")
-    rotation = readings.get("rotation_rad")
+    position = drone.reading("position_m")
+    rotation = drone.reading("rotation_rad")
     x_m = y_m = z_m = yaw = pitch = roll = _NAN
-    if position is not None and len(position.values) >= 3:
-        x_m, y_m, z_m = position.values[0], position.values[1], position.values[2]
-    if rotation is not None and len(rotation.values) >= 3:
-        yaw, pitch, roll = rotation.values[0] % TWO_PI, rotation.values[1], rotation.values[2]
+    if position is not None and len(position) >= 3:
+        x_m, y_m, z_m = position[0], position[1], position[2]
+    if rotation is not None and len(rotation) >= 3:
+        yaw, pitch, roll = rotation[0] % TWO_PI, rotation[1], rotation[2]
     rtt_ms = drone.rtt.smoothed_ms
     battery = drone.battery_pct
     sp = drone.setpoint

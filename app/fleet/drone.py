@@ -45,8 +45,20 @@ class Reading(NamedTuple):
 _new_reading: Callable[[type[Reading], tuple[tuple[float, ...], float]], Reading] = tuple.__new__  # type: ignore[assignment]
 
 
-_VECTOR_SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad")
-_GET_VECTOR_SENSORS = operator.attrgetter(*_VECTOR_SENSORS)
+#: The sensor fields of a report, by their reading's name (the barometer's one value is a reading
+#: of one value).
+_SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad", "baro_atm")
+_GET_SENSORS = operator.attrgetter(*_SENSORS)
+_NONES = (None,) * len(_SENSORS)
+
+
+def _readings_of(report: SensorReport, t_s: float) -> dict[str, Reading]:
+    """The readings one report carries, each with the time it arrived."""
+    readings: dict[str, Reading] = {}
+    for name, values in zip(_SENSORS, _GET_SENSORS(report), strict=True):
+        if values is not None:
+            readings[name] = _new_reading(Reading, ((values,) if name == "baro_atm" else values, t_s))
+    return readings
 
 
 @dataclass(slots=True)
@@ -71,7 +83,6 @@ class DroneRecord:
     mode: Mode = Mode.REGISTERED
     mode_before_lost: Mode | None = None
     last_seen_s: float = 0.0
-    readings: dict[str, Reading] = field(default_factory=dict)
     battery_pct: float | None = None
     low_battery: bool = False
     setpoint: Setpoint = field(default_factory=Setpoint)
@@ -83,6 +94,12 @@ class DroneRecord:
     rtt: RttEstimator = field(default_factory=RttEstimator)
     #: The group's log of what was sent to each slot (set when the drone gets its slot).
     outbound: OutboundLog | None = None
+    #: The newest report, when it arrived, and which of its sensors it lacks; the readings of the
+    #: sensors that reports before it carried and it lacks are in ``_older`` (see :attr:`readings`).
+    _latest: SensorReport | None = field(default=None, init=False, repr=False)
+    _latest_s: float = field(default=0.0, init=False, repr=False)
+    _latest_lacks: tuple[bool, ...] = field(default=(), init=False, repr=False)
+    _older: dict[str, Reading] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def command_seq(self) -> int:
@@ -99,27 +116,37 @@ class DroneRecord:
         return self.outbound.last_motors(self.slot) if self.outbound is not None else ()
 
     def store_report(self, report: SensorReport, now_s: float) -> None:
-        """Keep the last reading of every sensor the report carries, with its time."""
-        readings, new = self.readings, _new_reading
-        gyro, accel, gps, position, rotation = _GET_VECTOR_SENSORS(report)
-        if gyro is not None:
-            readings["gyro_rad_s"] = new(Reading, (gyro, now_s))
-        if accel is not None:
-            readings["accel_m_s2"] = new(Reading, (accel, now_s))
-        if gps is not None:
-            readings["gps"] = new(Reading, (gps, now_s))
-        if position is not None:
-            readings["position_m"] = new(Reading, (position, now_s))
-        if rotation is not None:
-            readings["rotation_rad"] = new(Reading, (rotation, now_s))
-        if report.baro_atm is not None:
-            readings["baro_atm"] = new(Reading, ((report.baro_atm,), now_s))
+        """Keep the last reading of every sensor the report carries, with its time. Only the report
+        is kept: its readings are made when asked for (:attr:`readings`), and those of the report
+        before it are kept apart only where this one lacks a sensor that one had."""
+        lacks = tuple(map(operator.is_, _GET_SENSORS(report), _NONES))
+        latest = self._latest
+        if latest is not None and lacks != self._latest_lacks:
+            self._older.update(_readings_of(latest, self._latest_s))
+        self._latest, self._latest_s, self._latest_lacks = report, now_s, lacks
         if report.battery_pct is not None:
             self.battery_pct = float(report.battery_pct)
         self.reports += 1
 
+    @property
+    def readings(self) -> dict[str, Reading]:
+        """The last reading of every sensor, by name, with the time it arrived (a new dict)."""
+        readings = dict(self._older)
+        if self._latest is not None:
+            readings.update(_readings_of(self._latest, self._latest_s))
+        return readings
+
+    def reading_of(self, name: str) -> Reading | None:
+        """The last reading of one sensor (a name of :attr:`readings`), or None."""
+        latest = self._latest
+        if latest is not None:
+            values = getattr(latest, name)
+            if values is not None:
+                return _new_reading(Reading, ((values,) if name == "baro_atm" else values, self._latest_s))
+        return self._older.get(name)
+
     def reading(self, name: str) -> tuple[float, ...] | None:
-        found = self.readings.get(name)
+        found = self.reading_of(name)
         return found.values if found is not None else None
 
     @property

@@ -50,15 +50,14 @@ def _flat_readings(drones: Iterable[DroneRecord]) -> list[float]:
     extend = flat.extend
     nan, level, gone, index = math.nan, _LEVEL, Mode.DISCONNECTED, MODE_INDEX
     for drone in drones:
-        readings = drone.readings
-        position = readings.get("position_m")
-        if position is None or drone.mode is gone or len(position.values) != 3:
+        position = drone.reading("position_m")
+        if position is None or drone.mode is gone or len(position) != 3:
             continue
-        rotation = readings.get("rotation_rad")
+        rotation = drone.reading("rotation_rad")
         battery = drone.battery_pct
         extend((drone.drone_id, index[drone.mode], nan if battery is None else battery))
-        extend(position.values)
-        extend(rotation.values if rotation is not None and len(rotation.values) == 3 else level)
+        extend(position)
+        extend(rotation if rotation is not None and len(rotation) == 3 else level)
     return flat
 
 

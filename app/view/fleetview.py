@@ -217,7 +217,7 @@ class FleetView:
                 continue
             snapshot = self._engine.drone_snapshot(drone_id, now_s)
             self._snapshots[drone_id] = snapshot
-            reading = drone.readings.get("position_m")
+            reading = drone.reading_of("position_m")
             last_t_s = self._history.last_t_s(drone_id)
             if reading is not None and (last_t_s is None or reading.t_s > last_t_s):
                 sample = sample_of(snapshot, reading.t_s)

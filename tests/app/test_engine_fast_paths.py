@@ -16,11 +16,11 @@ from app.control.predictor import Predictor
 from app.engine import group
 from app.engine.core import Engine
 from app.engine.group import ControlGroup, GroupTick, encode_motor_array_numpy, encode_motor_rows
-from app.fleet.drone import Address, Reading
+from app.fleet.drone import Address, DroneRecord, Reading
 from app.net.impairment import Impairment, ImpairmentConfig
 from app.net.udp import DroneEndpoint
 from app.settings import ServerSettings
-from protocol import Echo, MotorCommand, SensorReport, decode, encode
+from protocol import Airframe, Echo, MotorCommand, SensorReport, decode, encode
 from protocol.limits import MAX_SEQ
 from protocol.link import seq_next
 
@@ -175,6 +175,27 @@ def test_stored_readings_are_true_frozen_readings() -> None:
     with pytest.raises(AttributeError):
         reading.t_s = 1.0  # type: ignore[misc]
     assert set(drone.readings) == {"position_m", "rotation_rad", "gyro_rad_s"}
+
+
+def test_each_sensors_last_reading_survives_reports_that_lack_it() -> None:
+    """Readings are made from the kept reports when asked for; they must be what storing every
+    report's readings one by one into a dict gives, whichever sensors each report carries."""
+    drone = DroneRecord(1, ("127.0.0.1", 40000), 2, Airframe.QUAD, 4, 0, 0.0)
+    rng = np.random.default_rng(4)
+    expected: dict[str, Reading] = {}
+    fields = {"gyro_rad_s": 3, "accel_m_s2": 3, "gps": 2, "position_m": 3, "rotation_rad": 3, "baro_atm": 0}
+    for step in range(200):
+        carried = {name: (tuple(rng.normal(size=size).tolist()) if size else float(rng.uniform(0.9, 1.0)))
+                   for name, size in fields.items() if rng.random() < (0.9 if step % 7 else 0.3)}
+        t_s = 0.05 * step
+        drone.store_report(SensorReport(**carried, battery_pct=int(rng.integers(0, 101))), t_s)
+        for name, values in carried.items():
+            expected[name] = Reading(values if isinstance(values, tuple) else (values,), t_s)
+        assert drone.readings == expected
+        assert all(drone.reading_of(name) == expected.get(name) for name in fields)
+        position = expected.get("position_m")
+        assert drone.reading("position_m") == (position.values if position is not None else None)
+    assert drone.reports == 200 and drone.battery_pct is not None
 
 
 def test_estimator_keeps_the_newest_report_and_forgets_on_reset() -> None:

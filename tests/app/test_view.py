@@ -20,7 +20,7 @@ from viser import _messages
 
 from app.engine.core import Engine
 from app.engine.snapshot import drone_snapshot
-from app.fleet.drone import Address, DroneRecord, Reading, Setpoint
+from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import Mode
 from app.fleet.registry import UnknownDrone
 from app.runtime import start_runtime, stop_runtime
@@ -205,8 +205,7 @@ def _record(drone_id: int, position: tuple[float, float, float] | None,
     drone = DroneRecord(drone_id, ("127.0.0.1", 41000 + drone_id), 2, Airframe.QUAD, 4, drone_id, 0.0,
                         mode=Mode.FLYING)
     if position is not None:
-        drone.readings["position_m"] = Reading(position, 0.0)
-        drone.readings["rotation_rad"] = Reading(rotation, 0.0)
+        drone.store_report(SensorReport(position_m=position, rotation_rad=rotation), 0.0)
     return drone
 
 
