@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from app.control.fastpid import compiled_bank_step
 from app.control.frames import Index, nan_to, slot_index
 
 if TYPE_CHECKING:
@@ -266,7 +267,13 @@ class PidBank:
         gain_scale: FloatArray | None = None,
     ) -> BankTerms:
         """One step for ``slots`` (n,): measurement, setpoint, rate, saturation are (n, axes),
-        ``dt_s`` and ``gain_scale`` (n,). ``gain_scale`` multiplies kp and ki (not kd)."""
+        ``dt_s`` and ``gain_scale`` (n,). ``gain_scale`` multiplies kp and ki (not kd). Compiled
+        where the install built it (:mod:`app.control.fastpid`), else numpy; the same results."""
+        compiled = compiled_bank_step()
+        if compiled is not None:
+            new = compiled(self._params, self._state, slots, measurement, setpoint, dt_s, rate, saturation,
+                           gain_scale, self._period, self._uses)
+            return BankTerms(new[_ERROR], new[_P], new[_I], new[_D], new[_OUTPUT], new[_RATE])
         index = slot_index(slots)
         old = _columns(self._state, index)
         dt = dt_s[:, None]

@@ -239,3 +239,59 @@ def test_bank_knows_which_terms_any_loop_uses_as_gains_change() -> None:
         for axis in range(2):
             bank.configure(slot, axis, 1.0)
     assert bank._uses == (False, False, False) and not bank.uses_derivative
+
+
+def _twin_banks(rng: np.random.Generator, capacity: int, axes: int) -> list[PidBank]:
+    """Two banks with the same random gains, bounds, filters and wrapping axes."""
+    periods = tuple(float(rng.choice([0.0, 2 * math.pi, 360.0])) for _ in range(axes))
+    banks = [PidBank(capacity, axes, wrap_periods=periods) for _ in range(2)]
+    for slot in range(capacity):
+        for axis in range(axes):
+            low = float(rng.choice([-math.inf, -5.0, -1.0]))
+            gains = dict(kp=float(rng.uniform(0, 3)), ki=float(rng.choice([0.0, rng.uniform(0, 2)])),
+                         kd=float(rng.choice([0.0, rng.uniform(0, 1)])), output_min=low,
+                         output_max=float(rng.choice([math.inf, 5.0, 1.0])),
+                         i_limit=float(rng.choice([0.0, 0.5])), d_cutoff_hz=float(rng.choice([0.0, 15.0])))
+            for bank in banks:
+                bank.configure(slot, axis, **gains)
+    return banks
+
+
+def _random_inputs(rng: np.random.Generator, rows: int, axes: int) -> dict[str, np.ndarray | None]:
+    measurement = rng.normal(0.0, 4.0, (rows, axes))
+    measurement[rng.random((rows, axes)) < 0.05] = np.nan
+    setpoint = rng.normal(0.0, 4.0, (rows, axes))
+    setpoint[rng.random((rows, axes)) < 0.03] = np.inf
+    dt_s = rng.choice([0.02, 0.021, 0.0, np.inf, np.nan, 1e-4], rows, p=[0.6, 0.25, 0.05, 0.03, 0.02, 0.05])
+    rate = rng.normal(0.0, 2.0, (rows, axes))
+    rate[rng.random((rows, axes)) < 0.2] = np.nan
+    return {"measurement": measurement, "setpoint": setpoint, "dt_s": dt_s,
+            "rate": rate if rng.random() < 0.7 else None,
+            "saturation": rng.integers(-1, 2, (rows, axes)).astype(np.int8) if rng.random() < 0.5 else None,
+            "gain_scale": rng.uniform(0.3, 1.0, rows) if rng.random() < 0.5 else None}
+
+
+@pytest.mark.parametrize("axes", [1, 3])
+def test_the_compiled_and_numpy_bank_updates_give_the_same_doubles(
+    axes: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from app.control import pid as pid_module
+
+    compiled = pid_module.compiled_bank_step()
+    assert compiled is not None, "the install did not build app/control/_pidstep.c"
+    rng = np.random.default_rng(axes)
+    capacity = 40
+    fast, plain = _twin_banks(rng, capacity, axes)
+    for _ in range(60):
+        slots = rng.permutation(capacity)[: int(rng.integers(1, capacity))].astype(np.intp)
+        if rng.random() < 0.3:
+            slots = np.arange(int(rng.integers(0, 10)), capacity, dtype=np.intp)  # a contiguous run
+        inputs = _random_inputs(rng, slots.size, axes)
+        with monkeypatch.context() as patch:
+            patch.setattr(pid_module, "compiled_bank_step", lambda: None)
+            expected = plain.update(slots, **inputs)  # type: ignore[arg-type]
+        got = fast.update(slots, **inputs)  # type: ignore[arg-type]
+        for name in ("error", "p", "i", "d", "output", "measured_rate"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(expected, name), err_msg=name)
+        np.testing.assert_array_equal(fast._state, plain._state)
+    assert np.isfinite(fast._state).any() and (fast._state[0] != 0).any()  # integrals did build up
