@@ -348,14 +348,14 @@ class Engine(CommandMixin):
             encoded = _encode_leftovers(encoded, motors_pct, seqs)
         outbound.record(slots, seqs, motors_pct, now_s)
         # Only attached slots are controlled or idle (release clears both masks): no row is empty.
-        drones = cast(list[DroneRecord], [group.drones[slot] for slot in slots.tolist()])
-        self.counters.commands_out += len(drones)
+        slot_list: list[int] = slots.tolist()
+        self.counters.commands_out += len(slot_list)
         if self.recorder is not None:
-            for drone, row in zip(drones, motors_pct.tolist(), strict=True):
-                flight_id = drone.flight_id
-                if flight_id is not None:
-                    self.recorder.motors(flight_id, now_s, drone.command_seq, tuple(row))
-        addresses, ids = [drone.address for drone in drones], [drone.drone_id for drone in drones]
+            for slot, row in zip(slot_list, motors_pct.tolist(), strict=True):
+                drone = cast(DroneRecord, group.drones[slot])
+                if drone.flight_id is not None:
+                    self.recorder.motors(drone.flight_id, now_s, drone.command_seq, tuple(row))
+        addresses, ids = group.routes(slot_list)
         self._dispatch(cast(list[bytes], encoded), addresses, ids, now_s)
 
     def _dispatch(self, datagrams: list[bytes], addresses: list[Address], ids: list[int],

@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
 from app.control.predictor import Predictor, predict_state
-from app.fleet.drone import DroneRecord, Setpoint
+from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import NO_SEQ, OutboundLog
 from protocol import PROTOCOL_V1
@@ -40,6 +41,7 @@ _SLOT_ARRAYS = (
     "last_tick_s",
 )
 _FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
+_NO_ADDRESS: Address = ("", 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +80,9 @@ class ControlGroup:
         self.max_capacity = max_capacity
         self.capacity = 0
         self.drones: list[DroneRecord | None] = []
+        #: Per slot, the attached drone's address and id (a tick gathers them for its commands).
+        self.addresses: list[Address] = []
+        self.drone_ids: list[int] = []
         self._free: list[int] = []
         self.target_position_m = np.zeros((0, 3))
         self.target_yaw_rad = np.zeros(0)
@@ -109,6 +114,8 @@ class ControlGroup:
             grown[:old] = array
             setattr(self, name, grown)
         self.drones.extend([None] * (capacity - old))
+        self.addresses.extend([_NO_ADDRESS] * (capacity - old))
+        self.drone_ids.extend([-1] * (capacity - old))
         self._free.extend(range(capacity - 1, old - 1, -1))
         self.capacity = capacity
 
@@ -123,12 +130,14 @@ class ControlGroup:
 
     def attach(self, slot: int, drone: DroneRecord) -> None:
         self.drones[slot] = drone
+        self.addresses[slot], self.drone_ids[slot] = drone.address, drone.drone_id
         self.outbound.attach(slot, sequenced=drone.version != PROTOCOL_V1)
         drone.outbound = self.outbound
         self.reset(slot)
 
     def release(self, slot: int) -> None:
         self.drones[slot] = None
+        self.addresses[slot], self.drone_ids[slot] = _NO_ADDRESS, -1
         self.reset(slot)
         self.controlled[slot] = self.idle[slot] = False
         self._free.append(slot)
@@ -173,6 +182,13 @@ class ControlGroup:
         self.fresh[slots] = True
         self.delay_s[slots] = values[:, 0]
         self.jitter_s[slots] = values[:, 1]
+
+    def routes(self, slots: list[int]) -> tuple[list[Address], list[int]]:
+        """The addresses and drone ids of ``slots`` (gathered in C, not by a Python loop)."""
+        if len(slots) < 2:
+            return [self.addresses[slot] for slot in slots], [self.drone_ids[slot] for slot in slots]
+        pick = operator.itemgetter(*slots)
+        return list(pick(self.addresses)), list(pick(self.drone_ids))
 
     def set_target(self, slot: int, setpoint: Setpoint) -> None:
         self.target_position_m[slot] = (setpoint.x_m, setpoint.altitude_m, setpoint.z_m)

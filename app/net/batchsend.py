@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import operator
 import socket
 import struct
 import sys
@@ -57,12 +58,12 @@ class BatchSender:
     def _names(self, addresses: list[Address]) -> bytes:
         cache = self._sockaddrs
         try:
-            return b"".join([cache[address] for address in addresses])
+            return _joined(cache, addresses)
         except KeyError:
             for address in addresses:
                 if address not in cache:
                     cache[address] = pack_sockaddr(address)
-            return b"".join([cache[address] for address in addresses])
+            return _joined(cache, addresses)
 
     def send(self, datagrams: list[bytes], addresses: list[Address]) -> int:
         """Send ``datagrams[i]`` to ``addresses[i]``, in order; returns how many the kernel took
@@ -99,6 +100,13 @@ class BatchSender:
                 break
             done += sent
         return done
+
+
+def _joined(cache: dict[Address, bytes], addresses: list[Address]) -> bytes:
+    """The cached ``sockaddr`` of every address, in order, as one buffer (looked up in C)."""
+    if len(addresses) < 2:
+        return b"".join([cache[address] for address in addresses])
+    return b"".join(operator.itemgetter(*addresses)(cache))
 
 
 def _name_lengths(names: bytes, count: int) -> NDArray[np.uint64]:

@@ -281,7 +281,12 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if not arrivals:
             return
         sent_s = time.perf_counter()
-        for address in addresses:
+        if len(arrivals) < len(addresses):  # the fewer of the two is walked
+            sent = set(addresses)
+            matched = [address for address in arrivals if address in sent]
+        else:
+            matched = [address for address in addresses if address in arrivals]
+        for address in matched:
             arrived = arrivals.pop(address, None)
             if arrived is not None:
                 self.latency.add((sent_s - arrived) * 1000.0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import socket
 import sys
+import time
 
 import pytest
 
@@ -87,6 +88,29 @@ def test_the_endpoint_sends_a_tick_in_one_call_and_counts_it() -> None:
 
     assert asyncio.run(run()) == (3, 1)
     assert [receiver.recv(8) for receiver in receivers] == [b"M1", b"M2", b"M3"]
+    for receiver in receivers:
+        receiver.close()
+
+
+@pytest.mark.parametrize("arrived", [1, 5])
+def test_a_batch_send_takes_the_latency_samples_of_its_drones_arrivals(arrived: int) -> None:
+    """Every sent drone with a sampled arrival gives one sample; other arrivals wait for their
+    drone's command (whether the arrivals or the addresses are the fewer)."""
+    receivers = _receivers(4)
+
+    async def run() -> tuple[int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        try:
+            addresses = [_address(receiver) for receiver in receivers]
+            waiting = [("127.0.0.1", 1)] + addresses[:arrived - 1]
+            for address in waiting:
+                endpoint._arrivals[address] = time.perf_counter()
+            endpoint.send_many([b"M1", b"M2", b"M3", b"M4"], addresses, [1, 2, 3, 4], 0.0)
+            return endpoint.latency.summary().count, len(endpoint._arrivals)
+        finally:
+            endpoint.close()
+
+    assert asyncio.run(run()) == (arrived - 1, 1)
     for receiver in receivers:
         receiver.close()
 

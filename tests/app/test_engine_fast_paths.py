@@ -177,6 +177,18 @@ def test_stored_readings_are_true_frozen_readings() -> None:
     assert set(drone.readings) == {"position_m", "rotation_rad", "gyro_rad_s"}
 
 
+def test_a_group_gathers_the_addresses_and_ids_of_its_slots() -> None:
+    engine, _, addresses = _flying_fleet(3)
+    group = next(iter(engine.groups.values()))
+    drones = [engine.registry.by_address(address) for address in addresses]
+    slots = [drone.slot for drone in drones if drone is not None]
+    assert group.routes(slots[::-1]) == (addresses[::-1], [d.drone_id for d in drones[::-1] if d is not None])
+    assert group.routes(slots[:1]) == ([addresses[0]], [drones[0].drone_id if drones[0] else -1])
+    assert group.routes([]) == ([], [])
+    group.release(slots[1])
+    assert group.routes(slots[1:2]) == ([("", 0)], [-1])
+
+
 def test_each_sensors_last_reading_survives_reports_that_lack_it() -> None:
     """Readings are made from the kept reports when asked for; they must be what storing every
     report's readings one by one into a dict gives, whichever sensors each report carries."""
