@@ -20,7 +20,6 @@
 from __future__ import annotations
 
 import math
-from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,7 @@ from app.control.frames import (
     slot_index,
     wrap_angle,
 )
+from app.control.inbox import IN_ACCEL, IN_GYRO, IN_POSITION, IN_ROTATION, IN_SEQ, IN_TIME, Entry, report_rows
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
 
@@ -105,11 +105,6 @@ _GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
 _LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ = 28, 29, 30, 31, 32
 _YAW = _ROTATION.start
 _WIDTH = 33
-# Columns of an inbound report: position, rotation, gyro, accel (NaN where absent), arrival, sequence.
-_IN_POSITION, _IN_ROTATION, _IN_GYRO, _IN_ACCEL, _IN_TIME, _IN_SEQ = (
-    slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12, 13
-)
-_IN_WIDTH = 14
 
 
 class FleetEstimator:
@@ -124,11 +119,8 @@ class FleetEstimator:
     def __init__(self, capacity: int, settings: EstimatorSettings | None = None) -> None:
         self.settings = settings if settings is not None else EstimatorSettings()
         self._m = np.full((0, _WIDTH), np.nan)
-        #: Reports recorded since the last fold: flat rows of ``_IN_WIDTH`` values, the slot of
-        #: each row (−1: the slot was reset since) and the row of each slot (the newest report wins).
-        self._inbox_values = array("d")
-        self._inbox_slots: list[int] = []
-        self._inbox_rows: dict[int, int] = {}
+        #: Per slot heard from since the last fold, its newest report and when it arrived.
+        self._inbox: dict[int, Entry] = {}
         self._newest_seq: list[int | None] = []
         self.grow(capacity)
 
@@ -155,9 +147,7 @@ class FleetEstimator:
         row[_VELOCITY] = 0.0
         row[_GYRO_BIAS] = 0.0
         row[_PERIOD] = self.settings.report_period_s
-        pending = self._inbox_rows.pop(slot, None)
-        if pending is not None:
-            self._inbox_slots[pending] = -1
+        self._inbox.pop(slot, None)
         self._newest_seq[slot] = None
 
     def update(self, slot: int, now_s: float, report: SensorReport) -> bool:
@@ -169,23 +159,7 @@ class FleetEstimator:
             if newest is not None and seq_delta(seq, newest) <= 0:
                 return False
             self._newest_seq[slot] = seq
-        position = self._position_of(report)
-        rotation, gyro, accel = report.rotation_rad, report.gyro_rad_s, report.accel_m_s2
-        values = (
-            *(position if position is not None else _NAN3),
-            *(rotation if rotation is not None else _NAN3),
-            *(gyro if gyro is not None else _NAN3),
-            *(accel if accel is not None else _NAN3),
-            now_s,
-            math.nan if seq is None else seq,
-        )
-        row = self._inbox_rows.get(slot)
-        if row is None:
-            self._inbox_rows[slot] = len(self._inbox_slots)
-            self._inbox_slots.append(slot)
-            self._inbox_values.extend(values)
-        else:
-            self._inbox_values[_IN_WIDTH * row : _IN_WIDTH * (row + 1)] = array("d", values)
+        self._inbox[slot] = (report, now_s)
         return True
 
     def _position_of(self, report: SensorReport) -> tuple[float, float, float] | None:
@@ -204,17 +178,13 @@ class FleetEstimator:
         return (x, y, z)
 
     def _take_inbox(self) -> tuple[NDArray[np.intp], FloatArray] | None:
-        """The slots heard from since the last fold and their reports (n, ``_IN_WIDTH``)."""
-        slots, buffer = self._inbox_slots, self._inbox_values
-        if not slots:
+        """The slots heard from since the last fold and their reports (n, ``IN_WIDTH``)."""
+        inbox = self._inbox
+        if not inbox:
             return None
-        self._inbox_slots, self._inbox_values, self._inbox_rows = [], array("d"), {}
-        rows = np.array(slots, dtype=np.intp)
-        values = np.frombuffer(buffer, dtype=np.float64).reshape(len(slots), _IN_WIDTH)
-        kept = rows >= 0
-        if not kept.all():
-            rows, values = rows[kept], values[kept]
-        return (rows, values) if rows.size else None
+        self._inbox = {}
+        slots = np.fromiter(inbox, dtype=np.intp, count=len(inbox))
+        return slots, report_rows(list(inbox.values()), self._position_of)
 
     def _fold_pending(self) -> None:
         taken = self._take_inbox()
@@ -223,11 +193,11 @@ class FleetEstimator:
         rows = slot_index(taken[0])
         inbound = taken[1]
         block = self._m[rows]
-        now = inbound[:, _IN_TIME]
+        now = inbound[:, IN_TIME]
         self._fold_position(block, inbound, now)
         self._fold_gyro_bias(block, inbound, now)
         self._fold_attitude(block, inbound, now)
-        gyro = inbound[:, _IN_GYRO]
+        gyro = inbound[:, IN_GYRO]
         block[:, _GYRO_RAW] = gyro
         np.subtract(gyro, block[:, _GYRO_BIAS], out=block[:, _RATES])
         block[:, _READ_AT] = now
@@ -238,7 +208,7 @@ class FleetEstimator:
         """Per axis (GPS and barometer may update different axes): take the new value, and where it
         moved far enough in time from that axis' anchor reading, low-pass its difference."""
         settings = self.settings
-        new, old = inbound[:, _IN_POSITION], block[:, _POSITION]
+        new, old = inbound[:, IN_POSITION], block[:, _POSITION]
         has = np.isfinite(new)
         anchor_at = block[:, _ANCHOR_AT]
         has_anchor = np.isfinite(anchor_at)
@@ -254,7 +224,7 @@ class FleetEstimator:
         anchored = fresh | (has & ~has_anchor)
         np.copyto(block[:, _ANCHOR], new, where=anchored)
         np.copyto(anchor_at, now[:, None], where=anchored)
-        np.copyto(block[:, _ANCHOR_SEQ], inbound[:, _IN_SEQ, None], where=anchored)
+        np.copyto(block[:, _ANCHOR_SEQ], inbound[:, IN_SEQ, None], where=anchored)
         np.copyto(old, new, where=has)
 
     @staticmethod
@@ -262,7 +232,7 @@ class FleetEstimator:
         """(n, 3) time since each axis' anchor reading: sequence steps × the report period where
         both readings carry a sequence number, else the arrival gap. The period is learned slowly
         from arrivals (their jitter averages out), starting from the configured one."""
-        seq = inbound[:, _IN_SEQ]
+        seq = inbound[:, IN_SEQ]
         period = block[:, _PERIOD]
         with np.errstate(divide="ignore", invalid="ignore"):
             last_steps = np.mod(seq - block[:, _LAST_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
@@ -280,9 +250,9 @@ class FleetEstimator:
         """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
         minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``)."""
         settings = self.settings
-        rotation, previous = inbound[:, _IN_ROTATION], block[:, _ROTATION]
-        gyro, previous_gyro = inbound[:, _IN_GYRO], block[:, _GYRO_RAW]
-        steps = np.mod(inbound[:, _IN_SEQ] - block[:, _ATTITUDE_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
+        rotation, previous = inbound[:, IN_ROTATION], block[:, _ROTATION]
+        gyro, previous_gyro = inbound[:, IN_GYRO], block[:, _GYRO_RAW]
+        steps = np.mod(inbound[:, IN_SEQ] - block[:, _ATTITUDE_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
         with np.errstate(invalid="ignore"):
             elapsed = np.where(
                 np.isfinite(steps) & (steps > 0), steps * block[:, _PERIOD], now - block[:, _ATTITUDE_AT]
@@ -307,14 +277,14 @@ class FleetEstimator:
         np.copyto(bias, learned, where=usable[:, None])
 
     def _fold_attitude(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
-        measured = inbound[:, _IN_ROTATION]
+        measured = inbound[:, IN_ROTATION]
         has_rotation = rows_finite(measured)
         if has_rotation.all():
             block[:, _ROTATION] = measured
             block[:, _YAW] = wrap_angle(measured[:, 0])
-            block[:, _ATTITUDE_AT], block[:, _ATTITUDE_SEQ] = now, inbound[:, _IN_SEQ]
+            block[:, _ATTITUDE_AT], block[:, _ATTITUDE_SEQ] = now, inbound[:, IN_SEQ]
             return
-        gyro, accel = inbound[:, _IN_GYRO], inbound[:, _IN_ACCEL]
+        gyro, accel = inbound[:, IN_GYRO], inbound[:, IN_ACCEL]
         has_gyro, has_accel = rows_finite(gyro), rows_finite(accel)
         rotation = measured.copy()
         lacking = np.flatnonzero(~has_rotation)
@@ -325,7 +295,7 @@ class FleetEstimator:
         touched = has_rotation | has_gyro | has_accel
         np.copyto(block[:, _ROTATION], rotation, where=touched[:, None])
         np.copyto(block[:, _ATTITUDE_AT], now, where=touched)
-        np.copyto(block[:, _ATTITUDE_SEQ], inbound[:, _IN_SEQ], where=touched)
+        np.copyto(block[:, _ATTITUDE_SEQ], inbound[:, IN_SEQ], where=touched)
 
     def _complementary(
         self,
@@ -382,5 +352,3 @@ class FleetEstimator:
         read_at: FloatArray = self._m[slots, _READ_AT]
         return np.nan_to_num(now_s - read_at, nan=np.inf, posinf=np.inf)
 
-
-_NAN3 = (math.nan, math.nan, math.nan)

@@ -176,3 +176,29 @@ def test_gyro_bias_is_learned_from_the_rotation_readings() -> None:
         estimator.update(0, seq * 0.05, SensorReport(rotation_rad=(yaw, 0.0, 0.0), gyro_rad_s=gyro, seq=seq))
         estimator.reading(slot)
     assert estimator.reading(slot)[0].rates_rad_s[0] == pytest.approx(true_rates, abs=0.002)
+
+
+def test_the_compiled_and_python_inbox_rows_agree() -> None:
+    from app.control import inbox
+
+    rng = np.random.default_rng(9)
+
+    def vector() -> tuple[float, float, float] | None:
+        return tuple(rng.normal(size=3).tolist()) if rng.random() < 0.8 else None  # type: ignore[return-value]
+
+    entries = []
+    for index in range(300):
+        gps = (51.5 + rng.normal() * 1e-4, -0.12, 30.0) if rng.random() < 0.3 else None
+        report = SensorReport(gyro_rad_s=vector(), accel_m_s2=vector(), gps=gps, position_m=vector(),
+                              rotation_rad=vector(), baro_atm=0.99 if rng.random() < 0.3 else None,
+                              seq=None if rng.random() < 0.2 else int(rng.integers(0, 2**32)))
+        entries.append((report, 0.05 * index))
+    estimator = FleetEstimator(1)
+    assert inbox._compiled() is not None, "the install did not build app/control/_inbox.c"
+    compiled = inbox.report_rows(entries, estimator._position_of)
+    plain = inbox.report_rows_python(entries, estimator._position_of, np.empty_like(compiled))
+    np.testing.assert_array_equal(compiled, plain)
+    lacking = [row for row, (report, _) in enumerate(entries) if report.position_m is None]
+    assert lacking and np.isfinite(compiled[lacking][:, 0]).any()  # GPS gave those a position
+    with pytest.raises(TypeError):
+        inbox.report_rows([(entries[0][0],)], estimator._position_of)  # type: ignore[list-item]

@@ -1,0 +1,105 @@
+/* The estimator's inbox turned into rows of numbers at once (app/control/inbox.py).
+ *
+ * fill_rows(entries, out) writes, for each (report, arrival_s) of the list `entries`, one row of
+ * 14 doubles into the C-contiguous float64 buffer `out`: position_m, rotation_rad, gyro_rad_s,
+ * accel_m_s2 (three each, NaN where the report lacks the sensor), the arrival time and the
+ * sequence number (NaN for none) — what inbox.report_rows_python writes. It returns the rows
+ * whose report has no position_m: their position comes from GPS and barometer, in Python. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+#define WIDTH 14
+
+static PyObject *names[5]; /* position_m, rotation_rad, gyro_rad_s, accel_m_s2, seq */
+
+/* Three doubles of a vector field at `out`: 0, or 1 and NaN for None; -1 with an exception. */
+static int write_vector(PyObject *report, PyObject *name, double *out)
+{
+    PyObject *value = PyObject_GetAttr(report, name);
+    if (value == NULL)
+        return -1;
+    int result = 0;
+    if (value == Py_None) {
+        out[0] = out[1] = out[2] = NAN;
+        result = 1;
+    } else if (PyTuple_Check(value) && PyTuple_GET_SIZE(value) == 3) {
+        for (int i = 0; i < 3 && result == 0; i++) {
+            out[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(value, i));
+            if (out[i] == -1.0 && PyErr_Occurred())
+                result = -1;
+        }
+    } else {
+        PyErr_Format(PyExc_ValueError, "fill_rows: %U is not three numbers", name);
+        result = -1;
+    }
+    Py_DECREF(value);
+    return result;
+}
+
+/* One entry's row; 1 if its report has no position, 0 if it has one, -1 on an error. */
+static int write_row(PyObject *entry, double *row)
+{
+    if (!PyTuple_Check(entry) || PyTuple_GET_SIZE(entry) != 2) {
+        PyErr_SetString(PyExc_TypeError, "fill_rows: an entry is not a (report, arrival_s) pair");
+        return -1;
+    }
+    PyObject *report = PyTuple_GET_ITEM(entry, 0);
+    int absent[4];
+    for (int field = 0; field < 4; field++)
+        if ((absent[field] = write_vector(report, names[field], row + 3 * field)) < 0)
+            return -1;
+    row[12] = PyFloat_AsDouble(PyTuple_GET_ITEM(entry, 1));
+    if (row[12] == -1.0 && PyErr_Occurred())
+        return -1;
+    PyObject *seq = PyObject_GetAttr(report, names[4]);
+    if (seq == NULL)
+        return -1;
+    row[13] = seq == Py_None ? NAN : PyFloat_AsDouble(seq);
+    Py_DECREF(seq);
+    if (row[13] == -1.0 && PyErr_Occurred())
+        return -1;
+    return absent[0];
+}
+
+static PyObject *fill_rows(PyObject *module, PyObject *args)
+{
+    PyObject *entries;
+    Py_buffer out;
+    if (!PyArg_ParseTuple(args, "O!w*", &PyList_Type, &entries, &out))
+        return NULL;
+    Py_ssize_t count = PyList_GET_SIZE(entries);
+    PyObject *lacking = NULL;
+    if (out.len != count * WIDTH * (Py_ssize_t)sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "fill_rows: the buffer does not hold one row per entry");
+        goto done;
+    }
+    lacking = PyList_New(0);
+    for (Py_ssize_t index = 0; lacking != NULL && index < count; index++) {
+        int missing = write_row(PyList_GET_ITEM(entries, index), (double *)out.buf + index * WIDTH);
+        PyObject *number = missing == 1 ? PyLong_FromSsize_t(index) : NULL;
+        if (missing < 0 || (missing == 1 && (number == NULL || PyList_Append(lacking, number) < 0)))
+            Py_CLEAR(lacking);
+        Py_XDECREF(number);
+    }
+done:
+    PyBuffer_Release(&out);
+    return lacking;
+}
+
+static PyMethodDef methods[] = {
+    {"fill_rows", fill_rows, METH_VARARGS, "The inbox's (report, arrival_s) entries as rows of 14 doubles."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_inbox", NULL, 0, methods};
+
+PyMODINIT_FUNC PyInit__inbox(void)
+{
+    const char *text[5] = {"position_m", "rotation_rad", "gyro_rad_s", "accel_m_s2", "seq"};
+    for (int i = 0; i < 5; i++)
+        if ((names[i] = PyUnicode_InternFromString(text[i])) == NULL)
+            return NULL;
+    return PyModule_Create(&module_def);
+}

@@ -1,0 +1,3 @@
+from typing import Any
+
+def fill_rows(entries: list[Any], out: Any, /) -> list[int]: ...

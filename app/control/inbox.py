@@ -1,0 +1,63 @@
+"""The estimator's inbox as numbers: the newest report of each slot heard from since the last fold.
+
+:meth:`~app.control.estimator.FleetEstimator.update` only keeps ``(report, arrival_s)`` per slot;
+the fold turns them all into rows of :data:`IN_WIDTH` numbers at once (:func:`report_rows`) —
+in C where the install built ``app/control/_inbox.c``, else in Python, the same rows.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol import SensorReport
+
+FloatArray = NDArray[np.float64]
+Entry = tuple[SensorReport, float]
+#: Columns of a row: position, rotation, gyro, accel (NaN where absent), arrival, sequence number.
+IN_POSITION, IN_ROTATION, IN_GYRO, IN_ACCEL = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+IN_TIME, IN_SEQ = 12, 13
+IN_WIDTH = 14
+_NAN3 = (math.nan, math.nan, math.nan)
+PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
+
+
+@functools.cache
+def _compiled() -> Callable[[list[Entry], FloatArray], list[int]] | None:
+    try:
+        from app.control._inbox import fill_rows
+    except ImportError:
+        return None
+    return fill_rows
+
+
+def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
+    """One row per entry; a report without ``T`` gets its position from ``position_of`` (GPS and
+    barometer)."""
+    rows = np.empty((len(entries), IN_WIDTH))
+    fill = _compiled()
+    if fill is None:
+        return report_rows_python(entries, position_of, rows)
+    for row in fill(entries, rows):
+        position = position_of(entries[row][0])
+        rows[row, IN_POSITION] = position if position is not None else _NAN3
+    return rows
+
+
+def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: FloatArray) -> FloatArray:
+    """:func:`report_rows` in Python, into ``rows``."""
+    for row, (report, arrival_s) in enumerate(entries):
+        position = report.position_m if report.position_m is not None else position_of(report)
+        rows[row] = (
+            *(position if position is not None else _NAN3),
+            *(report.rotation_rad if report.rotation_rad is not None else _NAN3),
+            *(report.gyro_rad_s if report.gyro_rad_s is not None else _NAN3),
+            *(report.accel_m_s2 if report.accel_m_s2 is not None else _NAN3),
+            arrival_s,
+            math.nan if report.seq is None else report.seq,
+        )
+    return rows
