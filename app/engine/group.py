@@ -7,10 +7,10 @@ the drones whose mode changes (touchdown) and over the datagrams to send.
 from __future__ import annotations
 
 import functools
-import itertools
 import math
 import operator
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +42,7 @@ _SLOT_ARRAYS = (
 )
 _FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
 _NO_ADDRESS: Address = ("", 0)
+_ReportViews = tuple["memoryview[bool]", "memoryview[bool]", "memoryview[float]", "memoryview[float]"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,8 +100,6 @@ class ControlGroup:
         self.delay_s = np.zeros(0)
         self.jitter_s = np.zeros(0)
         self.last_tick_s = np.zeros(0)
-        #: Per slot heard from since the last tick: (delay_s, jitter_s), see :meth:`note_report`.
-        self._reported: dict[int, tuple[float, float]] = {}
         self._grow(min(initial_capacity, max_capacity))
 
     def _grow(self, capacity: int) -> None:
@@ -113,6 +112,10 @@ class ControlGroup:
             grown = np.full((capacity, *array.shape[1:]), _FILL.get(name, 0), dtype=array.dtype)
             grown[:old] = array
             setattr(self, name, grown)
+        #: Memoryviews of what :meth:`note_report` writes: a single element set through one costs
+        #: a fraction of numpy's scalar assignment (renewed here as the arrays are).
+        views = (self.has_state.data, self.fresh.data, self.delay_s.data, self.jitter_s.data)
+        self._report_views = cast(_ReportViews, views)
         self.drones.extend([None] * (capacity - old))
         self.addresses.extend([_NO_ADDRESS] * (capacity - old))
         self.drone_ids.extend([-1] * (capacity - old))
@@ -147,7 +150,6 @@ class ControlGroup:
         self.controller.reset(slot)
         self.estimator.reset(slot)
         self.predictor.reset(slot)
-        self._reported.pop(slot, None)
         self.has_state[slot] = self.fresh[slot] = False
         self.last_tick_s[slot] = math.nan
 
@@ -163,25 +165,11 @@ class ControlGroup:
             self.last_tick_s[slot] = math.nan
 
     def note_report(self, slot: int, delay_s: float, jitter_s: float) -> None:
-        """A report of ``slot`` reached the estimator: the slot has a state, and its link's round trip
-        and jitter are these. Kept in a dict and written into ``has_state``, ``delay_s`` and
-        ``jitter_s`` for all such slots at once when the group next ticks (one numpy write per array
-        and tick rather than three per report)."""
-        self._reported[slot] = (delay_s, jitter_s)
-
-    def _apply_reports(self) -> None:
-        reported = self._reported
-        if not reported:
-            return
-        self._reported = {}
-        count = len(reported)
-        slots = np.fromiter(reported, dtype=np.intp, count=count)
-        values = np.fromiter(itertools.chain.from_iterable(reported.values()), dtype=np.float64,
-                             count=2 * count).reshape(count, 2)
-        self.has_state[slots] = True
-        self.fresh[slots] = True
-        self.delay_s[slots] = values[:, 0]
-        self.jitter_s[slots] = values[:, 1]
+        """A report of ``slot`` reached the estimator: the slot has a state, is fresh, and its link's
+        round trip and jitter are these."""
+        has_state, fresh, delay, jitter = self._report_views
+        has_state[slot] = fresh[slot] = True
+        delay[slot], jitter[slot] = delay_s, jitter_s
 
     def routes(self, slots: list[int]) -> tuple[list[Address], list[int]]:
         """The addresses and drone ids of ``slots`` (gathered in C, not by a Python loop)."""
@@ -211,7 +199,6 @@ class ControlGroup:
         """Control the group's drones: all of them, or just the slots in ``only`` (the drones that
         have just reported, in compute-on-report mode, with no idle ones); ``skip_controlled``
         leaves the controlled drones to those report-driven calls and ticks only the idle ones."""
-        self._apply_reports()
         self.last_share = 1.0
         if only is not None:
             controlled = only[self.controlled[only] & self.has_state[only]]

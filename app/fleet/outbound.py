@@ -7,6 +7,8 @@ are what a report's echo (``e<seq>/<held>``) is matched against to measure the r
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -29,6 +31,7 @@ class OutboundLog:
         self.motors_pct = np.zeros((0, motor_count))
         self._ring_seq = np.full((0, RING), NO_SEQ, dtype=np.int64)
         self._ring_s = np.zeros((0, RING))
+        self._ring_views = self._views()
         self.grow(capacity)
 
     @property
@@ -45,6 +48,12 @@ class OutboundLog:
             grown = np.full((capacity, *array.shape[1:]), fill, dtype=array.dtype)
             grown[:old] = array
             setattr(self, name, grown)
+        self._ring_views = self._views()
+
+    def _views(self) -> tuple[memoryview[int], memoryview[float]]:
+        """Memoryviews of the ring for :meth:`take_sent_s`, once per report: an element read or
+        written through one costs a fraction of numpy's scalar indexing."""
+        return self._ring_seq.data, cast("memoryview[float]", self._ring_s.data)
 
     def attach(self, slot: int, sequenced: bool) -> None:
         """A new drone in ``slot``: nothing sent yet; ``sequenced`` (version 2) commands carry ``:q``."""
@@ -77,10 +86,11 @@ class OutboundLog:
         """When command ``seq`` was sent to ``slot``, once (a second echo of it measures nothing);
         None if it was never sent or has left the ring."""
         where = seq % RING
-        if self._ring_seq[slot, where] != seq:
+        ring_seq, ring_s = self._ring_views
+        if ring_seq[slot, where] != seq:
             return None
-        self._ring_seq[slot, where] = NO_SEQ
-        return float(self._ring_s[slot, where])
+        ring_seq[slot, where] = NO_SEQ
+        return ring_s[slot, where]
 
     def last_motors(self, slot: int) -> tuple[float, ...]:
         """The motors of the last command sent to ``slot`` (empty before the first)."""
