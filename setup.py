@@ -1,11 +1,12 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
-(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c) and the estimator's
-inbox rows (app/control/_inbox.c).
+(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), and the estimator's
+inbox rows and fold (app/control/_inbox.c, app/control/_fold.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
-doubles for the PID update and the inbox, the same state to within libm's rounding for the replay (the rest of the metadata is in pyproject.toml).
+doubles for the PID update and the inbox, the same state to within libm's rounding for the replay
+and the fold (the rest of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
@@ -16,4 +17,5 @@ setup(ext_modules=[
     Extension("app.control._replay", ["app/control/_replay.c"], libraries=["m"], optional=True),
     Extension("app.control._pidstep", ["app/control/_pidstep.c"], libraries=["m"], optional=True),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
+    Extension("app.control._fold", ["app/control/_fold.c"], libraries=["m"], optional=True),
 ])

@@ -35,7 +35,17 @@ from app.control.frames import (
     slot_index,
     wrap_angle,
 )
-from app.control.inbox import IN_ACCEL, IN_GYRO, IN_POSITION, IN_ROTATION, IN_SEQ, IN_TIME, Entry, report_rows
+from app.control.inbox import (
+    IN_ACCEL,
+    IN_GYRO,
+    IN_POSITION,
+    IN_ROTATION,
+    IN_SEQ,
+    IN_TIME,
+    Entry,
+    compiled_fold,
+    report_rows,
+)
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
 
@@ -189,6 +199,10 @@ class FleetEstimator:
     def _fold_pending(self) -> None:
         taken = self._take_inbox()
         if taken is None:
+            return
+        compiled = compiled_fold()
+        if compiled is not None:
+            compiled(self._m, taken[0], taken[1], self.settings)
             return
         rows = slot_index(taken[0])
         inbound = taken[1]

@@ -2,7 +2,9 @@
 
 :meth:`~app.control.estimator.FleetEstimator.update` only keeps ``(report, arrival_s)`` per slot;
 the fold turns them all into rows of :data:`IN_WIDTH` numbers at once (:func:`report_rows`) —
-in C where the install built ``app/control/_inbox.c``, else in Python, the same rows.
+in C where the install built ``app/control/_inbox.c``, else in Python, the same rows — and folds
+the rows into the slots' state, in C where the install built ``app/control/_fold.c``
+(:func:`compiled_fold`), else with the estimator's numpy.
 """
 
 from __future__ import annotations
@@ -10,11 +12,15 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from protocol import SensorReport
+
+if TYPE_CHECKING:
+    from app.control.estimator import EstimatorSettings
 
 FloatArray = NDArray[np.float64]
 Entry = tuple[SensorReport, float]
@@ -61,3 +67,28 @@ def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: Floa
             math.nan if report.seq is None else report.seq,
         )
     return rows
+
+
+#: ``fold(state, slots, rows, settings)``: see :func:`compiled_fold`.
+Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, "EstimatorSettings"], None]
+
+
+@functools.cache
+def compiled_fold() -> Fold | None:
+    """``fold(state, slots, rows, settings)``: fold each row (:func:`report_rows`) into the row of
+    ``state`` (capacity, 33) of its slot, in place — what the estimator's numpy fold computes, to
+    within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
+    try:
+        from app.control._fold import fold as kernel
+    except ImportError:
+        return None
+
+    def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray,
+             settings: EstimatorSettings) -> None:
+        kernel(state, np.ascontiguousarray(slots, dtype=np.intp),
+               np.ascontiguousarray(rows, dtype=np.float64), state.shape[0], slots.size,
+               settings.velocity_tau_s, settings.min_velocity_dt_s, settings.max_velocity_dt_s,
+               settings.attitude_tau_s, settings.max_gyro_dt_s, settings.gyro_bias_tau_s,
+               settings.gravity_m_s2)
+
+    return fold

@@ -202,3 +202,50 @@ def test_the_compiled_and_python_inbox_rows_agree() -> None:
     assert lacking and np.isfinite(compiled[lacking][:, 0]).any()  # GPS gave those a position
     with pytest.raises(TypeError):
         inbox.report_rows([(entries[0][0],)], estimator._position_of)  # type: ignore[list-item]
+
+
+def _random_report(rng: np.random.Generator, seq: int | None, step: int) -> SensorReport:
+    """A report with a random choice of sensors (some repeat the last position)."""
+
+    def maybe(values: list[float], chance: float) -> tuple[float, ...] | None:
+        return tuple(values) if rng.random() < chance else None
+
+    position = [0.3 * step + rng.normal(0, 0.01), 5.0 + rng.normal(0, 0.01), -0.1 * step]
+    accel = [rng.normal(0, 1.0), 9.81 + rng.normal(0, 2.0), rng.normal(0, 1.0)]
+    rotation = [rng.uniform(0, 2 * math.pi), rng.normal(0, 0.2), rng.normal(0, 0.2)]
+    gps = (51.5072 + rng.normal(0, 1e-5), -0.1276 + rng.normal(0, 1e-5), 12.0)
+    return SensorReport(gyro_rad_s=maybe(rng.normal(0, 0.5, 3).tolist(), 0.8), accel_m_s2=maybe(accel, 0.8),
+                        gps=gps if rng.random() < 0.3 else None, position_m=maybe(position, 0.7),
+                        rotation_rad=maybe(rotation, 0.6), baro_atm=0.9988 if rng.random() < 0.3 else None,
+                        seq=seq)
+
+
+def test_the_compiled_and_numpy_folds_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.control import estimator as estimator_module
+    from app.control import inbox
+
+    assert inbox.compiled_fold() is not None, "the install did not build app/control/_fold.c"
+    rng = np.random.default_rng(21)
+    count = 12
+    compiled, plain = FleetEstimator(count), FleetEstimator(count)
+    seqs = [int(rng.integers(2**32 - 40, 2**32)) for _ in range(count)]  # some wrap around
+    now = 0.0
+    for step in range(120):
+        now += float(rng.choice([0.05, 0.049, 0.2, 0.001, 0.6]))
+        for slot in np.flatnonzero(rng.random(count) < 0.7).tolist():
+            seqs[slot] = (seqs[slot] + int(rng.choice([1, 1, 1, 2, 5]))) % 2**32
+            report = _random_report(rng, None if slot == 0 else seqs[slot], step)
+            for estimator in (compiled, plain):
+                estimator.update(slot, now, report)
+        if step == 60:
+            for estimator in (compiled, plain):
+                estimator.reset(3)
+        slots = np.arange(count, dtype=np.intp)
+        compiled.reading(slots)
+        with monkeypatch.context() as patch:
+            patch.setattr(estimator_module, "compiled_fold", lambda: None)
+            plain.reading(slots)
+        np.testing.assert_allclose(compiled._m, plain._m, rtol=1e-12, atol=1e-12)
+    moved = compiled._m[:, 3:6]
+    assert np.isfinite(moved).all() and np.abs(moved).max() > 0.1  # velocities were estimated
+    assert (compiled._m[:, 25:28] != 0).any()  # and some gyro bias learned
