@@ -75,6 +75,8 @@ class SequenceTracker:
     it fills the gap it left so reordering is not reported as loss.
     """
 
+    __slots__ = ("_newest", "_received", "_stale", "_duplicates", "_lost", "_recovered")
+
     def __init__(self) -> None:
         self._newest: int | None = None
         self._received = 0
@@ -92,7 +94,9 @@ class SequenceTracker:
         if self._newest is None:
             self._newest = seq
             return Arrival.FIRST
-        delta = seq_delta(seq, self._newest)
+        delta = (seq - self._newest) % SEQ_MODULUS  # seq_delta, inline: this runs once per packet
+        if delta >= _HALF:
+            delta -= SEQ_MODULUS
         if delta == 0:
             self._duplicates += 1
             return Arrival.DUPLICATE
@@ -123,6 +127,8 @@ class RttEstimator:
     The server calls :meth:`sent` for each motor command and :meth:`echoed` when a sensor
     report echoes one; the drone's hold time is subtracted, so the estimate is the network's.
     """
+
+    __slots__ = ("_sent_at", "_history", "_alpha", "_beta", "smoothed_ms", "variation_ms", "last_ms")
 
     def __init__(self, history: int = 256, alpha: float = 0.125, beta: float = 0.25) -> None:
         self._sent_at: dict[int, float] = {}
