@@ -1,23 +1,75 @@
-/* The estimator's inbox turned into rows of numbers at once (app/control/inbox.py).
+/* The estimator's inbox turned into rows of numbers at once (app/control/inbox.py), and which
+ * sensors a report lacks (app/fleet/drone.py).
  *
  * fill_rows(entries, out) writes, for each (report, arrival_s) of the list `entries`, one row of
  * 14 doubles into the C-contiguous float64 buffer `out`: position_m, rotation_rad, gyro_rad_s,
  * accel_m_s2 (three each, NaN where the report lacks the sensor), the arrival time and the
  * sequence number (NaN for none) — what inbox.report_rows_python writes. It returns the rows
- * whose report has no position_m: their position comes from GPS and barometer, in Python. */
+ * whose report has no position_m: their position comes from GPS and barometer, in Python.
+ *
+ * absent_mask(report) is a bit per sensor field the report lacks (gyro_rad_s 1, accel_m_s2 2,
+ * gps 4, position_m 8, rotation_rad 16, baro_atm 32).
+ *
+ * A report's fields are read straight from its slots, at the offsets their member descriptors
+ * give, for the first class of report seen (by attribute lookup for any other class). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <structmember.h>
 
 #define WIDTH 14
+#define FIELDS 7
 
-static PyObject *names[5]; /* position_m, rotation_rad, gyro_rad_s, accel_m_s2, seq */
+enum { POSITION, ROTATION, GYRO, ACCEL, SEQ, GPS, BARO };
+static const char *field_names[FIELDS] = {"position_m", "rotation_rad", "gyro_rad_s", "accel_m_s2", "seq",
+                                          "gps", "baro_atm"};
+static PyObject *names[FIELDS];
+static PyTypeObject *slotted_type; /* the class whose slot offsets are known (a borrowed reference kept alive) */
+static Py_ssize_t offsets[FIELDS];
+
+/* Learn the slot offsets of `type`'s fields; 0, or -1 (not a slotted class: no error set). */
+static int learn_offsets(PyTypeObject *type)
+{
+    Py_ssize_t found[FIELDS];
+    for (int field = 0; field < FIELDS; field++) {
+        PyObject *descriptor = PyObject_GetAttr((PyObject *)type, names[field]);
+        int slot = descriptor != NULL && PyObject_TypeCheck(descriptor, &PyMemberDescr_Type)
+            && ((PyMemberDescrObject *)descriptor)->d_member->type == T_OBJECT_EX;
+        if (slot)
+            found[field] = ((PyMemberDescrObject *)descriptor)->d_member->offset;
+        Py_XDECREF(descriptor);
+        if (!slot) {
+            PyErr_Clear();
+            return -1;
+        }
+    }
+    memcpy(offsets, found, sizeof(found));
+    Py_INCREF(type);
+    Py_XDECREF(slotted_type);
+    slotted_type = type;
+    return 0;
+}
+
+/* A new reference to field `field` of `report`, or NULL with an exception. */
+static PyObject *get_field(PyObject *report, int field)
+{
+    PyTypeObject *type = Py_TYPE(report);
+    if (type == slotted_type || (slotted_type == NULL && learn_offsets(type) == 0)) {
+        PyObject *value = *(PyObject **)((char *)report + offsets[field]);
+        if (value == NULL) {
+            PyErr_Format(PyExc_AttributeError, "%s", field_names[field]);
+            return NULL;
+        }
+        return Py_NewRef(value);
+    }
+    return PyObject_GetAttr(report, names[field]);
+}
 
 /* Three doubles of a vector field at `out`: 0, or 1 and NaN for None; -1 with an exception. */
-static int write_vector(PyObject *report, PyObject *name, double *out)
+static int write_vector(PyObject *report, int field, double *out)
 {
-    PyObject *value = PyObject_GetAttr(report, name);
+    PyObject *value = get_field(report, field);
     if (value == NULL)
         return -1;
     int result = 0;
@@ -31,7 +83,7 @@ static int write_vector(PyObject *report, PyObject *name, double *out)
                 result = -1;
         }
     } else {
-        PyErr_Format(PyExc_ValueError, "fill_rows: %U is not three numbers", name);
+        PyErr_Format(PyExc_ValueError, "fill_rows: %s is not three numbers", field_names[field]);
         result = -1;
     }
     Py_DECREF(value);
@@ -48,12 +100,12 @@ static int write_row(PyObject *entry, double *row)
     PyObject *report = PyTuple_GET_ITEM(entry, 0);
     int absent[4];
     for (int field = 0; field < 4; field++)
-        if ((absent[field] = write_vector(report, names[field], row + 3 * field)) < 0)
+        if ((absent[field] = write_vector(report, field, row + 3 * field)) < 0)
             return -1;
     row[12] = PyFloat_AsDouble(PyTuple_GET_ITEM(entry, 1));
     if (row[12] == -1.0 && PyErr_Occurred())
         return -1;
-    PyObject *seq = PyObject_GetAttr(report, names[4]);
+    PyObject *seq = get_field(report, SEQ);
     if (seq == NULL)
         return -1;
     row[13] = seq == Py_None ? NAN : PyFloat_AsDouble(seq);
@@ -88,8 +140,25 @@ done:
     return lacking;
 }
 
+/* absent_mask(report): see the header. */
+static PyObject *absent_mask(PyObject *module, PyObject *report)
+{
+    static const int fields[6] = {GYRO, ACCEL, GPS, POSITION, ROTATION, BARO};
+    long mask = 0;
+    for (int bit = 0; bit < 6; bit++) {
+        PyObject *value = get_field(report, fields[bit]);
+        if (value == NULL)
+            return NULL;
+        if (value == Py_None)
+            mask |= 1L << bit;
+        Py_DECREF(value);
+    }
+    return PyLong_FromLong(mask);
+}
+
 static PyMethodDef methods[] = {
     {"fill_rows", fill_rows, METH_VARARGS, "The inbox's (report, arrival_s) entries as rows of 14 doubles."},
+    {"absent_mask", absent_mask, METH_O, "A bit per sensor field the report lacks."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -97,9 +166,8 @@ static struct PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_inbox", NULL, 0
 
 PyMODINIT_FUNC PyInit__inbox(void)
 {
-    const char *text[5] = {"position_m", "rotation_rad", "gyro_rad_s", "accel_m_s2", "seq"};
-    for (int i = 0; i < 5; i++)
-        if ((names[i] = PyUnicode_InternFromString(text[i])) == NULL)
+    for (int i = 0; i < FIELDS; i++)
+        if ((names[i] = PyUnicode_InternFromString(field_names[i])) == NULL)
             return NULL;
     return PyModule_Create(&module_def);
 }

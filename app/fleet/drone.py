@@ -52,6 +52,26 @@ _GET_SENSORS = operator.attrgetter(*_SENSORS)
 _NONES = (None,) * len(_SENSORS)
 
 
+def absent_sensors_python(report: SensorReport) -> object:
+    """Which sensor fields ``report`` lacks, as a value equal for equal choices of sensors."""
+    return tuple(map(operator.is_, _GET_SENSORS(report), _NONES))
+
+
+def _absent_sensors() -> Callable[[SensorReport], object]:
+    """:func:`absent_sensors_python`, or its compiled twin (a bit mask) where the install built it."""
+    global _absent
+    try:
+        from app.control._inbox import absent_mask
+    except ImportError:
+        _absent = absent_sensors_python
+    else:
+        _absent = absent_mask
+    return _absent
+
+
+_absent: Callable[[SensorReport], object] | None = None
+
+
 def _readings_of(report: SensorReport, t_s: float) -> dict[str, Reading]:
     """The readings one report carries, each with the time it arrived."""
     readings: dict[str, Reading] = {}
@@ -98,7 +118,7 @@ class DroneRecord:
     #: sensors that reports before it carried and it lacks are in ``_older`` (see :attr:`readings`).
     _latest: SensorReport | None = field(default=None, init=False, repr=False)
     _latest_s: float = field(default=0.0, init=False, repr=False)
-    _latest_lacks: tuple[bool, ...] = field(default=(), init=False, repr=False)
+    _latest_lacks: object = field(default=None, init=False, repr=False)
     _older: dict[str, Reading] = field(default_factory=dict, init=False, repr=False)
 
     @property
@@ -119,7 +139,7 @@ class DroneRecord:
         """Keep the last reading of every sensor the report carries, with its time. Only the report
         is kept: its readings are made when asked for (:attr:`readings`), and those of the report
         before it are kept apart only where this one lacks a sensor that one had."""
-        lacks = tuple(map(operator.is_, _GET_SENSORS(report), _NONES))
+        lacks = (_absent or _absent_sensors())(report)
         latest = self._latest
         if latest is not None and lacks != self._latest_lacks:
             self._older.update(_readings_of(latest, self._latest_s))

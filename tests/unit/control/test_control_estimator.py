@@ -249,3 +249,19 @@ def test_the_compiled_and_numpy_folds_agree(monkeypatch: pytest.MonkeyPatch) -> 
     moved = compiled._m[:, 3:6]
     assert np.isfinite(moved).all() and np.abs(moved).max() > 0.1  # velocities were estimated
     assert (compiled._m[:, 25:28] != 0).any()  # and some gyro bias learned
+
+
+def test_a_reports_absent_sensors_are_one_bit_each() -> None:
+    from app.control._inbox import absent_mask
+
+    assert absent_mask(SensorReport()) == 63
+    assert absent_mask(SensorReport(gyro_rad_s=(0.0, 0.0, 0.0), baro_atm=1.0)) == 2 | 4 | 8 | 16
+    assert absent_mask(SensorReport(gps=(51.0, 0.0), position_m=(1.0, 2.0, 3.0))) == 1 | 2 | 16 | 32
+
+    class Posing:  # not a SensorReport: its fields are looked up by name
+        gyro_rad_s = accel_m_s2 = gps = position_m = rotation_rad = None
+        baro_atm = 0.99
+
+    assert absent_mask(Posing()) == 31
+    with pytest.raises(AttributeError):
+        absent_mask(object())
