@@ -1,21 +1,28 @@
 /* The latency predictor's replay of the commands in flight, compiled (app/control/predictor.py).
  *
- * replay() is Predictor._simulate's loop over the window's commands, drone by drone instead of
- * command by command: per drone the same operations in the same order on the same doubles, so it
- * gives numpy's results to the last bit or so (only libm's exp, sin and cos may differ from
- * numpy's by an ulp). Every array is C-contiguous float64; the state arrays are updated in place:
+ * predict() is what Predictor.predict does with numpy once it has the window of commands: the
+ * spans each command of the window was in effect (_spans), the replay of the window through the
+ * nominal model (_simulate: motor lag, thrust, inertia, drag, gravity) from the reading, and the
+ * result with NaN wherever the reading had NaN. It goes drone by drone instead of command by
+ * command, with the same operations in the same order on the same doubles — the integration steps
+ * of each command are as many as the longest span of that age among all drones needs — so it gives
+ * numpy's results to the last bit or so (only libm's exp, sin and cos may differ from numpy's by
+ * an ulp). Every array is C-contiguous float64:
  *
- *   position, velocity, rotation, rates  (3, n)   yaw/pitch/roll order for rotation and rates
- *   applied                              (4, n)   the lagged wrench (thrust, yaw, pitch, roll)
- *   wrench                               (ages, 4, n), newest command first
- *   lead_decay, inside                   (ages, n)
- *   pieces                               (ages,) int64: integration steps of each command, 0: none
- *   leads                                (ages,) uint8: whether the command moves the lag first
- *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity) */
+ *   position, velocity, rotation         (n, 3) the reading
+ *   given_rates, rates                   (n, 3) the reading's body rates (NaN: no gyro), and
+ *                                        those to start from (derived where there is no gyro)
+ *   sent_at                              (ages, n) newest command first (-inf: none)
+ *   wrench                               (ages, 4, n) thrust, yaw, pitch, roll of each command
+ *   start                                (n,) when the window starts; `now` when it ends
+ *   out_*                                (n, 3) the predicted state, written
+ *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
 #include <math.h>
+#include <stdlib.h>
 
 typedef struct {
     double tau, inverse_inertia[3], mass, drag_per_kg, gravity;
@@ -79,98 +86,150 @@ static void advance(Flight *f, const double command[4], double dt, const Model *
     }
 }
 
+/* np.maximum / np.minimum: a NaN on either side gives NaN. */
+static double nan_max(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a > b ? a : b); }
+static double nan_min(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a < b ? a : b); }
+
+/* np.nan_to_num: NaN to 0 (or `nan`), infinities to the largest finite doubles (or `posinf`). */
+static double nan_to_num(double value, double posinf)
+{
+    if (isnan(value))
+        return 0.0;
+    if (isinf(value))
+        return value > 0 ? posinf : -DBL_MAX;
+    return value;
+}
+
 typedef struct {
-    Py_buffer position, velocity, rotation, rates, applied, wrench, lead_decay, inside, pieces, leads;
-} Buffers;
+    const double *position, *velocity, *rotation, *given_rates, *rates, *sent_at, *wrench, *start;
+    double now, max_step, *inside, *out[4];
+    Py_ssize_t n, ages;
+    long long *pieces;
+} Window;
 
-#define BUFFER_COUNT 10
-
-static Py_buffer *buffer_at(Buffers *b, int index)
+/* The end of command `age`'s span for drone j (the newest one's is now). */
+static double span_end(const Window *w, Py_ssize_t age, Py_ssize_t j)
 {
-    Py_buffer *all[BUFFER_COUNT] = {&b->position, &b->velocity, &b->rotation, &b->rates, &b->applied,
-                                    &b->wrench, &b->lead_decay, &b->inside, &b->pieces, &b->leads};
-    return all[index];
+    return age == 0 ? w->now : nan_min(w->sent_at[(age - 1) * w->n + j], w->now);
 }
 
-static void release(Buffers *b, int count)
+/* _spans' `inside` for every (age, drone), and each age's integration steps from its longest. */
+static void spans(Window *w)
 {
-    for (int i = 0; i < count; i++)
-        PyBuffer_Release(buffer_at(b, i));
+    for (Py_ssize_t age = 0; age < w->ages; age++) {
+        double longest = -INFINITY;
+        for (Py_ssize_t j = 0; j < w->n; j++) {
+            double start = w->start[j], sent = w->sent_at[age * w->n + j];
+            double inside = nan_to_num(nan_max(span_end(w, age, j) - nan_max(sent, start), 0.0), DBL_MAX);
+            w->inside[age * w->n + j] = inside;
+            longest = j == 0 || inside > longest || isnan(inside) ? inside : longest;
+        }
+        w->pieces[age] = longest > 0.0 ? (long long)fmax(1.0, ceil(longest / w->max_step)) : 0;
+    }
 }
 
-/* Whether every buffer holds what n drones and `ages` commands need. */
-static int sizes_fit(Buffers *b, Py_ssize_t n, Py_ssize_t ages)
+static int finite_sum3(const double *v)
 {
-    Py_ssize_t doubles = (Py_ssize_t)sizeof(double);
-    return b->position.len == 3 * n * doubles && b->velocity.len == 3 * n * doubles
-        && b->rotation.len == 3 * n * doubles && b->rates.len == 3 * n * doubles
-        && b->applied.len == 4 * n * doubles && b->wrench.len == ages * 4 * n * doubles
-        && b->lead_decay.len == ages * n * doubles && b->inside.len == ages * n * doubles
-        && b->pieces.len == ages * (Py_ssize_t)sizeof(long long) && b->leads.len == ages;
+    double total = v[0];
+    total += v[1];
+    total += v[2];
+    return isfinite(total);
 }
 
-static void replay_drone(Buffers *b, Py_ssize_t j, Py_ssize_t n, Py_ssize_t ages, const Model *m)
+/* Predictor.predict's replay and result for drone j. */
+static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
 {
-    double *state[4] = {b->position.buf, b->velocity.buf, b->rotation.buf, b->rates.buf};
-    double *applied = b->applied.buf, *wrench = b->wrench.buf;
-    const double *lead_decay = b->lead_decay.buf, *inside = b->inside.buf;
-    const long long *pieces = b->pieces.buf;
-    const unsigned char *leads = b->leads.buf;
+    Py_ssize_t n = w->n;
     Flight f;
+    int has_gyro = finite_sum3(w->rates + 3 * j);
     for (int c = 0; c < 3; c++) {
-        f.position[c] = state[0][c * n + j], f.velocity[c] = state[1][c * n + j];
-        f.rotation[c] = state[2][c * n + j], f.rates[c] = state[3][c * n + j];
+        f.position[c] = nan_to_num(w->position[3 * j + c], DBL_MAX);
+        f.velocity[c] = nan_to_num(w->velocity[3 * j + c], DBL_MAX);
+        f.rotation[c] = nan_to_num(w->rotation[3 * j + c], DBL_MAX);
+        f.rates[c] = has_gyro ? w->rates[3 * j + c] : 0.0;
     }
     for (int c = 0; c < 4; c++)
-        f.applied[c] = applied[c * n + j];
-    for (Py_ssize_t age = ages - 1; age >= 0; age--) {
+        f.applied[c] = w->wrench[((w->ages - 1) * 4 + c) * n + j];
+    for (Py_ssize_t age = w->ages - 1; age >= 0; age--) {
         double command[4];
         for (int c = 0; c < 4; c++)
-            command[c] = wrench[(age * 4 + c) * n + j];
-        if (leads[age])
+            command[c] = w->wrench[(age * 4 + c) * n + j];
+        double sent = w->sent_at[age * n + j];
+        double before = nan_to_num(nan_max(nan_min(span_end(w, age, j), w->start[j]) - sent, 0.0), 1e3);
+        if (before > 0.0) {
+            double decay = 1.0 - exp(-before / m->tau);
             for (int c = 0; c < 4; c++)
-                f.applied[c] += (command[c] - f.applied[c]) * lead_decay[age * n + j];
-        double dt = pieces[age] > 0 ? inside[age * n + j] / (double)pieces[age] : 0.0;
-        if (!(dt > 0.0))
+                f.applied[c] += (command[c] - f.applied[c]) * decay;
+        }
+        double inside = w->inside[age * n + j];
+        if (w->pieces[age] == 0 || !(inside > 0.0))
             continue; /* a step of no time leaves a finite state as it is */
-        for (long long piece = 0; piece < pieces[age]; piece++)
+        double dt = inside / (double)w->pieces[age];
+        for (long long piece = 0; piece < w->pieces[age]; piece++)
             advance(&f, command, dt, m);
     }
-    for (int c = 0; c < 3; c++) {
-        state[0][c * n + j] = f.position[c], state[1][c * n + j] = f.velocity[c];
-        state[2][c * n + j] = f.rotation[c], state[3][c * n + j] = f.rates[c];
-    }
-    for (int c = 0; c < 4; c++)
-        applied[c * n + j] = f.applied[c];
+    double wrapped = fmod(f.rotation[0], 2.0 * M_PI);
+    if (wrapped != 0.0 && wrapped < 0)
+        wrapped += 2.0 * M_PI;
+    f.rotation[0] = wrapped >= 2.0 * M_PI ? 0.0 : (wrapped == 0.0 ? 0.0 : wrapped);
+    const double *given[4] = {w->position, w->velocity, w->rotation, w->given_rates};
+    double *values[4] = {f.position, f.velocity, f.rotation, f.rates};
+    for (int field = 0; field < 4; field++)
+        for (int c = 0; c < 3; c++) {
+            double value = field == 3 && !has_gyro ? NAN : values[field][c];
+            w->out[field][3 * j + c] = isnan(given[field][3 * j + c]) ? NAN : value;
+        }
 }
 
-/* replay(position, velocity, rotation, rates, applied, wrench, lead_decay, inside, pieces, leads,
- *        n, ages, tau, inverse_inertia_yaw, _pitch, _roll, mass, drag_per_kg, gravity) */
-static PyObject *replay(PyObject *module, PyObject *args)
+#define BUFFERS 12
+
+/* predict(position, velocity, rotation, given_rates, rates, sent_at, wrench, start, out_position,
+ *         out_velocity, out_rotation, out_rates, now, n, ages, max_step, tau, inverse_inertia_yaw,
+ *         _pitch, _roll, mass, drag_per_kg, gravity): given_rates are the reading's (NaN where it
+ *         has none: the result's are NaN there too), rates those to start the replay from. */
+static PyObject *predict(PyObject *module, PyObject *args)
 {
-    Buffers b;
-    Py_ssize_t n, ages;
+    Py_buffer b[BUFFERS];
+    Window w;
     Model m;
-    if (!PyArg_ParseTuple(args, "w*w*w*w*w*y*y*y*y*y*nnddddddd", &b.position, &b.velocity, &b.rotation,
-                          &b.rates, &b.applied, &b.wrench, &b.lead_decay, &b.inside, &b.pieces, &b.leads,
-                          &n, &ages, &m.tau, &m.inverse_inertia[0], &m.inverse_inertia[1],
-                          &m.inverse_inertia[2], &m.mass, &m.drag_per_kg, &m.gravity))
+    memset(b, 0, sizeof(b));
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*w*w*w*w*dnndddddddd", &b[0], &b[1], &b[2], &b[3], &b[4],
+                          &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &b[11], &w.now, &w.n, &w.ages, &w.max_step, &m.tau,
+                          &m.inverse_inertia[0], &m.inverse_inertia[1], &m.inverse_inertia[2], &m.mass,
+                          &m.drag_per_kg, &m.gravity))
         return NULL;
-    if (n < 0 || ages < 0 || !sizes_fit(&b, n, ages)) {
-        release(&b, BUFFER_COUNT);
-        PyErr_SetString(PyExc_ValueError, "replay: an array does not fit the drone and command counts");
-        return NULL;
+    Py_ssize_t n = w.n, ages = w.ages, cell = (Py_ssize_t)sizeof(double);
+    Py_ssize_t lengths[BUFFERS] = {3 * n, 3 * n, 3 * n, 3 * n, 3 * n, ages * n, ages * 4 * n, n,
+                                   3 * n, 3 * n, 3 * n, 3 * n};
+    int fits = n >= 0 && ages > 0 && w.max_step > 0;
+    for (int i = 0; fits && i < BUFFERS; i++)
+        fits = b[i].len == lengths[i] * cell;
+    PyObject *result = NULL;
+    w.inside = fits ? malloc((size_t)(ages * n + 1) * sizeof(double)) : NULL;
+    w.pieces = fits ? malloc((size_t)ages * sizeof(long long)) : NULL;
+    if (!fits) {
+        PyErr_SetString(PyExc_ValueError, "predict: an array does not fit the drone and command counts");
+    } else if (w.inside == NULL || w.pieces == NULL) {
+        PyErr_NoMemory();
+    } else {
+        w.position = b[0].buf, w.velocity = b[1].buf, w.rotation = b[2].buf, w.given_rates = b[3].buf;
+        w.rates = b[4].buf, w.sent_at = b[5].buf, w.wrench = b[6].buf, w.start = b[7].buf;
+        for (int field = 0; field < 4; field++)
+            w.out[field] = b[8 + field].buf;
+        spans(&w);
+        for (Py_ssize_t j = 0; j < n; j++)
+            predict_drone(&w, j, &m);
+        result = Py_NewRef(Py_None);
     }
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t j = 0; j < n; j++)
-        replay_drone(&b, j, n, ages, &m);
-    Py_END_ALLOW_THREADS
-    release(&b, BUFFER_COUNT);
-    Py_RETURN_NONE;
+    free(w.inside);
+    free(w.pieces);
+    for (int i = 0; i < BUFFERS; i++)
+        PyBuffer_Release(&b[i]);
+    return result;
 }
 
 static PyMethodDef methods[] = {
-    {"replay", replay, METH_VARARGS, "Replay a window of commands through the nominal model, in place."},
+    {"predict", predict, METH_VARARGS, "Predict each drone's state by replaying its commands in flight."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -1,8 +1,8 @@
 from typing import Any
 
-def replay(
-    position: Any, velocity: Any, rotation: Any, rates: Any, applied: Any, wrench: Any, lead_decay: Any,
-    inside: Any, pieces: Any, leads: bytes, n: int, ages: int, tau: float, inverse_inertia_yaw: float,
-    inverse_inertia_pitch: float, inverse_inertia_roll: float, mass: float, drag_per_kg: float,
-    gravity: float, /,
+def predict(
+    position: Any, velocity: Any, rotation: Any, given_rates: Any, rates: Any, sent_at: Any, wrench: Any,
+    start: Any, out_position: Any, out_velocity: Any, out_rotation: Any, out_rates: Any, now: float, n: int,
+    ages: int, max_step: float, tau: float, inverse_inertia_yaw: float, inverse_inertia_pitch: float,
+    inverse_inertia_roll: float, mass: float, drag_per_kg: float, gravity: float, /,
 ) -> None: ...

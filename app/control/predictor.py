@@ -53,7 +53,7 @@ class Predictor:
         self._hover = np.array([model.weight_n, 0.0, 0.0, 0.0])
         self._tau = max(model.motor_lag_s, 1e-6)
         self._drag_per_kg = model.drag_n_s_m / model.mass_kg
-        #: The replay loop compiled (app/control/_replay.c), or None: then numpy runs it.
+        #: The window's spans, replay and result compiled (app/control/_replay.c), or None: numpy.
         self._compiled = compiled_replay(model, _MAX_STEP_S)
         self._sent_at = np.full((history, 0), -np.inf)
         self._wrench = np.zeros((history, 4, 0))
@@ -128,8 +128,10 @@ class Predictor:
             return reading
         start = now_s - horizon
         sent_at, wrench = self._window(slots, start)
-        before, inside = _spans(sent_at, start, now_s)
         rates = self._start_rates(slots, reading, now_s - age_s)
+        if self._compiled is not None:
+            return self._compiled(reading, rates, sent_at, wrench, start, now_s)
+        before, inside = _spans(sent_at, start, now_s)
         return self._simulate(reading, rates, wrench, before, inside)
 
     def _start_rates(self, slots: NDArray[np.intp], reading: StateBatch, read_at_s: FloatArray) -> FloatArray:
@@ -210,9 +212,6 @@ class Predictor:
         leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
         longest: list[float] = inside.max(axis=1).tolist()
         lead_decay = 1.0 - np.exp(-before / self._tau) if any(leads) else before
-        if self._compiled is not None:
-            self._compiled(flight, wrench, lead_decay, inside, leads, longest)
-            return flight.result(reading)
         for age in range(wrench.shape[0] - 1, -1, -1):
             command = wrench[age]
             if leads[age]:
@@ -296,7 +295,7 @@ class _Flight:
             np.nan_to_num(start, copy=False)
         self.position, self.velocity, self.rotation = start[0:3], start[3:6], start[6:9]
         self.has_gyro = rows_finite(rates)
-        self.rates = np.ascontiguousarray(np.where(self.has_gyro, rates.T, 0.0))
+        self.rates = np.where(self.has_gyro, rates.T, 0.0)
         self.applied = applied.copy()
 
     def result(self, reading: StateBatch) -> StateBatch:
