@@ -6,7 +6,7 @@ import argparse
 import json
 
 from app import eval_cli, keys_cli, serve_cli, up_cli
-from app.bench import server_cli
+from app.bench import engine_cli, server_cli
 from app.cliutil import Subparsers, positive_float
 from app.recorder import export_cli
 
@@ -23,6 +23,7 @@ def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     protocol.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     protocol.set_defaults(handler=_bench_protocol)
     server_cli.register(bench_targets)
+    engine_cli.register(bench_targets)
 
 
 def _bench_protocol(args: argparse.Namespace) -> int:

@@ -27,6 +27,7 @@ handle). The tests run both paths on the same fuzzed datagrams and require equal
 from __future__ import annotations
 
 import functools
+import os
 import re
 from collections.abc import Callable
 from types import ModuleType
@@ -234,10 +235,22 @@ def decode_motors_fast(data: bytes) -> MotorCommand | None:
     return cast(MotorCommand, command)
 
 
+#: Set (to anything but empty or 0) in the environment, every compiled fast path of the project
+#: stays unused: the Python and numpy paths, which give the same results, run instead.
+NO_COMPILED_ENV = "DUMBDRONE_NO_COMPILED"
+
+
+def compiled_allowed() -> bool:
+    """Whether compiled fast paths may be used (see :data:`NO_COMPILED_ENV`)."""
+    return os.environ.get(NO_COMPILED_ENV, "") in ("", "0")
+
+
 @functools.cache
 def _speedups() -> ModuleType | None:
     """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
     ``None`` where the install could not build it (no C compiler) or it would not fit them."""
+    if not compiled_allowed():
+        return None
     try:
         from protocol import _speedups as module
     except ImportError:
@@ -273,6 +286,8 @@ def compiled_motor_encoder() -> MotorRowsEncoder | None:
     for a row with a value outside [0, 100] or within ``tie_margin`` of a rounding tie at four
     decimals, or a sequence number the wire cannot carry — the caller encodes those with the codec.
     ``None`` where the install could not build ``protocol/_motors.c``."""
+    if not compiled_allowed():
+        return None
     try:
         from protocol._motors import encode_motor_rows
     except ImportError:

@@ -14,6 +14,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.fastpath import compiled_allowed
+
 FloatArray = NDArray[np.float64]
 #: ``step(params, state, slots, measurement, setpoint, dt_s, rate, saturation, gain_scale, periods,
 #: uses)``: the new state block (states, n, axes) of ``slots``, also written into ``state``.
@@ -31,6 +33,8 @@ def _floats(values: FloatArray | None) -> FloatArray | None:
 @functools.cache
 def compiled_bank_step() -> BankStep | None:
     """The compiled update (see the module), or ``None`` where it was not built."""
+    if not compiled_allowed():
+        return None
     try:
         from app.control._pidstep import step as kernel
     except ImportError:

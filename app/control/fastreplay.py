@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
+from protocol.fastpath import compiled_allowed
 
 FloatArray = NDArray[np.float64]
 #: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
@@ -25,6 +26,8 @@ Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, f
 
 @functools.cache
 def _module_predict() -> Callable[..., None] | None:
+    if not compiled_allowed():
+        return None
     try:
         from app.control._replay import predict
     except ImportError:

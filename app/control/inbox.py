@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocol import SensorReport
+from protocol.fastpath import compiled_allowed
 
 if TYPE_CHECKING:
     from app.control.estimator import EstimatorSettings
@@ -34,6 +35,8 @@ PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
 
 @functools.cache
 def _compiled() -> Callable[[list[Entry], FloatArray], list[int]] | None:
+    if not compiled_allowed():
+        return None
     try:
         from app.control._inbox import fill_rows
     except ImportError:
@@ -78,6 +81,8 @@ def compiled_fold() -> Fold | None:
     """``fold(state, slots, rows, settings)``: fold each row (:func:`report_rows`) into the row of
     ``state`` (capacity, 33) of its slot, in place — what the estimator's numpy fold computes, to
     within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
+    if not compiled_allowed():
+        return None
     try:
         from app.control._fold import fold as kernel
     except ImportError:

@@ -11,6 +11,7 @@ from typing import NamedTuple
 from app.fleet.modes import Mode
 from app.fleet.outbound import OutboundLog
 from protocol import Airframe, SensorReport
+from protocol.fastpath import compiled_allowed
 from protocol.link import RttEstimator, SequenceTracker
 
 Address = tuple[str, int]
@@ -60,12 +61,14 @@ def absent_sensors_python(report: SensorReport) -> object:
 def _absent_sensors() -> Callable[[SensorReport], object]:
     """:func:`absent_sensors_python`, or its compiled twin (a bit mask) where the install built it."""
     global _absent
-    try:
-        from app.control._inbox import absent_mask
-    except ImportError:
-        _absent = absent_sensors_python
-    else:
-        _absent = absent_mask
+    _absent = absent_sensors_python
+    if compiled_allowed():
+        try:
+            from app.control._inbox import absent_mask
+        except ImportError:
+            pass
+        else:
+            _absent = absent_mask
     return _absent
 
 

@@ -1,0 +1,181 @@
+"""`dumbdrone bench engine`: the control engine's own cost per report and per tick, in one process.
+
+No sockets and no event loop: N drones register with a real :class:`~app.engine.core.Engine`
+(the server's), send hovering reports at the sensor rate (each echoing its newest command, spread
+evenly over the control periods) and are controlled at the control rate; the process's CPU clock
+times the reports' handling and the ticks apart, over simulated seconds. What the server bench adds
+on top — the kernel's sends and receives, the event loop — is left out, so this isolates the work
+the project's own code does and compares the compiled fast paths with the Python and numpy ones
+(:data:`protocol.fastpath.NO_COMPILED_ENV`) as a ratio measured in one run.
+
+Run as ``python -m app.bench.engine_bench --drones N --seconds S --json PATH`` (one measurement, in
+whatever mode the environment sets); :func:`run_pair` alternates both modes in subprocesses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from app.bench.loadgen import hover_tail, report_datagram
+from app.cliutil import CliParser, positive_float, positive_int
+from app.fleet.drone import Address
+from protocol import PROTOCOL_V2, Airframe, Register, encode
+from protocol.fastpath import NO_COMPILED_ENV, compiled_allowed
+
+WARMUP_S = 1.0
+HELD_MS = 5
+
+
+@dataclass(frozen=True, slots=True)
+class EngineCost:
+    """One measurement: CPU per report handled and per tick, and their share of a core together."""
+
+    drones: int
+    sensor_hz: float
+    control_hz: float
+    compiled: bool
+    report_us: float
+    tick_ms: float
+    core_pct: float
+    #: Commands the engine sent per tick (every drone's, when the whole fleet is controlled).
+    commands_per_tick: float
+
+
+class _LastCommand:
+    """A batch transport that keeps only each drone's newest command (for the reports' echoes)."""
+
+    def __init__(self) -> None:
+        self.last: dict[Address, bytes] = {}
+
+    def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
+        self.last[address] = datagram
+
+    def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
+                  now_s: float) -> None:
+        self.last.update(zip(addresses, datagrams, strict=True))
+
+
+class _Fleet:
+    """The engine and its drones' report streams, advanced one control period at a time."""
+
+    def __init__(self, drones: int, sensor_hz: float, control_hz: float) -> None:
+        from app.engine.core import Engine
+        from app.settings import ServerSettings
+
+        self.transport = _LastCommand()
+        self.engine = Engine(ServerSettings(max_drones=drones, console=False, view=False), self.transport)
+        self.addresses: list[Address] = [("127.0.0.1", 20000 + index) for index in range(drones)]
+        self.tails = [hover_tail(index) for index in range(drones)]
+        self.seqs = [0] * drones
+        self.period_s = 1.0 / control_hz
+        self.per_tick = drones * sensor_hz / control_hz
+        self.owed = 0.0
+        self.cursor = 0
+        self.now_s = 0.0
+        registration = encode(Register(PROTOCOL_V2, Airframe.QUAD, 4))
+        for address in self.addresses:
+            self.engine.on_datagram(registration, address, self.now_s)
+
+    def _reports(self) -> list[tuple[bytes, Address]]:
+        """The reports due in the next period, round robin over the fleet."""
+        self.owed += self.per_tick
+        count, drones = int(self.owed), len(self.addresses)
+        self.owed -= count
+        due = []
+        for step in range(count):
+            index = (self.cursor + step) % drones
+            self.seqs[index] += 1
+            address = self.addresses[index]
+            due.append((report_datagram(self.seqs[index], self.transport.last.get(address), self.tails[index],
+                                        HELD_MS), address))
+        self.cursor = (self.cursor + count) % drones
+        return due
+
+    def run(self, seconds: float) -> tuple[float, int, float, int]:
+        """CPU seconds spent on reports, how many, CPU seconds on ticks, how many."""
+        report_s = tick_s = 0.0
+        reports = ticks = 0
+        handle = self.engine.on_datagram
+        for _ in range(round(seconds / self.period_s)):
+            due = self._reports()
+            started = time.process_time()
+            for datagram, address in due:
+                handle(datagram, address, self.now_s)
+            handled = time.process_time()
+            self.now_s += self.period_s
+            self.engine.tick(self.now_s)
+            report_s += handled - started
+            tick_s += time.process_time() - handled
+            reports, ticks = reports + len(due), ticks + 1
+        return report_s, reports, tick_s, ticks
+
+
+def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float) -> EngineCost:
+    """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it."""
+    fleet = _Fleet(drones, sensor_hz, control_hz)
+    fleet.run(WARMUP_S)
+    sent_before = fleet.engine.counters.commands_out
+    report_s, reports, tick_s, ticks = fleet.run(seconds)
+    return EngineCost(
+        drones=drones, sensor_hz=sensor_hz, control_hz=control_hz, compiled=compiled_allowed(),
+        report_us=report_s / max(reports, 1) * 1e6, tick_ms=tick_s / max(ticks, 1) * 1e3,
+        core_pct=(report_s + tick_s) / seconds * 100.0,
+        commands_per_tick=(fleet.engine.counters.commands_out - sent_before) / max(ticks, 1),
+    )
+
+
+def _measure_in_subprocess(args: argparse.Namespace, compiled: bool, out: Path) -> EngineCost:
+    environment = dict(os.environ)
+    environment.pop(NO_COMPILED_ENV, None)
+    if not compiled:
+        environment[NO_COMPILED_ENV] = "1"
+    command = [sys.executable, "-m", "app.bench.engine_bench", "--drones", str(args.drones), "--seconds",
+               str(args.seconds), "--sensor-hz", str(args.sensor_hz), "--control-hz", str(args.control_hz),
+               "--json", str(out)]
+    subprocess.run(command, env=environment, check=True, timeout=600, stdout=subprocess.DEVNULL)
+    return EngineCost(**json.loads(out.read_text()))
+
+
+def run_pair(args: argparse.Namespace, scratch: Path, rounds: int = 2) -> list[EngineCost]:
+    """Both modes, alternated ``rounds`` times, each in a fresh process; every measurement."""
+    runs = []
+    for round_index in range(rounds):
+        for compiled in (True, False):
+            out = scratch / f"engine-{round_index}-{compiled}.json"
+            runs.append(_measure_in_subprocess(args, compiled, out))
+    return runs
+
+
+def parser() -> argparse.ArgumentParser:
+    cli = CliParser(prog="python -m app.bench.engine_bench", description=__doc__.splitlines()[0])
+    add_arguments(cli)
+    cli.add_argument("--json", metavar="PATH", required=True, help="where to write the measurement")
+    return cli
+
+
+def add_arguments(cli: argparse.ArgumentParser) -> None:
+    cli.add_argument("--drones", type=positive_int, default=2000, help="drones (default 2000)")
+    cli.add_argument("--seconds", type=positive_float, default=3.0,
+                     help="simulated seconds measured (default 3)")
+    cli.add_argument("--sensor-hz", type=positive_float, default=20.0,
+                     help="reports per drone per second (default 20)")
+    cli.add_argument("--control-hz", type=positive_float, default=50.0, help="control rate (default 50)")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz)
+    Path(args.json).write_text(json.dumps(asdict(cost)), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

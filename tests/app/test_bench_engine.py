@@ -1,0 +1,50 @@
+"""`dumbdrone bench engine`: the engine timed in process, with and without the compiled paths."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from app.bench.engine_bench import measure_engine
+from app.cli import main
+from protocol.fastpath import NO_COMPILED_ENV
+
+
+def test_the_engine_is_timed_while_it_controls_the_whole_fleet() -> None:
+    cost = measure_engine(drones=30, seconds=0.5, sensor_hz=20.0, control_hz=50.0)
+    assert cost.compiled and cost.drones == 30
+    assert cost.commands_per_tick == 30.0  # every drone flew and was commanded at every tick
+    assert cost.report_us > 0.0 and cost.tick_ms > 0.0
+    assert 0.0 < cost.core_pct < 400.0
+
+
+def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
+    out = tmp_path / "engine.json"
+    assert main(["bench", "engine", "--drones", "20", "--seconds", "0.4", "--rounds", "1",
+                 "--json", str(out)]) == 0
+    body = json.loads(out.read_text())
+    assert body["compiled"]["compiled"] is True and body["python"]["compiled"] is False
+    assert [run["compiled"] for run in body["runs"]] == [True, False]
+    assert body["python"]["commands_per_tick"] == body["compiled"]["commands_per_tick"] == 20.0
+    assert body["core_ratio"] == body["python"]["core_pct"] / body["compiled"]["core_pct"]
+
+
+def test_the_environment_switch_turns_every_compiled_path_off() -> None:
+    probe = (
+        "from protocol import fastpath; from app.control import fastpid, fastreplay, inbox; "
+        "from app.fleet import drone; from app.airframes import quad_model; "
+        "print(fastpath.compiled_report_decoder(), fastpath.compiled_motor_encoder(), "
+        "fastpid.compiled_bank_step(), fastreplay.compiled_replay(quad_model(), 0.02), inbox._compiled(), "
+        "inbox.compiled_fold(), drone._absent_sensors() is drone.absent_sensors_python)"
+    )
+    for value, expected in (("1", "None None None None None None True"), ("0", None)):
+        environment = {**os.environ, NO_COMPILED_ENV: value}
+        shown = subprocess.run([sys.executable, "-c", probe], env=environment, capture_output=True, text=True,
+                               check=True, timeout=60).stdout.strip()
+        if expected is not None:
+            assert shown == expected
+        else:
+            assert "None" not in shown and shown.endswith("False")  # "0" leaves them on
