@@ -11,11 +11,15 @@ and the fold (the rest of the metadata is in pyproject.toml).
 
 from setuptools import Extension, setup
 
+#: numpy's element rules in C, shared by the control modules.
+NPMATH = "app/control/npmath.h"
+
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
-    Extension("app.control._replay", ["app/control/_replay.c"], libraries=["m"], optional=True),
-    Extension("app.control._pidstep", ["app/control/_pidstep.c"], libraries=["m"], optional=True),
+    Extension("app.control._replay", ["app/control/_replay.c"], depends=[NPMATH], libraries=["m"], optional=True),
+    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH], libraries=["m"],
+              optional=True),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
-    Extension("app.control._fold", ["app/control/_fold.c"], libraries=["m"], optional=True),
+    Extension("app.control._fold", ["app/control/_fold.c"], depends=[NPMATH], libraries=["m"], optional=True),
 ])

@@ -12,8 +12,7 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <float.h>
-#include <math.h>
+#include "npmath.h"
 
 enum { POSITION = 0, VELOCITY = 3, ROTATION = 6, RATES = 9, READ_AT = 12, ANCHOR = 13, ANCHOR_AT = 16,
        ANCHOR_SEQ = 19, GYRO_RAW = 22, GYRO_BIAS = 25, LAST_AT = 28, LAST_SEQ = 29, PERIOD = 30,
@@ -29,51 +28,9 @@ typedef struct {
         gyro_bias_tau_s, gravity_m_s2;
 } Settings;
 
-/* np.mod for doubles: the remainder with the divisor's sign. */
-static double floored_mod(double a, double b)
-{
-    double mod = fmod(a, b);
-    if (mod != 0.0) {
-        if ((b < 0) != (mod < 0))
-            mod += b;
-    } else {
-        mod = copysign(0.0, b);
-    }
-    return mod;
-}
-
 static double seq_steps(double newer, double older)
 {
-    return floored_mod(newer - older + HALF_SEQ, SEQ_MODULUS) - HALF_SEQ;
-}
-
-/* np.maximum / np.minimum: a NaN on either side gives NaN. */
-static double nan_max(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a > b ? a : b); }
-static double nan_min(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a < b ? a : b); }
-
-/* np.nan_to_num with the given NaN replacement (infinities to the largest finite doubles). */
-static double nan_to_num(double value, double nan)
-{
-    if (isnan(value))
-        return nan;
-    if (isinf(value))
-        return value > 0 ? DBL_MAX : -DBL_MAX;
-    return value;
-}
-
-/* frames.rows_finite of three values: their sum (in column order) is finite. */
-static int finite3(const double *v)
-{
-    double total = v[0];
-    total += v[1];
-    total += v[2];
-    return isfinite(total);
-}
-
-static double wrap_angle(double angle)
-{
-    double wrapped = floored_mod(angle, TWO_PI);
-    return wrapped >= TWO_PI ? 0.0 : wrapped;
+    return np_mod(newer - older + HALF_SEQ, SEQ_MODULUS) - HALF_SEQ;
 }
 
 /* FleetEstimator._elapsed_s: learns the period, then the time since each axis' anchor. */
@@ -127,7 +84,7 @@ static void euler_rates_to_body(const double ypr[3], const double rates[3], doub
 /* frames.body_to_euler_rates at attitude `ypr`. */
 static void body_to_euler_rates(const double ypr[3], const double body[3], double out[3])
 {
-    double cp = nan_max(cos(ypr[1]), 1e-3), sp = sin(ypr[1]), cr = cos(ypr[2]), sr = sin(ypr[2]);
+    double cp = np_maximum(cos(ypr[1]), 1e-3), sp = sin(ypr[1]), cr = cos(ypr[2]), sr = sin(ypr[2]);
     out[0] = (cr * body[0] - sr * body[1]) / cp;
     out[1] = sr * body[0] + cr * body[1];
     out[2] = body[2] - sp * out[0];
@@ -139,13 +96,13 @@ static void fold_gyro_bias(double *b, const double *in, double now, const Settin
     const double *previous_gyro = b + GYRO_RAW;
     double steps = seq_steps(in[IN_SEQ], b[ATTITUDE_SEQ]);
     double elapsed = isfinite(steps) && steps > 0 ? steps * b[PERIOD] : now - b[ATTITUDE_AT];
-    if (!(finite3(rotation) && finite3(previous) && finite3(gyro) && finite3(previous_gyro) && elapsed > 1e-3
+    if (!(rows_finite3(rotation) && rows_finite3(previous) && rows_finite3(gyro) && rows_finite3(previous_gyro) && elapsed > 1e-3
           && elapsed <= s->max_gyro_dt_s))
         return;
     double delta[3], middle[3], rates[3], implied[3];
     for (int c = 0; c < 3; c++)
         delta[c] = rotation[c] - previous[c];
-    delta[0] = floored_mod(delta[0] + M_PI, TWO_PI) - M_PI;
+    delta[0] = np_mod(delta[0] + M_PI, TWO_PI) - M_PI;
     for (int c = 0; c < 3; c++)
         middle[c] = previous[c] + 0.5 * delta[c], rates[c] = delta[c] / elapsed;
     euler_rates_to_body(middle, rates, implied);
@@ -153,7 +110,7 @@ static void fold_gyro_bias(double *b, const double *in, double now, const Settin
     for (int c = 0; c < 3; c++) {
         double bias = b[GYRO_BIAS + c];
         double learned = bias + alpha * (0.5 * (gyro[c] + previous_gyro[c]) - implied[c] - bias);
-        b[GYRO_BIAS + c] = nan_min(nan_max(learned, -0.2), 0.2);
+        b[GYRO_BIAS + c] = np_minimum(np_maximum(learned, -0.2), 0.2);
     }
 }
 
@@ -163,9 +120,10 @@ static void complementary(const double *b, const double *in, double now, const S
 {
     const double *gyro = in + IN_GYRO, *accel = in + IN_ACCEL;
     for (int c = 0; c < 3; c++)
-        current[c] = nan_to_num(b[ROTATION + c], 0.0);
+        current[c] = np_nan_to_num(b[ROTATION + c], 0.0, DBL_MAX);
     double last_at = b[ATTITUDE_AT];
-    double dt = nan_min(nan_max(nan_to_num(now - last_at, s->max_gyro_dt_s), 0.0), s->max_gyro_dt_s);
+    double dt = np_minimum(np_maximum(np_nan_to_num(now - last_at, s->max_gyro_dt_s, DBL_MAX), 0.0),
+                           s->max_gyro_dt_s);
     double body[3], rates[3];
     for (int c = 0; c < 3; c++)
         body[c] = has_gyro ? gyro[c] : 0.0;
@@ -178,21 +136,21 @@ static void complementary(const double *b, const double *in, double now, const S
     int trusted = has_accel && norm > 0.7 * g && norm < 1.3 * g;
     double weight = trusted ? dt / (dt + s->attitude_tau_s) : 0.0;
     double pitch_error = atan2(ax, hypot(ay, az)) - current[1];
-    double roll_error = floored_mod(atan2(-az, ay) - current[2] + M_PI, TWO_PI) - M_PI;
-    current[1] += nan_to_num(weight * pitch_error, 0.0);
-    current[2] += nan_to_num(weight * roll_error, 0.0);
+    double roll_error = np_mod(atan2(-az, ay) - current[2] + M_PI, TWO_PI) - M_PI;
+    current[1] += np_nan_to_num(weight * pitch_error, 0.0, DBL_MAX);
+    current[2] += np_nan_to_num(weight * roll_error, 0.0, DBL_MAX);
 }
 
 static void fold_attitude(double *b, const double *in, double now, const Settings *s)
 {
     const double *measured = in + IN_ROTATION;
     double rotation[3];
-    int has_rotation = finite3(measured), has_gyro = finite3(in + IN_GYRO), has_accel = finite3(in + IN_ACCEL);
+    int has_rotation = rows_finite3(measured), has_gyro = rows_finite3(in + IN_GYRO), has_accel = rows_finite3(in + IN_ACCEL);
     if (has_rotation)
         rotation[0] = measured[0], rotation[1] = measured[1], rotation[2] = measured[2];
     else
         complementary(b, in, now, s, has_gyro, has_accel, rotation);
-    rotation[0] = wrap_angle(rotation[0]);
+    rotation[0] = np_wrap_angle(rotation[0]);
     if (has_rotation || has_gyro || has_accel) {
         for (int c = 0; c < 3; c++)
             b[ROTATION + c] = rotation[c];

@@ -15,7 +15,7 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <math.h>
+#include "npmath.h"
 
 enum { KP, KI, KD, TAU, OUT_MIN, OUT_MAX, I_MIN, I_MAX, PARAMS };
 enum { INTEGRAL, PREVIOUS, HAS_PREVIOUS, RATE, ERROR, P, I, D, OUTPUT, STATES };
@@ -33,38 +33,19 @@ typedef struct {
     double rate;
 } Loop;
 
-static double floored_mod(double a, double b)
-{
-    double mod = fmod(a, b);
-    if (mod != 0.0) {
-        if ((b < 0) != (mod < 0))
-            mod += b;
-    } else {
-        mod = copysign(0.0, b);
-    }
-    return mod;
-}
-
 static double wrap(double delta, double period)
 {
     if (!(period > 0.0))
         return delta;
     delta += 0.5 * period;
-    delta = floored_mod(delta, period);
+    delta = np_mod(delta, period);
     return delta - 0.5 * period;
 }
 
+/* np.minimum(np.maximum(value, low), high). */
 static double bound(double value, double low, double high)
 {
-    if (!isnan(value) && !isnan(low))
-        value = value < low ? low : value;
-    else
-        value = NAN;
-    if (!isnan(value) && !isnan(high))
-        value = value > high ? high : value;
-    else
-        value = NAN;
-    return value;
+    return np_minimum(np_maximum(value, low), high);
 }
 
 #define PAR(field) (loop->par[(field) * loop->stride])

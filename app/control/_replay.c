@@ -20,8 +20,7 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <float.h>
-#include <math.h>
+#include "npmath.h"
 #include <stdlib.h>
 
 typedef struct {
@@ -86,20 +85,6 @@ static void advance(Flight *f, const double command[4], double dt, const Model *
     }
 }
 
-/* np.maximum / np.minimum: a NaN on either side gives NaN. */
-static double nan_max(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a > b ? a : b); }
-static double nan_min(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a < b ? a : b); }
-
-/* np.nan_to_num: NaN to 0 (or `nan`), infinities to the largest finite doubles (or `posinf`). */
-static double nan_to_num(double value, double posinf)
-{
-    if (isnan(value))
-        return 0.0;
-    if (isinf(value))
-        return value > 0 ? posinf : -DBL_MAX;
-    return value;
-}
-
 typedef struct {
     const double *position, *velocity, *rotation, *given_rates, *rates, *sent_at, *wrench, *start;
     double now, max_step, *inside, *out[4];
@@ -110,7 +95,7 @@ typedef struct {
 /* The end of command `age`'s span for drone j (the newest one's is now). */
 static double span_end(const Window *w, Py_ssize_t age, Py_ssize_t j)
 {
-    return age == 0 ? w->now : nan_min(w->sent_at[(age - 1) * w->n + j], w->now);
+    return age == 0 ? w->now : np_minimum(w->sent_at[(age - 1) * w->n + j], w->now);
 }
 
 /* _spans' `inside` for every (age, drone), and each age's integration steps from its longest. */
@@ -120,7 +105,8 @@ static void spans(Window *w)
         double longest = -INFINITY;
         for (Py_ssize_t j = 0; j < w->n; j++) {
             double start = w->start[j], sent = w->sent_at[age * w->n + j];
-            double inside = nan_to_num(nan_max(span_end(w, age, j) - nan_max(sent, start), 0.0), DBL_MAX);
+            double inside = np_nan_to_num(np_maximum(span_end(w, age, j) - np_maximum(sent, start), 0.0), 0.0,
+                                          DBL_MAX);
             w->inside[age * w->n + j] = inside;
             longest = j == 0 || inside > longest || isnan(inside) ? inside : longest;
         }
@@ -128,24 +114,16 @@ static void spans(Window *w)
     }
 }
 
-static int finite_sum3(const double *v)
-{
-    double total = v[0];
-    total += v[1];
-    total += v[2];
-    return isfinite(total);
-}
-
 /* Predictor.predict's replay and result for drone j. */
 static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
 {
     Py_ssize_t n = w->n;
     Flight f;
-    int has_gyro = finite_sum3(w->rates + 3 * j);
+    int has_gyro = rows_finite3(w->rates + 3 * j);
     for (int c = 0; c < 3; c++) {
-        f.position[c] = nan_to_num(w->position[3 * j + c], DBL_MAX);
-        f.velocity[c] = nan_to_num(w->velocity[3 * j + c], DBL_MAX);
-        f.rotation[c] = nan_to_num(w->rotation[3 * j + c], DBL_MAX);
+        f.position[c] = np_nan_to_num(w->position[3 * j + c], 0.0, DBL_MAX);
+        f.velocity[c] = np_nan_to_num(w->velocity[3 * j + c], 0.0, DBL_MAX);
+        f.rotation[c] = np_nan_to_num(w->rotation[3 * j + c], 0.0, DBL_MAX);
         f.rates[c] = has_gyro ? w->rates[3 * j + c] : 0.0;
     }
     for (int c = 0; c < 4; c++)
@@ -155,7 +133,8 @@ static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
         for (int c = 0; c < 4; c++)
             command[c] = w->wrench[(age * 4 + c) * n + j];
         double sent = w->sent_at[age * n + j];
-        double before = nan_to_num(nan_max(nan_min(span_end(w, age, j), w->start[j]) - sent, 0.0), 1e3);
+        double before = np_nan_to_num(np_maximum(np_minimum(span_end(w, age, j), w->start[j]) - sent, 0.0), 0.0,
+                                      1e3);
         if (before > 0.0) {
             double decay = 1.0 - exp(-before / m->tau);
             for (int c = 0; c < 4; c++)
@@ -168,10 +147,7 @@ static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
         for (long long piece = 0; piece < w->pieces[age]; piece++)
             advance(&f, command, dt, m);
     }
-    double wrapped = fmod(f.rotation[0], 2.0 * M_PI);
-    if (wrapped != 0.0 && wrapped < 0)
-        wrapped += 2.0 * M_PI;
-    f.rotation[0] = wrapped >= 2.0 * M_PI ? 0.0 : (wrapped == 0.0 ? 0.0 : wrapped);
+    f.rotation[0] = np_wrap_angle(f.rotation[0]);
     const double *given[4] = {w->position, w->velocity, w->rotation, w->given_rates};
     double *values[4] = {f.position, f.velocity, f.rotation, f.rates};
     for (int field = 0; field < 4; field++)
