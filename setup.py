@@ -17,9 +17,7 @@ NPMATH = "app/control/npmath.h"
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
-    Extension("app.control._replay", ["app/control/_replay.c"], depends=[NPMATH], libraries=["m"], optional=True),
-    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH], libraries=["m"],
-              optional=True),
+    *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
+                optional=True) for name in ("_replay", "_pidstep", "_fold")),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
-    Extension("app.control._fold", ["app/control/_fold.c"], depends=[NPMATH], libraries=["m"], optional=True),
 ])
