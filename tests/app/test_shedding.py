@@ -13,7 +13,8 @@ from protocol import SensorReport, encode
 
 
 def test_sheds_after_busy_ticks_in_a_row_and_recovers_after_relaxed_ones() -> None:
-    shedder = LoadShedder(enter_after=3, leave_after=4, busy_fraction=0.6, relaxed_fraction=0.3)
+    shedder = LoadShedder(enter_after=3, leave_after=4, busy_fraction=0.6, relaxed_fraction=0.3,
+                          first_probe_after=50)  # no probe in this test
     assert [shedder.update(False, used) for used in (0.7, 0.9, 0.5, 0.8, 0.1)] == [False] * 5
     assert not shedder.update(True, 0.1) and not shedder.update(False, 0.65)
     assert shedder.update(True, 0.2)  # the third overloaded tick in a row: late counts as busy
@@ -36,7 +37,37 @@ def test_a_probe_every_few_shed_ticks_measures_a_whole_tick_and_ends_shedding_if
     assert not shedder.shedding and shedder.probes == 2 and shedder.shed_ticks == 6
 
 
+def _probe_gaps(shedder: LoadShedder, ticks: int, probe_fraction: float) -> list[int]:
+    """Shed ticks between successive probes while every shed tick looks busy."""
+    gaps, run = [], 0
+    for _ in range(ticks):
+        probing = shedder.shedding and not shedder.next_tick_sheds
+        if probing:
+            gaps.append(run)
+            run = 0
+        elif shedder.shedding:
+            run += 1
+        if not shedder.update(False, probe_fraction if probing else 0.9) and shedder.shedding is False:
+            break
+    return gaps
+
+
+def test_the_first_probe_comes_soon_and_each_failed_one_doubles_the_wait() -> None:
+    """A short stall is shed for only ``first_probe_after`` ticks; a lasting overload is probed
+    ever more rarely (every 5, 10, 20, 40 ticks), up to every ``probe_every``."""
+    stalled = LoadShedder()
+    assert [stalled.update(True, 1.5) for _ in range(3)] == [False, False, True]
+    assert _probe_gaps(stalled, 20, probe_fraction=0.5) == [4] and not stalled.shedding
+    overloaded = LoadShedder()
+    for _ in range(3):
+        overloaded.update(True, 1.5)
+    gaps = _probe_gaps(overloaded, 400, probe_fraction=1.2)
+    assert gaps[:4] == [4, 9, 19, 39] and set(gaps[4:]) == {49} and len(gaps) > 6
+    assert overloaded.shedding and overloaded.probes == len(gaps)
+
+
 @pytest.mark.parametrize("bad", [dict(enter_after=0), dict(leave_after=0), dict(probe_every=0),
+                                 dict(first_probe_after=0),
                                  dict(relaxed_fraction=0.0), dict(relaxed_fraction=1.5)])
 def test_rejects_settings_that_cannot_work(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError):
