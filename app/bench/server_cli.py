@@ -21,7 +21,7 @@ from app.cliutil import EXIT_USAGE, Subparsers, positive_float, positive_int
 if TYPE_CHECKING:
     from app.bench.server_bench import Comparison, ServerRun
 
-DEFAULT_SWEEP = "250,500,1000,2000"
+DEFAULT_SWEEP = "250,500,750,1000,1500,2000"
 COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "cmd Hz", "p50 ms", "p99 ms", "cpu %", "missed", "shed",
            "lost", "sensor Hz", "loadgen %", "other %", "steal %", "target")
 

@@ -163,7 +163,7 @@ class DroneRecord:
         """The last reading of one sensor (a name of :attr:`readings`), or None."""
         latest = self._latest
         if latest is not None:
-            values = getattr(latest, name)
+            values = getattr(latest, name, None)
             if values is not None:
                 return _new_reading(Reading, ((values,) if name == "baro_atm" else values, self._latest_s))
         return self._older.get(name)

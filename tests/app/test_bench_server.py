@@ -178,7 +178,7 @@ def test_bad_sweep_argument_is_one_line_and_exit_2(capsys: pytest.CaptureFixture
         _parser().parse_args(["server", "--sweep", "250,lots"])
     assert exc.value.code == EXIT_USAGE
     assert capsys.readouterr().err.strip().count("\n") == 0
-    assert _parser().parse_args(["server", "--sweep"]).sweep == [250, 500, 1000, 2000]
+    assert _parser().parse_args(["server", "--sweep"]).sweep == [250, 500, 750, 1000, 1500, 2000]
 
 
 def _run(server: str, drones: int, p99_ms: float, cpu_pct: float, missed: int, shed: int = 0) -> ServerRun:
