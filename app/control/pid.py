@@ -397,8 +397,12 @@ class PidBank:
 
 
 def _used(term: int, values: FloatArray | float) -> bool:
-    """Whether a gain (``_KI``, ``_KD``) is nonzero or a filter (``_TAU``) on, anywhere in ``values``."""
-    return bool(np.any(np.greater(values, 0.0) if term == _TAU else np.not_equal(values, 0.0)))
+    """Whether a gain (``_KI``, ``_KD``) is nonzero or a filter (``_TAU``) on, anywhere in ``values``
+    (one value is compared as a float: ``np.any`` costs microseconds even on a scalar)."""
+    if isinstance(values, np.ndarray) and values.ndim:
+        return bool(np.any(np.greater(values, 0.0) if term == _TAU else np.not_equal(values, 0.0)))
+    value = float(values)
+    return value > 0.0 if term == _TAU else value != 0.0
 
 
 def _columns(array: FloatArray, index: Index) -> FloatArray:
