@@ -7,7 +7,8 @@ COPY protocol ./protocol
 COPY app ./app
 COPY sim ./sim
 COPY web ./web
-# gcc builds the codec's compiled fast paths (protocol/_speedups.c, _motors.c), then leaves the image.
+# gcc builds the compiled fast paths (protocol/_speedups.c, _motors.c, app/control/_*.c), then leaves
+# the image.
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && pip install --no-cache-dir . \
     && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
