@@ -27,6 +27,7 @@ handle). The tests run both paths on the same fuzzed datagrams and require equal
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import re
 from collections.abc import Callable
@@ -246,14 +247,24 @@ def compiled_allowed() -> bool:
 
 
 @functools.cache
-def _speedups() -> ModuleType | None:
-    """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
-    ``None`` where the install could not build it (no C compiler) or it would not fit them."""
+def compiled_module(name: str) -> ModuleType | None:
+    """The project's compiled module ``name`` (e.g. ``"app.control._fold"``), or ``None`` where the
+    install could not build it or compiled paths are off (:data:`NO_COMPILED_ENV`). Every compiled
+    fast path is looked up here."""
     if not compiled_allowed():
         return None
     try:
-        from protocol import _speedups as module
+        return importlib.import_module(name)
     except ImportError:
+        return None
+
+
+@functools.cache
+def _speedups() -> ModuleType | None:
+    """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
+    ``None`` where the install could not build it (no C compiler) or it would not fit them."""
+    module = compiled_module("protocol._speedups")
+    if module is None:
         return None
     meta = ("seq", "echo", "battery_pct")
     if set(SensorReport.__slots__) != {spec.field for spec in SENSORS} | set(meta):
@@ -286,12 +297,10 @@ def compiled_motor_encoder() -> MotorRowsEncoder | None:
     for a row with a value outside [0, 100] or within ``tie_margin`` of a rounding tie at four
     decimals, or a sequence number the wire cannot carry — the caller encodes those with the codec.
     ``None`` where the install could not build ``protocol/_motors.c``."""
-    if not compiled_allowed():
+    module = compiled_module("protocol._motors")
+    if module is None:
         return None
-    try:
-        from protocol._motors import encode_motor_rows
-    except ImportError:
-        return None
+    encode_motor_rows = cast(Callable[..., list[bytes | None]], module.encode_motor_rows)
 
     def encode(motors: Any, seqs: Any, rows: int, columns: int, tie_margin: float) -> list[bytes | None]:
         return encode_motor_rows(motors, seqs, rows, columns, tie_margin, MAX_SEQ)

@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from protocol.fastpath import compiled_allowed
+from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 #: ``step(params, state, slots, measurement, setpoint, dt_s, rate, saturation, gain_scale, periods,
@@ -33,12 +33,10 @@ def _floats(values: FloatArray | None) -> FloatArray | None:
 @functools.cache
 def compiled_bank_step() -> BankStep | None:
     """The compiled update (see the module), or ``None`` where it was not built."""
-    if not compiled_allowed():
+    module = compiled_module("app.control._pidstep")
+    if module is None:
         return None
-    try:
-        from app.control._pidstep import step as kernel
-    except ImportError:
-        return None
+    kernel = module.step
 
     def step(params: FloatArray, state: FloatArray, slots: NDArray[np.intp], measurement: FloatArray,
              setpoint: FloatArray, dt_s: FloatArray, rate: FloatArray | None,

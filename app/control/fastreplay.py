@@ -9,7 +9,6 @@ arithmetic in the same order: the two agree to within libm's rounding of exp, si
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -17,22 +16,11 @@ from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
-from protocol.fastpath import compiled_allowed
+from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 #: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
-
-
-@functools.cache
-def _module_predict() -> Callable[..., None] | None:
-    if not compiled_allowed():
-        return None
-    try:
-        from app.control._replay import predict
-    except ImportError:
-        return None
-    return predict
 
 
 def _floats(values: FloatArray) -> FloatArray:
@@ -45,9 +33,10 @@ def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
     gyro) at ``now_s`` after the commands of its window — ``sent_at`` (ages, n) and ``wrench``
     (ages, 4, n), newest first — from ``start`` (n,) on, in steps of at most ``max_step_s``.
     ``None`` where the module was not built."""
-    kernel = _module_predict()
-    if kernel is None:
+    module = compiled_module("app.control._replay")
+    if module is None:
         return None
+    kernel = module.predict
     inverse_inertia = [1.0 / value for value in model.inertia_ypr_kg_m2]
     constants = (max(model.motor_lag_s, 1e-6), *inverse_inertia, model.mass_kg,
                  model.drag_n_s_m / model.mass_kg, model.gravity_m_s2)

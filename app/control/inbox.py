@@ -12,13 +12,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from protocol import SensorReport
-from protocol.fastpath import compiled_allowed
+from protocol.fastpath import compiled_module
 
 if TYPE_CHECKING:
     from app.control.estimator import EstimatorSettings
@@ -33,15 +33,12 @@ _NAN3 = (math.nan, math.nan, math.nan)
 PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
 
 
-@functools.cache
-def _compiled() -> Callable[[list[Entry], FloatArray], list[int]] | None:
-    if not compiled_allowed():
-        return None
-    try:
-        from app.control._inbox import fill_rows
-    except ImportError:
-        return None
-    return fill_rows
+FillRows = Callable[[list[Entry], FloatArray], list[int]]
+
+
+def _compiled() -> FillRows | None:
+    module = compiled_module("app.control._inbox")
+    return cast(FillRows, module.fill_rows) if module is not None else None
 
 
 def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
@@ -81,12 +78,10 @@ def compiled_fold() -> Fold | None:
     """``fold(state, slots, rows, settings)``: fold each row (:func:`report_rows`) into the row of
     ``state`` (capacity, 33) of its slot, in place — what the estimator's numpy fold computes, to
     within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
-    if not compiled_allowed():
+    module = compiled_module("app.control._fold")
+    if module is None:
         return None
-    try:
-        from app.control._fold import fold as kernel
-    except ImportError:
-        return None
+    kernel = module.fold
 
     def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray,
              settings: EstimatorSettings) -> None:

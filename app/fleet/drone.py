@@ -11,7 +11,7 @@ from typing import NamedTuple
 from app.fleet.modes import Mode
 from app.fleet.outbound import OutboundLog
 from protocol import Airframe, SensorReport
-from protocol.fastpath import compiled_allowed
+from protocol.fastpath import compiled_module
 from protocol.link import RttEstimator, SequenceTracker
 
 Address = tuple[str, int]
@@ -61,14 +61,8 @@ def absent_sensors_python(report: SensorReport) -> object:
 def _absent_sensors() -> Callable[[SensorReport], object]:
     """:func:`absent_sensors_python`, or its compiled twin (a bit mask) where the install built it."""
     global _absent
-    _absent = absent_sensors_python
-    if compiled_allowed():
-        try:
-            from app.control._inbox import absent_mask
-        except ImportError:
-            pass
-        else:
-            _absent = absent_mask
+    module = compiled_module("app.control._inbox")
+    _absent = module.absent_mask if module is not None else absent_sensors_python
     return _absent
 
 
