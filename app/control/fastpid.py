@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from app.control.frames import c_floats
 from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
@@ -27,7 +28,7 @@ BankStep = Callable[
 
 
 def _floats(values: FloatArray | None) -> FloatArray | None:
-    return None if values is None else np.ascontiguousarray(values, dtype=np.float64)
+    return None if values is None else c_floats(values)
 
 
 @functools.cache

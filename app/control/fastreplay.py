@@ -16,15 +16,12 @@ from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
+from app.control.frames import c_floats
 from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 #: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
-
-
-def _floats(values: FloatArray) -> FloatArray:
-    return np.ascontiguousarray(values, dtype=np.float64)
 
 
 def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
@@ -45,9 +42,9 @@ def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
                 start: FloatArray, now_s: float) -> StateBatch:
         ages, n = sent_at.shape
         out = [np.empty((n, 3)) for _ in range(4)]
-        kernel(_floats(reading.position_m), _floats(reading.velocity_m_s), _floats(reading.rotation_rad),
-               _floats(reading.rates_rad_s), _floats(rates), _floats(sent_at), _floats(wrench),
-               _floats(start), *out, now_s, n, ages, max_step_s, *constants)
+        kernel(c_floats(reading.position_m), c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
+               c_floats(reading.rates_rad_s), c_floats(rates), c_floats(sent_at), c_floats(wrench),
+               c_floats(start), *out, now_s, n, ages, max_step_s, *constants)
         return StateBatch(*out)
 
     return predict

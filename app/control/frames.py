@@ -123,6 +123,13 @@ def rows_differ(first: FloatArray, second: FloatArray) -> NDArray[np.bool_]:
     return differ
 
 
+def c_floats(values: FloatArray) -> FloatArray:
+    """``values`` as a C-contiguous float64 array, as the compiled control paths take them (the
+    array itself, uncopied, where it already is one)."""
+    contiguous: FloatArray = np.ascontiguousarray(values, dtype=np.float64)
+    return contiguous
+
+
 def clamp(values: FloatArray, low: FloatArray | float, high: FloatArray | float) -> FloatArray:
     """np.clip without its wrapper's overhead (the hot path calls it dozens of times a tick)."""
     clamped: FloatArray = np.minimum(np.maximum(values, low), high)
