@@ -6,7 +6,7 @@ import math
 import operator
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 from app.fleet.modes import Mode
 from app.fleet.outbound import OutboundLog
@@ -69,13 +69,16 @@ def _absent_sensors() -> Callable[[SensorReport], object]:
 _absent: Callable[[SensorReport], object] | None = None
 
 
+def _reading(name: str, values: tuple[float, ...] | float, t_s: float) -> Reading:
+    """A report field's values as a reading (the barometer's one number as a reading of one)."""
+    numbers = (values,) if name == "baro_atm" else values
+    return _new_reading(Reading, (cast(tuple[float, ...], numbers), t_s))
+
+
 def _readings_of(report: SensorReport, t_s: float) -> dict[str, Reading]:
     """The readings one report carries, each with the time it arrived."""
-    readings: dict[str, Reading] = {}
-    for name, values in zip(_SENSORS, _GET_SENSORS(report), strict=True):
-        if values is not None:
-            readings[name] = _new_reading(Reading, ((values,) if name == "baro_atm" else values, t_s))
-    return readings
+    return {name: _reading(name, values, t_s)
+            for name, values in zip(_SENSORS, _GET_SENSORS(report), strict=True) if values is not None}
 
 
 @dataclass(slots=True)
@@ -159,7 +162,7 @@ class DroneRecord:
         if latest is not None:
             values = getattr(latest, name, None)
             if values is not None:
-                return _new_reading(Reading, ((values,) if name == "baro_atm" else values, self._latest_s))
+                return _reading(name, values, self._latest_s)
         return self._older.get(name)
 
     def reading(self, name: str) -> tuple[float, ...] | None:
