@@ -14,7 +14,6 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from app.airframes import ControllerModel
 from app.control.fleet import StateBatch
 from app.control.frames import c_floats
 from protocol.fastpath import compiled_module
@@ -24,9 +23,10 @@ FloatArray = NDArray[np.float64]
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
 
 
-def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
-    """For ``model``'s nominal dynamics: ``predict(reading, rates, sent_at, wrench, start, now_s)``
-    is the state of each drone of ``reading`` (its body ``rates`` (n, 3) to start from, NaN for no
+def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | None:
+    """For the nominal ``model`` (motor lag τ, 1/I yaw, 1/I pitch, 1/I roll, mass, drag per kg,
+    gravity, as the predictor derives them), ``predict(reading, rates, sent_at, wrench, start,
+    now_s)`` is the state of each drone of ``reading`` (its body ``rates`` (n, 3) to start from, NaN for no
     gyro) at ``now_s`` after the commands of its window — ``sent_at`` (ages, n) and ``wrench``
     (ages, 4, n), newest first — from ``start`` (n,) on, in steps of at most ``max_step_s``.
     ``None`` where the module was not built."""
@@ -34,9 +34,6 @@ def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
     if module is None:
         return None
     kernel = module.predict
-    inverse_inertia = [1.0 / value for value in model.inertia_ypr_kg_m2]
-    constants = (max(model.motor_lag_s, 1e-6), *inverse_inertia, model.mass_kg,
-                 model.drag_n_s_m / model.mass_kg, model.gravity_m_s2)
 
     def predict(reading: StateBatch, rates: FloatArray, sent_at: FloatArray, wrench: FloatArray,
                 start: FloatArray, now_s: float) -> StateBatch:
@@ -44,7 +41,7 @@ def compiled_replay(model: ControllerModel, max_step_s: float) -> Replay | None:
         out = [np.empty((n, 3)) for _ in range(4)]
         kernel(c_floats(reading.position_m), c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
                c_floats(reading.rates_rad_s), c_floats(rates), c_floats(sent_at), c_floats(wrench),
-               c_floats(start), *out, now_s, n, ages, max_step_s, *constants)
+               c_floats(start), *out, now_s, n, ages, max_step_s, *model)
         return StateBatch(*out)
 
     return predict

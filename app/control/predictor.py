@@ -54,7 +54,9 @@ class Predictor:
         self._tau = max(model.motor_lag_s, 1e-6)
         self._drag_per_kg = model.drag_n_s_m / model.mass_kg
         #: The window's spans, replay and result compiled (app/control/_replay.c), or None: numpy.
-        self._compiled = compiled_replay(model, _MAX_STEP_S)
+        self._compiled = compiled_replay(
+            (self._tau, *self._inverse_inertia[:, 0].tolist(), model.mass_kg, self._drag_per_kg,
+             model.gravity_m_s2), _MAX_STEP_S)
         self._sent_at = np.full((history, 0), -np.inf)
         self._wrench = np.zeros((history, 4, 0))
         self._head = np.zeros(0, dtype=np.intp)

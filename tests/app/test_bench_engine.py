@@ -35,9 +35,9 @@ def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
 def test_the_environment_switch_turns_every_compiled_path_off() -> None:
     probe = (
         "from protocol import fastpath; from app.control import fastpid, fastreplay, inbox; "
-        "from app.fleet import drone; from app.airframes import quad_model; "
+        "from app.fleet import drone; "
         "print(fastpath.compiled_report_decoder(), fastpath.compiled_motor_encoder(), "
-        "fastpid.compiled_bank_step(), fastreplay.compiled_replay(quad_model(), 0.02), inbox._compiled(), "
+        "fastpid.compiled_bank_step(), fastreplay.compiled_replay((0.05,) * 7, 0.02), inbox._compiled(), "
         "inbox.compiled_fold(), drone._absent_sensors() is drone.absent_sensors_python)"
     )
     for value, expected in (("1", "None None None None None None True"), ("0", None)):
