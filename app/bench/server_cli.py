@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -266,6 +267,16 @@ def send_floor_line(body: dict[str, object]) -> str | None:
             f"before any control work, {at} of a core")
 
 
+def setting_bounds(name: str) -> tuple[float, float]:
+    """The bounds a server setting accepts (the bench refuses a bad value before it starts a server)."""
+    from app.settings import ServerSettings
+
+    metadata = ServerSettings.model_fields[name].metadata
+    low = next((float(item.ge) for item in metadata if hasattr(item, "ge")), -math.inf)
+    high = next((float(item.le) for item in metadata if hasattr(item, "le")), math.inf)
+    return low, high
+
+
 def _terminate(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
@@ -276,8 +287,10 @@ def run_bench_server(args: argparse.Namespace) -> int:
     if args.warmup < 0:
         print("dumbdrone bench server: error: --warmup must be >= 0", file=sys.stderr)
         return EXIT_USAGE
-    if not 0.0 <= args.report_batch_ms <= 100.0:
-        print("dumbdrone bench server: error: --report-batch-ms must be within 0..100", file=sys.stderr)
+    low_ms, high_ms = setting_bounds("report_batch_ms")
+    if not low_ms <= args.report_batch_ms <= high_ms:
+        print(f"dumbdrone bench server: error: --report-batch-ms must be within {low_ms:g}..{high_ms:g}",
+              file=sys.stderr)
         return EXIT_USAGE
     config = BenchConfig(
         drones=args.drones or 2000, duration_s=args.duration, control_hz=args.control_hz,

@@ -301,6 +301,7 @@ def test_a_report_batch_beyond_range_is_one_line_and_exit_2(capsys: pytest.Captu
                                  "--report-batch-ms", "200"])
     assert args.handler(args) == EXIT_USAGE
     assert capsys.readouterr().err.strip().count("\n") == 0
+    assert server_cli.setting_bounds("report_batch_ms") == (0.0, 100.0)  # the server's own bounds
     config = BenchConfig(drones=5, control_on_report=True, report_batch_ms=4.0)
     command = server_command("dumbdrone", config, 14444, 8000)
     assert command[command.index("--report-batch-ms") + 1] == "4" and "--control-on-report" in command
