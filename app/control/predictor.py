@@ -34,6 +34,10 @@ from app.control.mixer import Mixer
 FloatArray = NDArray[np.float64]
 
 
+#: :meth:`Predictor._newer_count` reads a whole history at once up to this many entries.
+_GATHER_AT_ONCE = 4096
+
+
 class Predictor:
     """Per-slot command history and a vectorised forward simulation of the nominal model.
 
@@ -187,8 +191,9 @@ class Predictor:
         self, slots: NDArray[np.intp], rows: Index, head: NDArray[np.intp], uniform: bool, start: FloatArray
     ) -> int:
         """The most commands any of ``slots`` was sent after its ``start``. With the history in time
-        order those are the newest few of each slot, so only as many ages are read as needed."""
-        if not self._in_order:
+        order those are the newest few of each slot, so only as many ages are read as needed — or,
+        for a few slots, every age at once (one gather beats a loop of them)."""
+        if not self._in_order or slots.size * self._history <= _GATHER_AT_ONCE:
             return int((self._sent_at[:, slots] > start).sum(axis=0).max())
         first = int(head[0])
         for age in range(self._history):

@@ -294,7 +294,8 @@ class Engine(CommandMixin):
 
     def tick(self, now_s: float) -> None:
         """One control period: expire silent drones, control every group, send every command.
-        In compute-on-report mode the controlled drones are left to :meth:`flush_pending`."""
+        In compute-on-report mode a controlled drone that :meth:`flush_pending` commanded since the
+        previous tick is left out of this one."""
         self.counters.ticks += 1
         lost_after_s = self.settings.lost_after_s
         if not now_s - self._heard_since_s <= lost_after_s:
@@ -305,7 +306,7 @@ class Engine(CommandMixin):
             self._heard_since_s = min(live, default=math.inf)
         for group in self.groups.values():
             group.shed = self.shedder.next_tick_sheds
-            self._tick_group(group, now_s, skip_controlled=self.settings.control_on_report)
+            self._tick_group(group, now_s, skip_answered=self.settings.control_on_report)
 
     @property
     def tick_share(self) -> float:
@@ -322,10 +323,10 @@ class Engine(CommandMixin):
 
     def _tick_group(
         self, group: ControlGroup, now_s: float, only: NDArray[np.intp] | None = None,
-        skip_controlled: bool = False,
+        skip_answered: bool = False,
     ) -> None:
         result = group.tick(now_s, self.settings.landing_speed_m_s, self.settings.latency_compensation,
-                            only=only, skip_controlled=skip_controlled)
+                            only=only, skip_answered=skip_answered)
         if result.slots.size == 0:
             return
         for slot in result.touchdowns:

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
+from app.control.frames import nan_to
 from app.control.predictor import Predictor, predict_state
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
@@ -100,6 +101,8 @@ class ControlGroup:
         self.delay_s = np.zeros(0)
         self.jitter_s = np.zeros(0)
         self.last_tick_s = np.zeros(0)
+        #: When the last tick of the whole group ran (not a report-driven step of some drones).
+        self._previous_tick_s = -math.inf
         self._grow(min(initial_capacity, max_capacity))
 
     def _grow(self, capacity: int) -> None:
@@ -194,11 +197,13 @@ class ControlGroup:
         landing_speed_m_s: float,
         compensate: bool,
         only: NDArray[np.intp] | None = None,
-        skip_controlled: bool = False,
+        skip_answered: bool = False,
     ) -> GroupTick:
         """Control the group's drones: all of them, or just the slots in ``only`` (the drones that
-        have just reported, in compute-on-report mode, with no idle ones); ``skip_controlled``
-        leaves the controlled drones to those report-driven calls and ticks only the idle ones."""
+        have just reported, in compute-on-report mode, with no idle ones). ``skip_answered`` (the
+        ticks of compute-on-report mode) leaves out the controlled drones commanded since the
+        previous tick — by their reports — so that a drone hears a command on each report and
+        from the ticks in between, the control rate on average with each report answered at once."""
         self.last_share = 1.0
         if only is not None:
             controlled = only[self.controlled[only] & self.has_state[only]]
@@ -206,8 +211,9 @@ class ControlGroup:
         else:
             controlled = np.flatnonzero(self.controlled & self.has_state)
             idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
-            if skip_controlled:
-                controlled = np.zeros(0, dtype=np.intp)
+            if skip_answered:
+                controlled = controlled[~(self.last_tick_s[controlled] > self._previous_tick_s)]
+            self._previous_tick_s = now_s
             if self.shed:
                 controlled, idle = self._fresh_only(controlled, idle)
         output = None
@@ -246,7 +252,7 @@ class ControlGroup:
         if not compensate:
             return self.estimator.state(slots, now_s), None
         reading, read_at_s = self.estimator.reading(slots)
-        age_s = np.clip(np.nan_to_num(now_s - read_at_s, nan=0.0), 0.0, None)
+        age_s = np.maximum(nan_to(now_s - read_at_s, 0.0), 0.0)
         rtt_s = self.delay_s[slots]
         if not self.shed:
             predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)

@@ -150,23 +150,27 @@ def test_low_battery_report_starts_an_emergency_landing() -> None:
         engine.set_setpoint(1, 5.1, altitude_m=8.0)
 
 
-def test_compute_on_report_answers_each_report_and_leaves_ticks_to_idle_drones() -> None:
+def test_compute_on_report_answers_each_report_and_fills_in_the_ticks_between() -> None:
     engine, transport = _engine(control_on_report=True)
     engine.on_datagram(b"N/2/quad/4", DRONE, 0.0)
     engine.on_datagram(b"N/2/quad/4", OTHER, 0.0)
-    engine.on_datagram(encode(SensorReport(position_m=(0.0, 0.05, 0.0), rotation_rad=(0, 0, 0), seq=1)),
-                       DRONE, 0.01)
+    def report(seq: int) -> bytes:
+        return encode(SensorReport(position_m=(0.0, 0.05, 0.0), rotation_rad=(0, 0, 0), seq=seq))
+
+    engine.on_datagram(report(1), DRONE, 0.01)
     engine.on_datagram(encode(SensorReport(position_m=(2.0, 0.05, 0.0), rotation_rad=(0, 0, 0), seq=1)),
                        OTHER, 0.01)
     engine.set_setpoint(1, 0.02, altitude_m=3.0)
-    transport.sent.clear()
     engine.tick(0.04)
-    assert transport.to(DRONE) == [] and len(transport.to(OTHER)) == 1  # only the idle drone on the tick
-    engine.on_datagram(encode(SensorReport(position_m=(0.0, 0.05, 0.0), rotation_rad=(0, 0, 0), seq=2)),
-                       DRONE, 0.05)
-    assert transport.to(DRONE) == []
-    engine.flush_pending(0.05)
+    engine.on_datagram(report(2), DRONE, 0.05)
+    transport.sent.clear()
+    assert transport.to(DRONE) == []  # the report waits for the step after its burst
+    engine.flush_pending(0.05)  # the report is answered at once
     command = decode(transport.to(DRONE)[-1])
     assert isinstance(command, MotorCommand) and min(command.motors_pct) > 20.0
-    engine.flush_pending(0.06)
+    engine.flush_pending(0.055)  # nothing new reported
     assert len(transport.to(DRONE)) == 1
+    engine.tick(0.06)  # commanded since the last tick: left out; the idle drone is not
+    assert len(transport.to(DRONE)) == 1 and len(transport.to(OTHER)) == 1
+    engine.tick(0.08)  # nothing since the last tick: the tick commands it
+    assert len(transport.to(DRONE)) == 2 and len(transport.to(OTHER)) == 2

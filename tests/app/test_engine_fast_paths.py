@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from app.airframes import quad_model
+from app.control import predictor as predictor_module
 from app.control.estimator import FleetEstimator
 from app.control.fleet import StateBatch
 from app.control.predictor import Predictor
@@ -231,7 +232,7 @@ def test_estimator_keeps_the_newest_report_and_forgets_on_reset() -> None:
     assert np.isnan(batch.position_m[1]).all() and np.isnan(read_at[1])
 
 
-def test_predictor_short_scan_equals_the_full_one() -> None:
+def test_predictor_short_scan_equals_the_full_one(monkeypatch: pytest.MonkeyPatch) -> None:
     fast = Predictor(quad_model(), 5, max_horizon_s=3.0)
     rng = np.random.default_rng(3)
     slots = np.arange(5, dtype=np.intp)
@@ -241,11 +242,14 @@ def test_predictor_short_scan_equals_the_full_one() -> None:
     age_s = np.array([0.0, 0.01, 0.05, 0.3, 0.02])
     rtt_s = np.array([0.004, 0.0, 0.04, 0.2, 1.5])
     assert fast._in_order
-    quick = fast.predict(slots, reading, age_s, rtt_s, 0.8)
+    gathered = fast.predict(slots, reading, age_s, rtt_s, 0.8)  # few slots: every age at once
+    monkeypatch.setattr(predictor_module, "_GATHER_AT_ONCE", 0)
+    quick = fast.predict(slots, reading, age_s, rtt_s, 0.8)  # the scan that stops early
     fast._in_order = False
     full = fast.predict(slots, reading, age_s, rtt_s, 0.8)
     for name in ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s"):
         np.testing.assert_array_equal(getattr(quick, name), getattr(full, name))
+        np.testing.assert_array_equal(getattr(gathered, name), getattr(full, name))
     assert not np.allclose(quick.position_m, reading.position_m)  # the replay did run
     fast._in_order = True
     fast.record(slots[:1], 0.1, np.full((1, 4), 50.0))  # earlier than the newest: the scan is off
