@@ -25,9 +25,11 @@ The figures of a run (:class:`ServerRun`):
   prediction instead of the replay, and each drone commanded once per report rather than at every
   tick, :mod:`app.engine.shedding`); the naive baseline never sheds.
 - ``commands_per_s``: commands the server sent per second; the table shows it per drone ("cmd
-  Hz"): the control rate while every tick commands every drone, about the sensor rate while shedding.
+  Hz"): the control rate while every tick commands every drone (or, in compute-on-report mode, each
+  report and the ticks between), about the sensor rate while shedding.
 
-A run meets the target when p99 < 2 ms, CPU < 100 % of one core, no tick was missed and none shed.
+A run meets the target when p99 < 2 ms, CPU < 100 % of one core, no tick was missed and none shed,
+and each drone was commanded at (95 % of) the control rate or more.
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ LOST_WARNING_PCT = 1.0
 #: A fleet is held at the sensor rate when each drone was commanded at least this share of the
 #: rate the load generator reported at.
 SENSOR_RATE_FRACTION = 0.95
+#: A fleet is held at the control rate when each drone was commanded at least this share of it.
+COMMAND_RATE_FRACTION = 0.95
 #: Above this share of one CPU stolen by the hypervisor during a run, the run says so.
 STEAL_WARNING_PCT = 10.0
 
@@ -125,7 +129,14 @@ class ServerRun:
             misses.append("missed ticks")
         if self.shed_ticks:
             misses.append("shed ticks")
+        if not self.commanded_hz >= COMMAND_RATE_FRACTION * self.control_hz:
+            misses.append("command rate")
         return tuple(misses)
+
+    @property
+    def commanded_hz(self) -> float:
+        """Commands per drone per second (ticks on time and commanding every drone: the control rate)."""
+        return self.commands_per_s / self.drones if self.drones else 0.0
 
     @property
     def meets_target(self) -> bool:
@@ -141,9 +152,9 @@ class ServerRun:
     def holds_sensor_rate(self) -> bool:
         """:attr:`holds_rate`, but shed ticks allowed as long as every drone was still commanded at
         about the rate it reports (a shedding server commands each drone once per report)."""
-        commanded_hz = self.commands_per_s / self.drones if self.drones else 0.0
-        return (set(self.shortfalls) <= {"p99", "shed ticks"} and self.lost_pct < LOST_WARNING_PCT
-                and commanded_hz >= SENSOR_RATE_FRACTION * self.loadgen_hz)
+        allowed = {"p99", "shed ticks", "command rate"}
+        return (set(self.shortfalls) <= allowed and self.lost_pct < LOST_WARNING_PCT
+                and self.commanded_hz >= SENSOR_RATE_FRACTION * self.loadgen_hz)
 
 
 @dataclass(frozen=True, slots=True)

@@ -198,6 +198,8 @@ def test_target_gain_and_sweep_pick_the_largest_fleet_that_holds() -> None:
     assert _run("ours", 10, 1.0, 100.0, 0).shortfalls == ("cpu",)
     assert _run("ours", 10, 1.0, 50.0, 1).shortfalls == ("missed ticks",)
     assert _run("ours", 10, 1.0, 50.0, 0, shed=3).shortfalls == ("shed ticks",)
+    every_report = replace(_run("ours", 10, 1.0, 50.0, 0), commands_per_s=10 * 20.0)  # 20 Hz, not 50
+    assert every_report.shortfalls == ("command rate",) and not every_report.holds_rate
     assert not _run("ours", 10, 1.0, 50.0, 1).meets_target
     sweep = [
         Comparison(_run("ours", 250, 0.5, 20.0, 0), _run("naive", 250, 1.5, 80.0, 0)),
