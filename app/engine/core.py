@@ -294,9 +294,12 @@ class Engine(CommandMixin):
 
     def tick(self, now_s: float) -> None:
         """One control period: expire silent drones, control every group, send every command.
-        In compute-on-report mode a controlled drone that :meth:`flush_pending` commanded since the
+        In compute-on-report mode the reports waiting for :meth:`flush_pending` are answered first
+        (the reads before a tick must not wait for it), and a controlled drone commanded since the
         previous tick is left out of this one."""
         self.counters.ticks += 1
+        if self._pending:
+            self.flush_pending(now_s)
         lost_after_s = self.settings.lost_after_s
         if not now_s - self._heard_since_s <= lost_after_s:
             for drone in self.registry.expire(now_s, lost_after_s):

@@ -174,3 +174,8 @@ def test_compute_on_report_answers_each_report_and_fills_in_the_ticks_between() 
     assert len(transport.to(DRONE)) == 1 and len(transport.to(OTHER)) == 1
     engine.tick(0.08)  # nothing since the last tick: the tick commands it
     assert len(transport.to(DRONE)) == 2 and len(transport.to(OTHER)) == 2
+    engine.on_datagram(report(3), DRONE, 0.09)
+    engine.tick(0.1)  # a report still waiting is answered first, and that answer stands for the tick's
+    assert len(transport.to(DRONE)) == 3 and len(transport.to(OTHER)) == 3
+    engine.flush_pending(0.1)
+    assert len(transport.to(DRONE)) == 3
