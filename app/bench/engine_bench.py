@@ -32,6 +32,9 @@ from protocol.fastpath import NO_COMPILED_ENV, compiled_allowed
 
 WARMUP_S = 1.0
 HELD_MS = 5
+#: With ``--control-on-report``: a control period's reports arrive in this many bursts, each
+#: answered by its own report-driven step (1 ms apart at 50 Hz).
+BURSTS_PER_PERIOD = 20
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,8 +48,13 @@ class EngineCost:
     report_us: float
     tick_ms: float
     core_pct: float
-    #: Commands the engine sent per tick (every drone's, when the whole fleet is controlled).
+    #: Commands the engine sent per control period, the report-driven steps' included (every
+    #: drone's once, when the whole fleet is controlled at the control rate).
     commands_per_tick: float
+    #: Compute-on-report mode: the report-driven steps' CPU each and how many a second (else 0).
+    on_report: bool = False
+    step_us: float = 0.0
+    steps_per_s: float = 0.0
 
 
 class _LastCommand:
@@ -66,12 +74,16 @@ class _LastCommand:
 class _Fleet:
     """The engine and its drones' report streams, advanced one control period at a time."""
 
-    def __init__(self, drones: int, sensor_hz: float, control_hz: float) -> None:
+    def __init__(self, drones: int, sensor_hz: float, control_hz: float, on_report: bool = False) -> None:
         from app.engine.core import Engine
         from app.settings import ServerSettings
 
         self.transport = _LastCommand()
-        self.engine = Engine(ServerSettings(max_drones=drones, console=False, view=False), self.transport)
+        settings = ServerSettings(max_drones=drones, console=False, view=False, control_on_report=on_report)
+        self.engine = Engine(settings, self.transport)
+        self.bursts = BURSTS_PER_PERIOD if on_report else 1
+        self.step_s = 0.0
+        self.steps = 0
         self.addresses: list[Address] = [("127.0.0.1", 20000 + index) for index in range(drones)]
         self.tails = [hover_tail(index) for index in range(drones)]
         self.seqs = [0] * drones
@@ -103,32 +115,50 @@ class _Fleet:
         """CPU seconds spent on reports, how many, CPU seconds on ticks, how many."""
         report_s = tick_s = 0.0
         reports = ticks = 0
-        handle = self.engine.on_datagram
         for _ in range(round(seconds / self.period_s)):
             due = self._reports()
-            started = time.process_time()
-            for datagram, address in due:
-                handle(datagram, address, self.now_s)
-            handled = time.process_time()
+            report_s += self._deliver(due, self.now_s)
             self.now_s += self.period_s
+            started = time.process_time()
             self.engine.tick(self.now_s)
-            report_s += handled - started
-            tick_s += time.process_time() - handled
+            tick_s += time.process_time() - started
             reports, ticks = reports + len(due), ticks + 1
         return report_s, reports, tick_s, ticks
 
+    def _deliver(self, due: list[tuple[bytes, Address]], start_s: float) -> float:
+        """Hand the period's reports to the engine (in bursts, each followed by its report-driven
+        step, in compute-on-report mode); the CPU seconds the reports took (the steps' are added up
+        in :attr:`step_s`)."""
+        handle, report_s, bursts = self.engine.on_datagram, 0.0, self.bursts
+        for burst in range(bursts):
+            at_s = start_s + self.period_s * burst / bursts
+            started = time.process_time()
+            for datagram, address in due[burst * len(due) // bursts:(burst + 1) * len(due) // bursts]:
+                handle(datagram, address, at_s)
+            handled = time.process_time()
+            report_s += handled - started
+            if bursts > 1:
+                self.engine.flush_pending(at_s)
+                self.step_s += time.process_time() - handled
+                self.steps += 1
+        return report_s
 
-def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float) -> EngineCost:
+
+def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float,
+                   on_report: bool = False) -> EngineCost:
     """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it."""
-    fleet = _Fleet(drones, sensor_hz, control_hz)
+    fleet = _Fleet(drones, sensor_hz, control_hz, on_report)
     fleet.run(WARMUP_S)
     sent_before = fleet.engine.counters.commands_out
+    fleet.step_s, fleet.steps = 0.0, 0
     report_s, reports, tick_s, ticks = fleet.run(seconds)
     return EngineCost(
         drones=drones, sensor_hz=sensor_hz, control_hz=control_hz, compiled=compiled_allowed(),
         report_us=report_s / max(reports, 1) * 1e6, tick_ms=tick_s / max(ticks, 1) * 1e3,
-        core_pct=(report_s + tick_s) / seconds * 100.0,
+        core_pct=(report_s + tick_s + fleet.step_s) / seconds * 100.0,
         commands_per_tick=(fleet.engine.counters.commands_out - sent_before) / max(ticks, 1),
+        on_report=on_report, step_us=fleet.step_s / max(fleet.steps, 1) * 1e6,
+        steps_per_s=fleet.steps / seconds,
     )
 
 
@@ -139,7 +169,7 @@ def _measure_in_subprocess(args: argparse.Namespace, compiled: bool, out: Path) 
         environment[NO_COMPILED_ENV] = "1"
     command = [sys.executable, "-m", "app.bench.engine_bench", "--drones", str(args.drones), "--seconds",
                str(args.seconds), "--sensor-hz", str(args.sensor_hz), "--control-hz", str(args.control_hz),
-               "--json", str(out)]
+               "--json", str(out), *(["--control-on-report"] if args.control_on_report else [])]
     subprocess.run(command, env=environment, check=True, timeout=600, stdout=subprocess.DEVNULL)
     return EngineCost(**json.loads(out.read_text()))
 
@@ -168,11 +198,14 @@ def add_arguments(cli: argparse.ArgumentParser) -> None:
     cli.add_argument("--sensor-hz", type=positive_float, default=20.0,
                      help="reports per drone per second (default 20)")
     cli.add_argument("--control-hz", type=positive_float, default=50.0, help="control rate (default 50)")
+    cli.add_argument("--control-on-report", action="store_true",
+                     help=f"compute-on-report mode: each period's reports come in {BURSTS_PER_PERIOD} "
+                          "bursts, each answered by a step of its own, and the ticks fill in")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz)
+    cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz, args.control_on_report)
     Path(args.json).write_text(json.dumps(asdict(cost)), encoding="utf-8")
     return 0
 

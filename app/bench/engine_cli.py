@@ -49,7 +49,9 @@ def lines(body: dict[str, object]) -> list[str]:
     for mode in ("compiled", "python"):
         run = body[mode]
         assert isinstance(run, dict)
-        rows.append(f"{mode:>9}  {run['drones']} drones: {run['report_us']:.2f} µs per report, "
+        steps = (f"{run['step_us']:.0f} µs per report-driven step ({run['steps_per_s']:.0f}/s), "
+                 if run.get("on_report") else "")
+        rows.append(f"{mode:>9}  {run['drones']} drones: {run['report_us']:.2f} µs per report, {steps}"
                     f"{run['tick_ms']:.2f} ms per tick, {run['core_pct']:.1f} % of a core "
                     f"({run['sensor_hz']:g} Hz reports, {run['control_hz']:g} Hz ticks)")
     rows.append(f"compiled paths: reports ×{body['report_ratio']:.2f}, ticks ×{body['tick_ratio']:.2f}, "

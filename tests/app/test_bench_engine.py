@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from app.bench.engine_bench import measure_engine
+from app.bench.engine_bench import BURSTS_PER_PERIOD, measure_engine
 from app.cli import main
 from protocol.fastpath import NO_COMPILED_ENV
 
@@ -19,6 +19,14 @@ def test_the_engine_is_timed_while_it_controls_the_whole_fleet() -> None:
     assert cost.commands_per_tick == 30.0  # every drone flew and was commanded at every tick
     assert cost.report_us > 0.0 and cost.tick_ms > 0.0
     assert 0.0 < cost.core_pct < 400.0
+
+
+def test_compute_on_report_is_timed_per_report_driven_step() -> None:
+    cost = measure_engine(drones=40, seconds=0.5, sensor_hz=20.0, control_hz=50.0, on_report=True)
+    assert cost.on_report and cost.steps_per_s == BURSTS_PER_PERIOD * 50.0 and cost.step_us > 0.0
+    # 16 of the 40 drones report in a period, each answered by a step, and the tick commands the
+    # other 24: every drone one command per period, the control rate.
+    assert cost.commands_per_tick == 40.0
 
 
 def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
