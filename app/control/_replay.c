@@ -16,7 +16,9 @@
  *   wrench                               (ages, 4, n) thrust, yaw, pitch, roll of each command
  *   start                                (n,) when the window starts; `now` when it ends
  *   out_*                                (n, 3) the predicted state, written
- *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step */
+ *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step
+ *
+ * window() gathers that window from the predictor's command history (Predictor._window). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -204,8 +206,75 @@ static PyObject *predict(PyObject *module, PyObject *args)
     return result;
 }
 
+/* The newest commands of slot `slot` sent after `start`: with the history in time order (newest first)
+ * they lead its ring from `head` on, so the count stops at the first that is not; else all are counted. */
+static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t capacity, Py_ssize_t head,
+                        Py_ssize_t slot, double start, int in_order)
+{
+    Py_ssize_t count = 0;
+    for (Py_ssize_t age = 0; age < history; age++) {
+        int after = ring_sent[((head - age) % history + history) % history * capacity + slot] > start;
+        if (!after && in_order)
+            break;
+        count += after;
+    }
+    return count;
+}
+
+/* window(ring_sent, ring_wrench, heads, slots, start, hover, out_sent, out_wrench, history, capacity, n,
+ *        lag_warmup, in_order) -> ages: Predictor._window — the send times (ages, n) and wrenches
+ * (ages, 4, n) of each slot's newest `ages` commands, newest first, where `ages` is the most any slot
+ * was sent after its `start` plus one plus `lag_warmup` (at most the history); a command never sent
+ * (-inf, not finite) reads as `hover`. ring_sent (history, capacity), ring_wrench (history, 4,
+ * capacity), heads (capacity,) intp, slots (n,) intp, start (n,), hover (4,); the outputs have room
+ * for the whole history and their first `ages` rows are written. */
+static PyObject *window(PyObject *module, PyObject *args)
+{
+    Py_buffer b[8];
+    Py_ssize_t history, capacity, n, lag_warmup;
+    int in_order;
+    memset(b, 0, sizeof(b));
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*w*nnnnp", &b[0], &b[1], &b[2], &b[3], &b[4], &b[5], &b[6], &b[7],
+                          &history, &capacity, &n, &lag_warmup, &in_order))
+        return NULL;
+    Py_ssize_t cell = (Py_ssize_t)sizeof(double), index = (Py_ssize_t)sizeof(Py_ssize_t);
+    Py_ssize_t lengths[8] = {history * capacity * cell, history * 4 * capacity * cell, capacity * index,
+                             n * index, n * cell, 4 * cell, history * n * cell, history * 4 * n * cell};
+    int fits = history > 0 && n >= 0 && lag_warmup >= 0;
+    for (int i = 0; fits && i < 8; i++)
+        fits = b[i].len == lengths[i];
+    const Py_ssize_t *heads = b[2].buf, *slots = b[3].buf;
+    for (Py_ssize_t j = 0; fits && j < n; j++)
+        fits = slots[j] >= 0 && slots[j] < capacity;
+    Py_ssize_t ages = 0;
+    if (!fits) {
+        PyErr_SetString(PyExc_ValueError, "window: an array does not fit the history, slot and drone counts");
+    } else {
+        const double *ring_sent = b[0].buf, *ring_wrench = b[1].buf, *start = b[4].buf, *hover = b[5].buf;
+        double *out_sent = b[6].buf, *out_wrench = b[7].buf;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            Py_ssize_t count = newer(ring_sent, history, capacity, heads[slots[j]], slots[j], start[j], in_order);
+            ages = count > ages ? count : ages;
+        }
+        ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
+        for (Py_ssize_t age = 0; age < ages; age++)
+            for (Py_ssize_t j = 0; j < n; j++) {
+                Py_ssize_t row = ((heads[slots[j]] - age) % history + history) % history;
+                double sent = ring_sent[row * capacity + slots[j]];
+                out_sent[age * n + j] = sent;
+                for (int c = 0; c < 4; c++)
+                    out_wrench[(age * 4 + c) * n + j] =
+                        isfinite(sent) ? ring_wrench[(row * 4 + c) * capacity + slots[j]] : hover[c];
+            }
+    }
+    for (int i = 0; i < 8; i++)
+        PyBuffer_Release(&b[i]);
+    return fits ? PyLong_FromSsize_t(ages) : NULL;
+}
+
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "Predict each drone's state by replaying its commands in flight."},
+    {"window", window, METH_VARARGS, "Gather each drone's newest commands from the predictor's history."},
     {NULL, NULL, 0, NULL},
 };
 

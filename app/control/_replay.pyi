@@ -6,3 +6,7 @@ def predict(
     ages: int, max_step: float, tau: float, inverse_inertia_yaw: float, inverse_inertia_pitch: float,
     inverse_inertia_roll: float, mass: float, drag_per_kg: float, gravity: float, /,
 ) -> None: ...
+def window(
+    ring_sent: Any, ring_wrench: Any, heads: Any, slots: Any, start: Any, hover: Any, out_sent: Any,
+    out_wrench: Any, history: int, capacity: int, n: int, lag_warmup: int, in_order: bool, /,
+) -> int: ...

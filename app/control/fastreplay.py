@@ -5,10 +5,13 @@ does once it has the window of commands — the commands' spans, their replay th
 model from the reading, the result with NaN where the reading had NaN — for every drone at once,
 in C; ``None`` where the module was not built, and the predictor then does it with numpy (the same
 arithmetic in the same order: the two agree to within libm's rounding of exp, sin and cos).
+:func:`compiled_window` gathers that window from the predictor's history (the same values as
+:meth:`~app.control.predictor.Predictor._window`'s numpy gathers).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -21,6 +24,10 @@ from protocol.fastpath import compiled_module
 FloatArray = NDArray[np.float64]
 #: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
+#: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
+Slots = NDArray[np.intp]
+Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray, int, bool],
+                  tuple[FloatArray, FloatArray]]
 
 
 def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | None:
@@ -45,3 +52,29 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
         return StateBatch(*out)
 
     return predict
+
+
+@functools.cache
+def compiled_window() -> Window | None:
+    """``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: from a command
+    history — ``sent_at`` (history, capacity) and ``wrench`` (history, 4, capacity) rings, each slot's
+    newest at ``heads[slot]`` — the send times (ages, n) and wrenches (ages, 4, n) of ``slots``,
+    newest first, as many ages as the slot sent the most commands after its ``start`` (n,) plus one
+    plus ``lag_warmup``, at most the history; an entry never sent reads as ``hover`` (4,).
+    ``in_order``: each ring is in time order, so counting may stop early. ``None`` where the module
+    was not built."""
+    module = compiled_module("app.control._replay")
+    if module is None:
+        return None
+    kernel = module.window
+
+    def window(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, start: FloatArray,
+               hover: FloatArray, lag_warmup: int, in_order: bool) -> tuple[FloatArray, FloatArray]:
+        history, capacity = sent_at.shape
+        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        out_sent, out_wrench = np.empty((history, rows.size)), np.empty((history, 4, rows.size))
+        ages = kernel(sent_at, wrench, heads, rows, c_floats(start), hover, out_sent, out_wrench, history,
+                      capacity, rows.size, lag_warmup, in_order)
+        return out_sent[:ages], out_wrench[:ages]
+
+    return window

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
-from app.control.fastreplay import compiled_replay
+from app.control.fastreplay import compiled_replay, compiled_window
 from app.control.fleet import StateBatch
 from app.control.frames import (
     Index,
@@ -61,6 +61,7 @@ class Predictor:
         self._compiled = compiled_replay(
             (self._tau, *self._inverse_inertia[:, 0].tolist(), model.mass_kg, self._drag_per_kg,
              model.gravity_m_s2), _MAX_STEP_S)
+        self._compiled_window = compiled_window()
         self._sent_at = np.full((history, 0), -np.inf)
         self._wrench = np.zeros((history, 4, 0))
         self._head = np.zeros(0, dtype=np.intp)
@@ -170,6 +171,9 @@ class Predictor:
         """Send times (ages, n) and wrenches (ages, 4, n), newest first, back to a few commands
         before the one in effect at ``start`` (they set the motors' lag state); missing history
         reads as hover. Slots recorded together share a head: then each age is one row."""
+        if self._compiled_window is not None:
+            return self._compiled_window(self._sent_at, self._wrench, self._head, slots, start, self._hover,
+                                         _LAG_WARMUP, self._in_order)
         head = self._head[slots]
         uniform = bool((head == head[0]).all())
         rows = slot_index(slots) if uniform else slots

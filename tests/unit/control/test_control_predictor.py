@@ -169,3 +169,24 @@ def test_the_compiled_and_numpy_replays_agree() -> None:
             for predictor in predictors]
     for name in STATE_FIELDS:
         np.testing.assert_allclose(getattr(part[0], name), getattr(part[1], name), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("in_order", [True, False])
+def test_the_compiled_and_numpy_windows_agree(in_order: bool) -> None:
+    rng = np.random.default_rng(5)
+    count = 120
+    (compiled, plain), now = _random_window(rng, count)
+    assert compiled._compiled_window is not None, "the install did not build app/control/_replay.c"
+    plain._compiled_window = None
+    for predictor in (compiled, plain):
+        predictor._in_order = in_order
+        predictor.reset(7)  # a slot with no history: its window reads as hover
+    subsets = (np.arange(count, dtype=np.intp), rng.permutation(count)[:9], np.array([7, 3], dtype=np.intp))
+    for subset in subsets:
+        start = now - rng.uniform(0.0, 1.2, subset.size)
+        sent_c, wrench_c = compiled._window(subset, start)
+        sent_p, wrench_p = plain._window(subset, start)
+        assert sent_c.shape == sent_p.shape and wrench_c.shape == wrench_p.shape
+        np.testing.assert_array_equal(sent_c, sent_p)
+        np.testing.assert_array_equal(wrench_c, wrench_p)
+    assert sent_c.shape[0] > 4 and np.isinf(sent_c[:, 0]).all()  # slot 7 forgot its commands
