@@ -13,11 +13,15 @@ from setuptools import Extension, setup
 
 #: numpy's element rules in C, shared by the control modules.
 NPMATH = "app/control/npmath.h"
+#: One PID loop's update, shared by the compiled control modules that run PID loops.
+PIDCORE = "app/control/pidcore.h"
 
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
-                optional=True) for name in ("_replay", "_pidstep", "_fold")),
+                optional=True) for name in ("_replay", "_fold")),
+    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH, PIDCORE], libraries=["m"],
+              optional=True),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
 ])
