@@ -68,11 +68,18 @@ class Mixer:
         if not np.allclose(self.mixing[:, THRUST], 1.0 / self.motor_count):
             raise ValueError("the airframe's collective must spread evenly over its motors")
         self._yaw_column = self.mixing[:, YAW]
-        self._tilt_columns = self.mixing[:, PITCH:].T.copy()  # (2, motors)
+        self._pitch_column = self.mixing[:, PITCH, None].copy()  # (motors, 1)
+        self._roll_column = self.mixing[:, ROLL, None].copy()
 
     def mix(self, wrench: FloatArray) -> MixResult:
-        """(n, 4) wanted wrench → motors, with desaturation. Work is done motor-major, (motors, n)."""
-        tilt = self._tilt_columns.T @ wrench[:, PITCH:].T
+        """(n, 4) wanted wrench → motors, with desaturation. Work is done motor-major, (motors, n).
+
+        The tilt is summed product by product, not as a matrix product: BLAS fuses a product into
+        the sum or not depending on the row count, and that last bit can pick the desaturation's
+        branch (with the tilt limited, a quad's yaw fits or not on rounding alone), so a drone's
+        motors would depend on its batch's size, and the compiled cascade could not match them."""
+        tilt = self._pitch_column * wrench[:, PITCH]
+        tilt += self._roll_column * wrench[:, ROLL]
         spread = tilt.max(axis=0) - tilt.min(axis=0)
         top = self.max_thrust_n
         over = spread > top
