@@ -1,19 +1,20 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
-(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), and the estimator's
-inbox rows and fold (app/control/_inbox.c, app/control/_fold.c).
+(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
+whole cascade (app/control/_cascade.c), and the estimator's inbox rows and fold (app/control/_inbox.c,
+app/control/_fold.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
-doubles for the PID update and the inbox, the same state to within libm's rounding for the replay
-and the fold (the rest of the metadata is in pyproject.toml).
+doubles for the PID update and the inbox, the same state to within libm's rounding for the replay,
+the fold and the cascade (the rest of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
 
 #: numpy's element rules in C, shared by the control modules.
 NPMATH = "app/control/npmath.h"
-#: One PID loop's update, shared by the compiled control modules that run PID loops.
+#: One PID loop's update, shared by the bank update and the cascade.
 PIDCORE = "app/control/pidcore.h"
 
 setup(ext_modules=[
@@ -21,7 +22,7 @@ setup(ext_modules=[
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
                 optional=True) for name in ("_replay", "_fold")),
-    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH, PIDCORE], libraries=["m"],
-              optional=True),
+    *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH, PIDCORE],
+                libraries=["m"], optional=True) for name in ("_pidstep", "_cascade")),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
 ])

@@ -10,24 +10,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel, Gains
 from app.control.attitude import AttitudeStage
+from app.control.fastcascade import TERM_COUNT, compiled_cascade
 from app.control.frames import Trig, clamp, nan_to, rows_finite
 from app.control.mixer import THRUST, Mixer
 from app.control.pid import BankTerms
 from app.control.position import PositionOutput, PositionStage, TiltThrust, tilt_and_thrust
-from app.control.rate import RateStage
+from app.control.rate import NO_GYRO_SCALE, RateStage
 
 FloatArray = NDArray[np.float64]
 _T = TypeVar("_T", bound=np.generic)
 
-#: Rate-loop gain factor for drones that send no gyro.
-NO_GYRO_SCALE = 0.3
+#: The loops of :attr:`ControlOutput.loops`, in order: name, bank (0 position, 1 velocity,
+#: 2 attitude, 3 rate), axis. The compiled cascade gives its terms in this order too.
+LOOP_AXES: tuple[tuple[str, int, int], ...] = (
+    ("x", 0, 0), ("z", 0, 2), ("altitude", 0, 1),
+    ("yaw", 2, 0), ("pitch", 2, 1), ("roll", 2, 2),
+    ("vx", 1, 0), ("vz", 1, 2), ("vy", 1, 1),
+    ("yaw_rate", 3, 0), ("pitch_rate", 3, 1), ("roll_rate", 3, 2),
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +81,26 @@ def _terms(bank: BankTerms, axis: int) -> LoopTerms:
     return LoopTerms(
         bank.error[:, axis], bank.p[:, axis], bank.i[:, axis], bank.d[:, axis], bank.output[:, axis]
     )
+
+
+class _LoopTermsDraft:
+    """:class:`LoopTerms`' slots, not frozen: filled, then given its real class (as the drafts of
+    :mod:`protocol.fastpath`; a frozen dataclass's ``__init__`` sets each field through
+    ``object.__setattr__``, twice the cost, and the compiled cascade makes a dozen a call)."""
+
+    __slots__ = LoopTerms.__slots__
+
+
+def _compiled_output(motors: FloatArray, saturated: NDArray[np.bool_], terms: FloatArray) -> ControlOutput:
+    """The compiled cascade's result (:mod:`app.control.fastcascade`) as a :class:`ControlOutput`."""
+    rows = list(terms.reshape(len(LOOP_AXES) * TERM_COUNT, motors.shape[0]))
+    loops = []
+    for index, (name, _, _) in enumerate(LOOP_AXES):
+        loop: Any = _LoopTermsDraft()
+        loop.error, loop.p, loop.i, loop.d, loop.output = rows[index * TERM_COUNT : (index + 1) * TERM_COUNT]
+        loop.__class__ = LoopTerms
+        loops.append((name, cast(LoopTerms, loop)))
+    return ControlOutput(motors, saturated, tuple(loops))
 
 
 class FleetController:
@@ -163,10 +190,16 @@ class FleetController:
         """Motor commands for ``slots`` (n,) from their state and targets.
 
         ``delay_s`` (n,), optional: each drone's round-trip delay, for gain scheduling.
-        Rows with ``motors_on`` False get zero motors and their slot's state reset.
+        Rows with ``motors_on`` False get zero motors and their slot's state reset. Compiled in one
+        call where the install built it and every row's motors are on
+        (:mod:`app.control.fastcascade`), else numpy; the same results, to within libm's rounding.
         """
         on = target.motors_on
         all_on = bool(on.all())
+        compiled = compiled_cascade() if all_on else None
+        result = None if compiled is None else compiled(self, slots, state, target, dt_s, delay_s)
+        if result is not None:
+            return _compiled_output(*result)
         if not all_on:
             self._reset_slots(slots[~on])
         dt = dt_s if all_on else np.where(on, dt_s, np.nan)
@@ -239,20 +272,8 @@ class FleetController:
         attitude: BankTerms,
         rate: BankTerms,
     ) -> tuple[tuple[str, LoopTerms], ...]:
-        return (
-            ("x", _terms(position, 0)),
-            ("z", _terms(position, 2)),
-            ("altitude", _terms(position, 1)),
-            ("yaw", _terms(attitude, 0)),
-            ("pitch", _terms(attitude, 1)),
-            ("roll", _terms(attitude, 2)),
-            ("vx", _terms(velocity, 0)),
-            ("vz", _terms(velocity, 2)),
-            ("vy", _terms(velocity, 1)),
-            ("yaw_rate", _terms(rate, 0)),
-            ("pitch_rate", _terms(rate, 1)),
-            ("roll_rate", _terms(rate, 2)),
-        )
+        banks = (position, velocity, attitude, rate)
+        return tuple((name, _terms(banks[bank], axis)) for name, bank, axis in LOOP_AXES)
 
 
 def _grown(array: NDArray[_T], capacity: int) -> NDArray[_T]:

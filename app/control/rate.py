@@ -16,6 +16,9 @@ from app.control.pid import BankTerms, PidBank
 
 FloatArray = NDArray[np.float64]
 
+#: Rate-loop gain factor for drones that send no gyro.
+NO_GYRO_SCALE = 0.3
+
 
 @dataclass(frozen=True, slots=True)
 class RateOutput:
