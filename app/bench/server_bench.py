@@ -116,6 +116,8 @@ class ServerRun:
     steal_pct: float
     warning: str | None
     viewer_frames: int = 0
+    #: Compute-on-report mode: the report-driven steps a second (each answering one or more reports).
+    report_steps_per_s: float = 0.0
 
     @property
     def shortfalls(self) -> tuple[str, ...]:
@@ -326,7 +328,14 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
         loadgen_cpu_pct=100.0 * loadgen_cpu_s / wall_s, other_cpu_pct=max(100.0 * other_s / wall_s, 0.0),
         steal_pct=steal_pct, warning=_warning(loadgen, lost, steal_pct),
         viewer_frames=int(loadgen.get("viewer_frames", 0)),
+        report_steps_per_s=_engine_count(end, start, "report_steps") / wall_s,
     )
+
+
+def _engine_count(end: Snapshot, start: Snapshot, name: str) -> int:
+    """How much one of the engine's counters of ``/api/stats`` grew over the window (0 for the
+    naive baseline, which has none)."""
+    return int(end.stats.get("engine", {}).get(name, 0)) - int(start.stats.get("engine", {}).get(name, 0))
 
 
 def _warning(loadgen: dict[str, Any], lost: int, steal_pct: float) -> str | None:

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
 DEFAULT_SWEEP = "250,500,750,1000,1500,2000"
 COLUMNS = ("server", "drones", "ctrl Hz", "ticks/s", "cmd Hz", "p50 ms", "p99 ms", "cpu %", "missed", "shed",
-           "lost", "sensor Hz", "loadgen %", "other %", "steal %", "target")
+           "steps/s", "lost", "sensor Hz", "loadgen %", "other %", "steal %", "target")
 
 
 def drone_counts(text: str) -> list[int]:
@@ -181,7 +181,7 @@ def table(runs: Sequence[dict[str, object]]) -> str:
             _cell(run["achieved_hz"]), _cell(_per_drone(run, "commands_per_s")),
             _cell(run["p50_ms"], 2), _cell(run["p99_ms"], 2),
             _cell(run["server_cpu_pct"]), _cell(run["missed_ticks"]), _cell(run.get("shed_ticks", 0)),
-            _cell(run["reports_lost"]),
+            _cell(run.get("report_steps_per_s", 0.0), 0), _cell(run["reports_lost"]),
             _cell(run["loadgen_hz"], 2), _cell(run["loadgen_cpu_pct"], 0), _cell(run["other_cpu_pct"], 0),
             _cell(run["steal_pct"], 0),
             "met" if run["meets_target"] else "missed: " + ", ".join(_strings(run.get("shortfalls"))),

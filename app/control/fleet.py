@@ -74,7 +74,15 @@ class LoopTerms:
 class ControlOutput:
     motors_pct: FloatArray  # (n, motor_count), each in [0, 100]
     saturated: NDArray[np.bool_]  # (n,)
-    loops: tuple[tuple[str, LoopTerms], ...]
+    #: Every loop's terms: (name, terms) pairs, or the compiled cascade's (12, 5, n) array of them
+    #: (:attr:`loops` makes the pairs when asked: only the flight recorder reads them each tick).
+    loop_terms: tuple[tuple[str, LoopTerms], ...] | FloatArray
+
+    @property
+    def loops(self) -> tuple[tuple[str, LoopTerms], ...]:
+        """Each loop's name and terms, in the order of :data:`LOOP_AXES`."""
+        terms = self.loop_terms
+        return terms if isinstance(terms, tuple) else _compiled_loops(terms)
 
 
 def _terms(bank: BankTerms, axis: int) -> LoopTerms:
@@ -91,16 +99,16 @@ class _LoopTermsDraft:
     __slots__ = LoopTerms.__slots__
 
 
-def _compiled_output(motors: FloatArray, saturated: NDArray[np.bool_], terms: FloatArray) -> ControlOutput:
-    """The compiled cascade's result (:mod:`app.control.fastcascade`) as a :class:`ControlOutput`."""
-    rows = list(terms.reshape(len(LOOP_AXES) * TERM_COUNT, motors.shape[0]))
+def _compiled_loops(terms: FloatArray) -> tuple[tuple[str, LoopTerms], ...]:
+    """The compiled cascade's terms (:mod:`app.control.fastcascade`) as :attr:`ControlOutput.loops`."""
+    rows = list(terms.reshape(len(LOOP_AXES) * TERM_COUNT, terms.shape[-1]))
     loops = []
     for index, (name, _, _) in enumerate(LOOP_AXES):
         loop: Any = _LoopTermsDraft()
         loop.error, loop.p, loop.i, loop.d, loop.output = rows[index * TERM_COUNT : (index + 1) * TERM_COUNT]
         loop.__class__ = LoopTerms
         loops.append((name, cast(LoopTerms, loop)))
-    return ControlOutput(motors, saturated, tuple(loops))
+    return tuple(loops)
 
 
 class FleetController:
@@ -199,7 +207,7 @@ class FleetController:
         compiled = compiled_cascade() if all_on else None
         result = None if compiled is None else compiled(self, slots, state, target, dt_s, delay_s)
         if result is not None:
-            return _compiled_output(*result)
+            return ControlOutput(*result)
         if not all_on:
             self._reset_slots(slots[~on])
         dt = dt_s if all_on else np.where(on, dt_s, np.nan)

@@ -72,6 +72,8 @@ class EngineCounters:
     unexpected: int = 0
     stale: int = 0
     ticks: int = 0
+    #: Compute-on-report mode: the steps that answered reports (each one or more drones).
+    report_steps: int = 0
     commands_out: int = 0
 
 
@@ -321,6 +323,7 @@ class Engine(CommandMixin):
     def flush_pending(self, now_s: float) -> None:
         """Compute-on-report mode: control the drones whose reports arrived since the last flush."""
         pending, self._pending = self._pending, {}
+        self.counters.report_steps += bool(pending)
         for airframe, slots in pending.items():
             self._tick_group(self.groups[airframe], now_s, only=np.fromiter(slots, dtype=np.intp))
 

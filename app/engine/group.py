@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
-from app.control.frames import nan_to
+from app.control.frames import clamp, nan_to
 from app.control.predictor import Predictor, predict_state
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
@@ -229,9 +229,12 @@ class ControlGroup:
             motors_ctrl = output.motors_pct
             self.predictor.record(controlled, now_s, motors_ctrl)
             touchdowns = self._touchdowns(controlled, state)
-        slots = np.concatenate([controlled, idle]).astype(np.intp)
+        if idle.size:
+            slots = np.concatenate([controlled, idle]).astype(np.intp)
+            motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
+        else:  # a report-driven step: only controlled drones
+            slots, motors = controlled, motors_ctrl
         self.fresh[slots] = False
-        motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
         return GroupTick(slots, motors, output, state, controlled, touchdowns)
 
     def _fresh_only(self, controlled: NDArray[np.intp],
@@ -261,10 +264,9 @@ class ControlGroup:
         return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
-        last = self.last_tick_s[slots]
-        dt_s = np.where(np.isnan(last), 1.0 / 50.0, now_s - last)
+        dt_s = nan_to(now_s - self.last_tick_s[slots], 1.0 / 50.0)  # NaN: never controlled yet
         self.last_tick_s[slots] = now_s
-        return np.asarray(np.clip(dt_s, MIN_DT_S, MAX_DT_S), dtype=np.float64)
+        return clamp(dt_s, MIN_DT_S, MAX_DT_S)
 
     def _descend(self, slots: NDArray[np.intp], dt_s: NDArray[np.float64], speed_m_s: float) -> None:
         down = self.descending[slots]
