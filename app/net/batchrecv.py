@@ -62,13 +62,14 @@ class BatchReceiver:
         self._addresses: dict[bytes, Address] = {}
         self.calls = 0
 
-    def receive(self) -> tuple[list[bytes], list[Address]]:
-        """The datagrams waiting (up to :data:`BATCH`) and their senders; empty when none wait.
-        Raises ``OSError`` for an error the socket reports."""
+    def receive(self, limit: int = BATCH) -> tuple[list[bytes], list[Address]]:
+        """The datagrams waiting (up to ``limit``, at most :data:`BATCH`) and their senders; empty
+        when none wait. Raises ``OSError`` for an error the socket reports."""
         self._headers[:, 1] = SOCKADDR_BYTES
+        wanted = max(1, min(limit, BATCH))
         while True:
             self.calls += 1
-            count = self._recvmmsg(self._fileno, ctypes.c_void_p(self._headers.ctypes.data), BATCH,
+            count = self._recvmmsg(self._fileno, ctypes.c_void_p(self._headers.ctypes.data), wanted,
                                    MSG_DONTWAIT, None)
             if count >= 0:
                 break

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from app.fleet.drone import Address
-from app.net.batchrecv import BatchReceiver, open_batch_receiver
+from app.net.batchrecv import BATCH, BatchReceiver, open_batch_receiver
 from app.net.batchsend import BatchSender, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
@@ -37,6 +37,9 @@ SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 LATENCY_SAMPLE_EVERY = 8
 #: At most this many datagrams per :meth:`DroneEndpoint.drain` (more than a socket buffer holds).
 DRAIN_LIMIT = 8192
+#: With an after-batch step and no batch wait (compute-on-report): a drain reads this many at a
+#: time and runs the step after each, so a report read early in a long drain is not left waiting.
+STEP_BATCH = 64
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31
 #: Read size of a drain without ``recvmmsg``: far above the protocol's 180 bytes, so a longer
@@ -112,6 +115,9 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def _run_after_batch(self) -> None:
         self._batch_scheduled = False
+        self._step_now()
+
+    def _step_now(self) -> None:
         if self._after_batch is not None:
             try:
                 self._after_batch(self._clock())
@@ -203,20 +209,30 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         return count
 
     def _drain_batches(self, reader: BatchReceiver, until_s: float, limit: int) -> int:
-        """At least one batch, then more while the budget lasts; a batch's datagrams share a time."""
+        """At least one batch, then more while the budget lasts; a batch's datagrams share a time.
+        With an after-batch step that does not wait, batches are of :data:`STEP_BATCH` and each is
+        followed by the step."""
         count = 0
+        stepping = self._after_batch is not None and not self._batch_wait_s
+        size = STEP_BATCH if stepping else BATCH
         while count < limit:
             now_s = self._clock()
             if count and now_s > until_s:
                 break
             try:
-                datagrams, senders = reader.receive()
+                datagrams, senders = reader.receive(size)
             except OSError as exc:
                 self.error_received(exc)
                 break
             if not datagrams:
                 break
-            self._received_batch(datagrams, senders, now_s)
+            if stepping:  # the step follows here, not later from the loop
+                scheduled, self._batch_scheduled = self._batch_scheduled, True
+                self._received_batch(datagrams, senders, now_s)
+                self._batch_scheduled = scheduled
+                self._step_now()
+            else:
+                self._received_batch(datagrams, senders, now_s)
             count += len(datagrams)
         return count
 

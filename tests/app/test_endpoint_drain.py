@@ -12,7 +12,7 @@ import uvloop
 
 from app.net.batchrecv import BATCH
 from app.net.impairment import Impairment
-from app.net.udp import DRAIN_CLOCK_MASK, LATENCY_SAMPLE_EVERY, open_endpoint
+from app.net.udp import DRAIN_CLOCK_MASK, LATENCY_SAMPLE_EVERY, STEP_BATCH, open_endpoint
 from protocol import MAX_DATAGRAM_BYTES
 
 WAITING = 300
@@ -44,6 +44,25 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_c
     assert by_loop <= 32 and by_loop + drained == WAITING and drained_long == 1
     assert got[:WAITING] == [b"S%d" % index for index in range(WAITING)]
     assert got[WAITING].strip(b"X") == b"" and len(got[WAITING]) > MAX_DATAGRAM_BYTES  # refused: too long
+
+
+def test_a_drain_answers_each_batch_it_reads_before_reading_the_next() -> None:
+    """Compute-on-report: a step runs after every batch the drain reads, not after the whole drain."""
+    async def main() -> list[int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        got: list[bytes] = []
+        seen_by_step: list[int] = []
+        endpoint.set_handler(lambda data, address, now_s: got.append(data),
+                             lambda now_s: seen_by_step.append(len(got)))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(WAITING):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            assert endpoint.drain(budget_s=10.0) == WAITING
+        endpoint.close()
+        return seen_by_step
+
+    seen_by_step = asyncio.run(main())
+    assert seen_by_step == [*range(STEP_BATCH, WAITING, STEP_BATCH), WAITING]
 
 
 @pytest.mark.parametrize("batch_calls", [True, False])
