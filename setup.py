@@ -1,8 +1,8 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
-whole cascade (app/control/_cascade.c), and the estimator's inbox rows and fold (app/control/_inbox.c,
-app/control/_fold.c).
+whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
+app/control/_fold.c), and the batch sender's sendmmsg call (app/net/_sendmany.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
@@ -16,13 +16,18 @@ from setuptools import Extension, setup
 NPMATH = "app/control/npmath.h"
 #: One PID loop's update, shared by the bank update and the cascade.
 PIDCORE = "app/control/pidcore.h"
+#: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
+#: modules must round each product as numpy does, or they would not give numpy's doubles.
+NUMPY_ROUNDING = ["-ffp-contract=off"]
 
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
-                optional=True) for name in ("_replay", "_fold")),
+                extra_compile_args=NUMPY_ROUNDING, optional=True) for name in ("_replay", "_fold")),
     *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH, PIDCORE],
-                libraries=["m"], optional=True) for name in ("_pidstep", "_cascade")),
+                libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True)
+      for name in ("_pidstep", "_cascade")),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
+    Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
 ])

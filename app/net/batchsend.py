@@ -2,7 +2,9 @@
 
 A tick sends one command to every drone; one ``sendmmsg`` call per batch saves the per-call cost
 of a ``sendto`` each (measured here at about 20 %, plus the event loop's per-call overhead). The
-``mmsghdr``/``iovec`` arrays are numpy views filled for the whole batch at once; each address's
+``mmsghdr``/``iovec`` arrays are numpy views filled for the whole batch at once — or, where the
+install built ``app/net/_sendmany.c``, C fills them and makes the call (a report-driven step sends a
+few datagrams many times a second, and the arrays' fixed cost was most of it); each address's
 ``sockaddr`` is packed once and cached.
 
 :func:`open_batch_sender` returns ``None`` where the call does not exist (not Linux, no libc
@@ -24,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.fleet.drone import Address
+from protocol.fastpath import compiled_module
 
 #: Bytes of one ``struct mmsghdr`` on 64-bit Linux (``msghdr`` 56 + ``msg_len`` 4 + padding 4).
 MMSGHDR_BYTES = 64
@@ -54,6 +57,10 @@ class BatchSender:
         self._sendmmsg = sendmmsg
         self._sockaddrs: dict[Address, bytes] = {}
         self.calls = 0
+        #: The same call compiled (``app/net/_sendmany.c``: no numpy arrays built per batch), or None.
+        module = compiled_module("app.net._sendmany")
+        self._compiled: Callable[[int, list[bytes], bytes, int], int] | None = (
+            getattr(module, "send", None) if module is not None else None)
 
     def _names(self, addresses: list[Address]) -> bytes:
         cache = self._sockaddrs
@@ -72,6 +79,9 @@ class BatchSender:
         if count == 0:
             return 0
         packed = self._names(addresses)
+        if self._compiled is not None:
+            self.calls += 1
+            return self._compiled(self._fileno, datagrams, packed, count)
         names = ctypes.create_string_buffer(packed)
         payload = ctypes.create_string_buffer(b"".join(datagrams))
         lengths = np.fromiter(map(len, datagrams), dtype=np.uint64, count=count)

@@ -11,12 +11,25 @@ import time
 import pytest
 
 from app.fleet.drone import Address
+from app.net import batchsend
 from app.net.batchrecv import BATCH, open_batch_receiver, unpack_sockaddr
 from app.net.batchsend import SOCKADDR_BYTES, open_batch_sender, pack_sockaddr
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="sendmmsg is Linux's")
+
+
+@pytest.fixture(autouse=True, params=["compiled", "ctypes"])
+def send_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test runs with the compiled sender (app/net/_sendmany.c) and with the ctypes one."""
+    if request.param == "ctypes":
+        monkeypatch.setattr(batchsend, "compiled_module", lambda name: None)
+    else:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            sender = open_batch_sender(probe)
+            assert sender is not None and sender._compiled is not None, "_sendmany.c was not built"
+    return str(request.param)
 
 
 def _receivers(count: int, host: str = "127.0.0.1") -> list[socket.socket]:
