@@ -18,7 +18,8 @@
  *   out_*                                (n, 3) the predicted state, written
  *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step
  *
- * window() gathers that window from the predictor's command history (Predictor._window). */
+ * window() gathers that window from the predictor's command history (Predictor._window), and
+ * record() logs the commands just sent into it (Predictor.record). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -272,9 +273,75 @@ static PyObject *window(PyObject *module, PyObject *args)
     return fits ? PyLong_FromSsize_t(ages) : NULL;
 }
 
+/* The nominal thrust curve of one motor: percent -> newtons (Mixer.pct_to_thrust, in its order). */
+static double thrust_of(double pct, double max_thrust, double curve_k)
+{
+    double command = np_minimum(np_maximum(pct / 100.0, 0.0), 1.0);
+    return max_thrust * (curve_k * command * command + (1.0 - curve_k) * command);
+}
+
+/* record(ring_sent, ring_wrench, heads, slots, motors, allocation, sent_at, max_thrust, curve_k,
+ *        history, capacity, n, motor_count) -> recorded: Predictor.record — each slot's head moves
+ * one on (heads updated), and there go the send time and the wrench of its command: the
+ * allocation matrix (4, motor_count) times the motors' thrust (the curve of `motors` (n,
+ * motor_count) percent). False, with nothing written, when a slot is named twice (numpy's
+ * assignment would keep one of them; the caller then does it with numpy). */
+static PyObject *record(PyObject *module, PyObject *args)
+{
+    Py_buffer b[6];
+    double sent_at, max_thrust, curve_k;
+    Py_ssize_t history, capacity, n, motors;
+    memset(b, 0, sizeof(b));
+    if (!PyArg_ParseTuple(args, "w*w*w*y*y*y*dddnnnn", &b[0], &b[1], &b[2], &b[3], &b[4], &b[5], &sent_at,
+                          &max_thrust, &curve_k, &history, &capacity, &n, &motors))
+        return NULL;
+    Py_ssize_t cell = (Py_ssize_t)sizeof(double), index = (Py_ssize_t)sizeof(Py_ssize_t);
+    Py_ssize_t lengths[6] = {history * capacity * cell, history * 4 * capacity * cell, capacity * index,
+                             n * index, n * motors * cell, 4 * motors * cell};
+    int fits = history > 0 && n >= 0 && motors > 0;
+    for (int i = 0; fits && i < 6; i++)
+        fits = b[i].len == lengths[i];
+    Py_ssize_t *heads = b[2].buf;
+    const Py_ssize_t *slots = b[3].buf;
+    unsigned char *named = fits ? calloc((size_t)capacity + 1, 1) : NULL;
+    int once = named != NULL;
+    for (Py_ssize_t j = 0; once && j < n; j++) {
+        fits = slots[j] >= 0 && slots[j] < capacity;
+        once = fits && !named[slots[j]];
+        if (once)
+            named[slots[j]] = 1;
+    }
+    PyObject *result = NULL;
+    if (!fits) {
+        PyErr_SetString(PyExc_ValueError, "record: an array does not fit the history, slot and motor counts");
+    } else if (named == NULL) {
+        PyErr_NoMemory();
+    } else {
+        double *ring_sent = b[0].buf, *ring_wrench = b[1].buf;
+        const double *percent = b[4].buf, *allocation = b[5].buf;
+        for (Py_ssize_t j = 0; once && j < n; j++) {
+            Py_ssize_t slot = slots[j], head = (heads[slot] + 1) % history;
+            heads[slot] = head;
+            ring_sent[head * capacity + slot] = sent_at;
+            for (int row = 0; row < 4; row++) {
+                double wrench = 0.0;
+                for (Py_ssize_t m = 0; m < motors; m++)
+                    wrench += allocation[row * motors + m] * thrust_of(percent[j * motors + m], max_thrust, curve_k);
+                ring_wrench[(head * 4 + row) * capacity + slot] = wrench;
+            }
+        }
+        result = PyBool_FromLong(once);
+    }
+    free(named);
+    for (int i = 0; i < 6; i++)
+        PyBuffer_Release(&b[i]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "Predict each drone's state by replaying its commands in flight."},
     {"window", window, METH_VARARGS, "Gather each drone's newest commands from the predictor's history."},
+    {"record", record, METH_VARARGS, "Log the commands just sent into the predictor's history."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -10,3 +10,7 @@ def window(
     ring_sent: Any, ring_wrench: Any, heads: Any, slots: Any, start: Any, hover: Any, out_sent: Any,
     out_wrench: Any, history: int, capacity: int, n: int, lag_warmup: int, in_order: bool, /,
 ) -> int: ...
+def record(
+    ring_sent: Any, ring_wrench: Any, heads: Any, slots: Any, motors: Any, allocation: Any, sent_at: float,
+    max_thrust: float, curve_k: float, history: int, capacity: int, n: int, motor_count: int, /,
+) -> bool: ...

@@ -6,13 +6,16 @@ model from the reading, the result with NaN where the reading had NaN — for ev
 in C; ``None`` where the module was not built, and the predictor then does it with numpy (the same
 arithmetic in the same order: the two agree to within libm's rounding of exp, sin and cos).
 :func:`compiled_window` gathers that window from the predictor's history (the same values as
-:meth:`~app.control.predictor.Predictor._window`'s numpy gathers).
+:meth:`~app.control.predictor.Predictor._window`'s numpy gathers), and :func:`compiled_record`
+logs the commands sent into it (:meth:`~app.control.predictor.Predictor.record`; the wrench summed
+motor by motor where numpy leaves the product to BLAS: the same to within an ulp).
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +29,8 @@ FloatArray = NDArray[np.float64]
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
 #: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
 Slots = NDArray[np.intp]
+#: ``record(sent_at, wrench, heads, slots, motors_pct, sent_at_s)``: see :func:`compiled_record`.
+Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
 Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray, int, bool],
                   tuple[FloatArray, FloatArray]]
 
@@ -78,3 +83,31 @@ def compiled_window() -> Window | None:
         return out_sent[:ages], out_wrench[:ages]
 
     return window
+
+
+@functools.cache
+def _record_kernel() -> Callable[..., bool] | None:
+    module = compiled_module("app.control._replay")
+    return None if module is None else cast(Callable[..., bool], module.record)
+
+
+def compiled_record(allocation: FloatArray, max_thrust_n: float, curve_k: float) -> Record | None:
+    """For a mixer's ``allocation`` (4, motors) and thrust curve, ``record(sent_at, wrench, heads,
+    slots, motors_pct, sent_at_s)``: each slot's ``heads`` entry moves one on, and there go
+    ``sent_at_s`` and the wrench of its command (the allocation times the thrust of ``motors_pct``
+    (n, motors)); False, with nothing written, where a slot is named twice. ``None`` where the
+    module was not built."""
+    kernel = _record_kernel()
+    if kernel is None:
+        return None
+    matrix = c_floats(allocation)
+    motors = matrix.shape[1]
+
+    def record(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, motors_pct: FloatArray,
+               sent_at_s: float) -> bool:
+        history, capacity = sent_at.shape
+        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        return kernel(sent_at, wrench, heads, rows, c_floats(motors_pct), matrix, sent_at_s, max_thrust_n,
+                      curve_k, history, capacity, rows.size, motors)
+
+    return record

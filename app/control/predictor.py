@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
-from app.control.fastreplay import compiled_replay, compiled_window
+from app.control.fastreplay import compiled_record, compiled_replay, compiled_window
 from app.control.fleet import StateBatch
 from app.control.frames import (
     Index,
@@ -62,6 +62,8 @@ class Predictor:
             (self._tau, *self._inverse_inertia[:, 0].tolist(), model.mass_kg, self._drag_per_kg,
              model.gravity_m_s2), _MAX_STEP_S)
         self._compiled_window = compiled_window()
+        self._compiled_record = compiled_record(self._mixer.allocation, self._mixer.max_thrust_n,
+                                                self._mixer.curve_k)
         self._sent_at = np.full((history, 0), -np.inf)
         self._wrench = np.zeros((history, 4, 0))
         self._head = np.zeros(0, dtype=np.intp)
@@ -111,6 +113,9 @@ class Predictor:
         if not sent_at_s >= self._latest_sent_s:
             self._in_order = False
         self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
+        log = self._compiled_record
+        if log is not None and log(self._sent_at, self._wrench, self._head, slots, motors_pct, sent_at_s):
+            return
         head = (self._head[slots] + 1) % self._history
         self._head[slots] = head
         self._sent_at[head, slots] = sent_at_s

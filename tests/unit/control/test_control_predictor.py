@@ -190,3 +190,23 @@ def test_the_compiled_and_numpy_windows_agree(in_order: bool) -> None:
         np.testing.assert_array_equal(sent_c, sent_p)
         np.testing.assert_array_equal(wrench_c, wrench_p)
     assert sent_c.shape[0] > 4 and np.isinf(sent_c[:, 0]).all()  # slot 7 forgot its commands
+
+
+def test_the_compiled_and_numpy_records_agree() -> None:
+    rng = np.random.default_rng(8)
+    count = 40
+    compiled, plain = Predictor(quad_model(), count), Predictor(quad_model(), count)
+    assert compiled._compiled_record is not None, "the install did not build app/control/_replay.c"
+    plain._compiled_record = None
+    for tick in range(120):  # more than the history: the rings wrap
+        slots = rng.permutation(count)[: rng.integers(1, count)]
+        if tick % 7 == 0:
+            slots = np.append(slots, slots[0])  # a slot named twice: the compiled record leaves it to numpy
+        motors = rng.uniform(-10.0, 110.0, (slots.size, 4))  # outside [0, 100] too: the curve clamps
+        motors[rng.random(slots.size) < 0.05] = np.nan
+        for predictor in (compiled, plain):
+            predictor.record(slots, 0.02 * tick, motors)
+    np.testing.assert_array_equal(compiled._head, plain._head)
+    np.testing.assert_array_equal(compiled._sent_at, plain._sent_at)
+    np.testing.assert_allclose(compiled._wrench, plain._wrench, rtol=1e-12, atol=1e-12)
+    assert np.isnan(compiled._wrench).any() and np.isfinite(compiled._wrench).sum() > 1000
