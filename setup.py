@@ -16,6 +16,8 @@ from setuptools import Extension, setup
 NPMATH = "app/control/npmath.h"
 #: One PID loop's update, shared by the bank update and the cascade.
 PIDCORE = "app/control/pidcore.h"
+#: The cascade's shared definitions and its mixer.
+CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
 #: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
 #: modules must round each product as numpy does, or they would not give numpy's doubles.
 NUMPY_ROUNDING = ["-ffp-contract=off"]
@@ -25,9 +27,10 @@ setup(ext_modules=[
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
                 extra_compile_args=NUMPY_ROUNDING, optional=True) for name in ("_replay", "_fold")),
-    *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH, PIDCORE],
-                libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True)
-      for name in ("_pidstep", "_cascade")),
+    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH, PIDCORE], libraries=["m"],
+              extra_compile_args=NUMPY_ROUNDING, optional=True),
+    Extension("app.control._cascade", ["app/control/_cascade.c"], depends=[NPMATH, PIDCORE, *CASCADE],
+              libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
 ])
