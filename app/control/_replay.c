@@ -222,6 +222,21 @@ static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t 
     return count;
 }
 
+/* The newest `ages` entries of `slot`'s ring, newest first, into column 0 of out_sent (ages, n)
+ * and out_wrench (ages, 4, n) (pointers to the drone's column); one never sent reads as hover. */
+static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_t history, Py_ssize_t capacity,
+                   Py_ssize_t head, Py_ssize_t slot, const double hover[4], Py_ssize_t ages, Py_ssize_t n,
+                   double *out_sent, double *out_wrench)
+{
+    for (Py_ssize_t age = 0; age < ages; age++) {
+        Py_ssize_t row = ((head - age) % history + history) % history;
+        double sent = ring_sent[row * capacity + slot];
+        out_sent[age * n] = sent;
+        for (int c = 0; c < 4; c++)
+            out_wrench[(age * 4 + c) * n] = isfinite(sent) ? ring_wrench[(row * 4 + c) * capacity + slot] : hover[c];
+    }
+}
+
 /* window(ring_sent, ring_wrench, heads, slots, start, hover, out_sent, out_wrench, history, capacity, n,
  *        lag_warmup, in_order) -> ages: Predictor._window — the send times (ages, n) and wrenches
  * (ages, 4, n) of each slot's newest `ages` commands, newest first, where `ages` is the most any slot
@@ -258,15 +273,9 @@ static PyObject *window(PyObject *module, PyObject *args)
             ages = count > ages ? count : ages;
         }
         ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
-        for (Py_ssize_t age = 0; age < ages; age++)
-            for (Py_ssize_t j = 0; j < n; j++) {
-                Py_ssize_t row = ((heads[slots[j]] - age) % history + history) % history;
-                double sent = ring_sent[row * capacity + slots[j]];
-                out_sent[age * n + j] = sent;
-                for (int c = 0; c < 4; c++)
-                    out_wrench[(age * 4 + c) * n + j] =
-                        isfinite(sent) ? ring_wrench[(row * 4 + c) * capacity + slots[j]] : hover[c];
-            }
+        for (Py_ssize_t j = 0; j < n; j++)
+            gather(ring_sent, ring_wrench, history, capacity, heads[slots[j]], slots[j], hover, ages, n,
+                   out_sent + j, out_wrench + j);
     }
     for (int i = 0; i < 8; i++)
         PyBuffer_Release(&b[i]);
@@ -278,6 +287,28 @@ static double thrust_of(double pct, double max_thrust, double curve_k)
 {
     double command = np_minimum(np_maximum(pct / 100.0, 0.0), 1.0);
     return max_thrust * (curve_k * command * command + (1.0 - curve_k) * command);
+}
+
+/* The predictor's history rings and each slot's newest entry. */
+typedef struct {
+    double *sent, *wrench;
+    Py_ssize_t *heads, history, capacity;
+} Ring;
+
+/* One command into `slot`'s ring: its head moves one on, there go the send time and the wrench
+ * (the allocation (4, motors) times the thrust of each motor's percent). */
+static void log_command(const Ring *ring, Py_ssize_t slot, double sent_at, const double *percent,
+                        const double *allocation, Py_ssize_t motors, double max_thrust, double curve_k)
+{
+    Py_ssize_t head = (ring->heads[slot] + 1) % ring->history, capacity = ring->capacity;
+    ring->heads[slot] = head;
+    ring->sent[head * capacity + slot] = sent_at;
+    for (int row = 0; row < 4; row++) {
+        double wrench = 0.0;
+        for (Py_ssize_t m = 0; m < motors; m++)
+            wrench += allocation[row * motors + m] * thrust_of(percent[m], max_thrust, curve_k);
+        ring->wrench[(head * 4 + row) * capacity + slot] = wrench;
+    }
 }
 
 /* record(ring_sent, ring_wrench, heads, slots, motors, allocation, sent_at, max_thrust, curve_k,
@@ -317,19 +348,10 @@ static PyObject *record(PyObject *module, PyObject *args)
     } else if (named == NULL) {
         PyErr_NoMemory();
     } else {
-        double *ring_sent = b[0].buf, *ring_wrench = b[1].buf;
-        const double *percent = b[4].buf, *allocation = b[5].buf;
-        for (Py_ssize_t j = 0; once && j < n; j++) {
-            Py_ssize_t slot = slots[j], head = (heads[slot] + 1) % history;
-            heads[slot] = head;
-            ring_sent[head * capacity + slot] = sent_at;
-            for (int row = 0; row < 4; row++) {
-                double wrench = 0.0;
-                for (Py_ssize_t m = 0; m < motors; m++)
-                    wrench += allocation[row * motors + m] * thrust_of(percent[j * motors + m], max_thrust, curve_k);
-                ring_wrench[(head * 4 + row) * capacity + slot] = wrench;
-            }
-        }
+        Ring ring = {b[0].buf, b[1].buf, heads, history, capacity};
+        for (Py_ssize_t j = 0; once && j < n; j++)
+            log_command(&ring, slots[j], sent_at, (const double *)b[4].buf + j * motors, b[5].buf, motors,
+                        max_thrust, curve_k);
         result = PyBool_FromLong(once);
     }
     free(named);
