@@ -50,7 +50,8 @@ def register(subparsers: Subparsers) -> None:
     serve.add_argument("--no-view", dest="view", action="store_false", default=None,
                        help="do not start the 3D view")
     serve.add_argument("--control-on-report", action="store_true", default=None,
-                       help="compute a drone's command on each of its sensor reports")
+                       help="also answer each sensor report at once with a command of its own (the "
+                            "ticks then command only the drones no report answered since the last tick)")
     serve.add_argument("--allow-unauthenticated", action="store_true", default=None,
                        help="with --drone-keys: still accept drones without a key (INSECURE)")
     serve.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])

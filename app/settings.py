@@ -24,6 +24,8 @@ class ServerSettings(BaseSettings):
     view: bool = True
     max_drones: int = Field(4096, ge=1, le=100_000)
     control_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    #: Answer each report at once with a command of its own; the ticks then command only the drones
+    #: no report answered since the previous tick (each drone still hears the control rate).
     control_on_report: bool = False
     #: With ``control_on_report``: how long a report-driven step waits after the first report of a
     #: batch for more (0: each burst the loop reads at once). More wait, fewer steps: less CPU,
