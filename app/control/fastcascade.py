@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import c_floats
+from app.control.frames import c_floats, c_slots
 from app.control.rate import NO_GYRO_SCALE
 from protocol.fastpath import compiled_module
 
@@ -74,7 +74,7 @@ def compiled_cascade() -> Cascade | None:
 
     def cascade(controller: FleetController, slots: NDArray[np.intp], state: StateBatch, target: TargetBatch,
                 dt_s: FloatArray, delay_s: FloatArray | None) -> CascadeResult | None:
-        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        rows = c_slots(slots)
         count, motor_count = rows.size, controller.motor_count
         motors, saturated = np.empty((count, motor_count)), np.empty(count, dtype=np.bool_)
         terms = np.empty((LOOP_COUNT, TERM_COUNT, count))

@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import c_floats
+from app.control.frames import c_floats, c_slots
 from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
@@ -44,7 +44,7 @@ def compiled_bank_step() -> BankStep | None:
              saturation: NDArray[np.int8] | None, gain_scale: FloatArray | None, periods: FloatArray,
              uses: tuple[bool, bool, bool]) -> FloatArray:
         states, capacity, axes = state.shape
-        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        rows = c_slots(slots)
         new = np.empty((states, rows.size, axes))
         kernel(params, state, rows, new, _floats(measurement), _floats(setpoint), _floats(dt_s),
                _floats(rate), None if saturation is None else np.ascontiguousarray(saturation, dtype=np.int8),

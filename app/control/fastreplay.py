@@ -21,18 +21,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.fleet import StateBatch
-from app.control.frames import c_floats
+from app.control.frames import c_floats, c_slots
 from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 #: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
 Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
-#: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
 Slots = NDArray[np.intp]
-#: ``record(sent_at, wrench, heads, slots, motors_pct, sent_at_s)``: see :func:`compiled_record`.
-Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
+#: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
 Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray, int, bool],
                   tuple[FloatArray, FloatArray]]
+#: ``record(sent_at, wrench, heads, slots, motors_pct, sent_at_s)``: see :func:`compiled_record`.
+Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
 
 
 def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | None:
@@ -76,7 +76,7 @@ def compiled_window() -> Window | None:
     def window(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, start: FloatArray,
                hover: FloatArray, lag_warmup: int, in_order: bool) -> tuple[FloatArray, FloatArray]:
         history, capacity = sent_at.shape
-        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        rows = c_slots(slots)
         out_sent, out_wrench = np.empty((history, rows.size)), np.empty((history, 4, rows.size))
         ages = kernel(sent_at, wrench, heads, rows, c_floats(start), hover, out_sent, out_wrench, history,
                       capacity, rows.size, lag_warmup, in_order)
@@ -85,28 +85,23 @@ def compiled_window() -> Window | None:
     return window
 
 
-@functools.cache
-def _record_kernel() -> Callable[..., bool] | None:
-    module = compiled_module("app.control._replay")
-    return None if module is None else cast(Callable[..., bool], module.record)
-
-
 def compiled_record(allocation: FloatArray, max_thrust_n: float, curve_k: float) -> Record | None:
     """For a mixer's ``allocation`` (4, motors) and thrust curve, ``record(sent_at, wrench, heads,
     slots, motors_pct, sent_at_s)``: each slot's ``heads`` entry moves one on, and there go
     ``sent_at_s`` and the wrench of its command (the allocation times the thrust of ``motors_pct``
     (n, motors)); False, with nothing written, where a slot is named twice. ``None`` where the
     module was not built."""
-    kernel = _record_kernel()
-    if kernel is None:
+    module = compiled_module("app.control._replay")
+    if module is None:
         return None
+    kernel = cast(Callable[..., bool], module.record)
     matrix = c_floats(allocation)
     motors = matrix.shape[1]
 
     def record(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, motors_pct: FloatArray,
                sent_at_s: float) -> bool:
         history, capacity = sent_at.shape
-        rows = np.ascontiguousarray(slots, dtype=np.intp)
+        rows = c_slots(slots)
         return kernel(sent_at, wrench, heads, rows, c_floats(motors_pct), matrix, sent_at_s, max_thrust_n,
                       curve_k, history, capacity, rows.size, motors)
 

@@ -130,6 +130,13 @@ def c_floats(values: FloatArray) -> FloatArray:
     return contiguous
 
 
+def c_slots(slots: NDArray[np.intp]) -> NDArray[np.intp]:
+    """``slots`` as a C-contiguous intp array, as the compiled control paths take them (uncopied
+    where it already is one)."""
+    contiguous: NDArray[np.intp] = np.ascontiguousarray(slots, dtype=np.intp)
+    return contiguous
+
+
 def clamp(values: FloatArray, low: FloatArray | float, high: FloatArray | float) -> FloatArray:
     """np.clip without its wrapper's overhead (the hot path calls it dozens of times a tick)."""
     clamped: FloatArray = np.minimum(np.maximum(values, low), high)

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import c_floats
+from app.control.frames import c_floats, c_slots
 from protocol import SensorReport
 from protocol.fastpath import compiled_module
 
@@ -86,7 +86,7 @@ def compiled_fold() -> Fold | None:
 
     def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray,
              settings: EstimatorSettings) -> None:
-        kernel(state, np.ascontiguousarray(slots, dtype=np.intp),
+        kernel(state, c_slots(slots),
                c_floats(rows), state.shape[0], slots.size,
                settings.velocity_tau_s, settings.min_velocity_dt_s, settings.max_velocity_dt_s,
                settings.attitude_tau_s, settings.max_gyro_dt_s, settings.gyro_bias_tau_s,
