@@ -18,19 +18,26 @@ NPMATH = "app/control/npmath.h"
 PIDCORE = "app/control/pidcore.h"
 #: The cascade's shared definitions and its mixer.
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
+#: The checks of a batch's slots, shared by the cascade and the predictor's kernels.
+SLOTS = "app/control/slots.h"
 #: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
 #: modules must round each product as numpy does, or they would not give numpy's doubles.
 NUMPY_ROUNDING = ["-ffp-contract=off"]
 
+
+def control_module(name: str, *headers: str) -> Extension:
+    """One of the compiled control modules, ``app/control/<name>.c``, with the headers it includes."""
+    return Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH, *headers],
+                     libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True)
+
+
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
-    *(Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH], libraries=["m"],
-                extra_compile_args=NUMPY_ROUNDING, optional=True) for name in ("_replay", "_fold")),
-    Extension("app.control._pidstep", ["app/control/_pidstep.c"], depends=[NPMATH, PIDCORE], libraries=["m"],
-              extra_compile_args=NUMPY_ROUNDING, optional=True),
-    Extension("app.control._cascade", ["app/control/_cascade.c"], depends=[NPMATH, PIDCORE, *CASCADE],
-              libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
+    control_module("_replay", SLOTS),
+    control_module("_fold"),
+    control_module("_pidstep", PIDCORE),
+    control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
 ])

@@ -41,6 +41,7 @@
 #include <Python.h>
 #include "cascade.h"
 #include "mixcore.h"
+#include "slots.h"
 
 /* FleetController.gain_scale: 1 up to the knee, then knee / delay, within [min_scale, 1]. */
 static double gain_scale(const Fleet *f, Py_ssize_t slot, double delay)
@@ -280,29 +281,6 @@ static int buffers_fit(const Py_buffer *b, Py_ssize_t cap, Py_ssize_t n, Py_ssiz
     return 1;
 }
 
-/* 1 when every slot is in range and none repeats, 0 when one repeats, -1 (exception set) else. */
-static int distinct_slots(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap)
-{
-    for (Py_ssize_t row = 0; row < n; row++)
-        if (slots[row] < 0 || slots[row] >= cap) {
-            PyErr_SetString(PyExc_ValueError, "compute: a slot is out of range");
-            return -1;
-        }
-    unsigned char *seen = PyMem_Calloc((size_t)cap / 8 + 1, 1);
-    if (seen == NULL) {
-        PyErr_NoMemory();
-        return -1;
-    }
-    int distinct = 1;
-    for (Py_ssize_t row = 0; row < n && distinct; row++) {
-        Py_ssize_t slot = slots[row];
-        distinct = !(seen[slot / 8] & (1u << (slot % 8)));
-        seen[slot / 8] |= (unsigned char)(1u << (slot % 8));
-    }
-    PyMem_Free(seen);
-    return distinct;
-}
-
 static Bank bank_of(const Py_buffer *b, int first, const int *uses, Py_ssize_t cap)
 {
     Bank bank = {b[first].buf, b[first + 2].buf, b[first + 1].buf, cap * 3, {uses[0], uses[1], uses[2]}};
@@ -372,7 +350,7 @@ static PyObject *compute(PyObject *module, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "compute: an array does not fit the capacity, rows and motors");
         goto done;
     }
-    int distinct = distinct_slots(b[B_SLOTS].buf, n, cap);
+    int distinct = distinct_slots(b[B_SLOTS].buf, n, cap, "compute");
     if (distinct < 0)
         goto done;
     if (distinct) {

@@ -24,6 +24,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include "npmath.h"
+#include "slots.h"
 #include <stdlib.h>
 
 typedef struct {
@@ -260,12 +261,10 @@ static PyObject *window(PyObject *module, PyObject *args)
     for (int i = 0; fits && i < 8; i++)
         fits = b[i].len == lengths[i];
     const Py_ssize_t *heads = b[2].buf, *slots = b[3].buf;
-    for (Py_ssize_t j = 0; fits && j < n; j++)
-        fits = slots[j] >= 0 && slots[j] < capacity;
     Py_ssize_t ages = 0;
     if (!fits) {
         PyErr_SetString(PyExc_ValueError, "window: an array does not fit the history, slot and drone counts");
-    } else {
+    } else if ((fits = slots_in_range(slots, n, capacity, "window"))) {
         const double *ring_sent = b[0].buf, *ring_wrench = b[1].buf, *start = b[4].buf, *hover = b[5].buf;
         double *out_sent = b[6].buf, *out_wrench = b[7].buf;
         for (Py_ssize_t j = 0; j < n; j++) {
@@ -332,29 +331,18 @@ static PyObject *record(PyObject *module, PyObject *args)
     int fits = history > 0 && n >= 0 && motors > 0;
     for (int i = 0; fits && i < 6; i++)
         fits = b[i].len == lengths[i];
-    Py_ssize_t *heads = b[2].buf;
     const Py_ssize_t *slots = b[3].buf;
-    unsigned char *named = fits ? calloc((size_t)capacity + 1, 1) : NULL;
-    int once = named != NULL;
-    for (Py_ssize_t j = 0; once && j < n; j++) {
-        fits = slots[j] >= 0 && slots[j] < capacity;
-        once = fits && !named[slots[j]];
-        if (once)
-            named[slots[j]] = 1;
-    }
+    int once = fits ? distinct_slots(slots, n, capacity, "record") : -1;
     PyObject *result = NULL;
     if (!fits) {
         PyErr_SetString(PyExc_ValueError, "record: an array does not fit the history, slot and motor counts");
-    } else if (named == NULL) {
-        PyErr_NoMemory();
-    } else {
-        Ring ring = {b[0].buf, b[1].buf, heads, history, capacity};
+    } else if (once >= 0) {
+        Ring ring = {b[0].buf, b[1].buf, b[2].buf, history, capacity};
         for (Py_ssize_t j = 0; once && j < n; j++)
             log_command(&ring, slots[j], sent_at, (const double *)b[4].buf + j * motors, b[5].buf, motors,
                         max_thrust, curve_k);
         result = PyBool_FromLong(once);
     }
-    free(named);
     for (int i = 0; i < 6; i++)
         PyBuffer_Release(&b[i]);
     return result;
