@@ -281,6 +281,9 @@ static PyObject *window(PyObject *module, PyObject *args)
     return fits ? PyLong_FromSsize_t(ages) : NULL;
 }
 
+/* The most motors an airframe of the record may have (an octocopter has 8). */
+#define MAX_MOTORS 32
+
 /* The nominal thrust curve of one motor: percent -> newtons (Mixer.pct_to_thrust, in its order). */
 static double thrust_of(double pct, double max_thrust, double curve_k)
 {
@@ -300,12 +303,15 @@ static void log_command(const Ring *ring, Py_ssize_t slot, double sent_at, const
                         const double *allocation, Py_ssize_t motors, double max_thrust, double curve_k)
 {
     Py_ssize_t head = (ring->heads[slot] + 1) % ring->history, capacity = ring->capacity;
+    double thrust[MAX_MOTORS];
+    for (Py_ssize_t m = 0; m < motors; m++)
+        thrust[m] = thrust_of(percent[m], max_thrust, curve_k);
     ring->heads[slot] = head;
     ring->sent[head * capacity + slot] = sent_at;
     for (int row = 0; row < 4; row++) {
         double wrench = 0.0;
         for (Py_ssize_t m = 0; m < motors; m++)
-            wrench += allocation[row * motors + m] * thrust_of(percent[m], max_thrust, curve_k);
+            wrench += allocation[row * motors + m] * thrust[m];
         ring->wrench[(head * 4 + row) * capacity + slot] = wrench;
     }
 }
@@ -328,7 +334,7 @@ static PyObject *record(PyObject *module, PyObject *args)
     Py_ssize_t cell = (Py_ssize_t)sizeof(double), index = (Py_ssize_t)sizeof(Py_ssize_t);
     Py_ssize_t lengths[6] = {history * capacity * cell, history * 4 * capacity * cell, capacity * index,
                              n * index, n * motors * cell, 4 * motors * cell};
-    int fits = history > 0 && n >= 0 && motors > 0;
+    int fits = history > 0 && n >= 0 && motors > 0 && motors <= MAX_MOTORS;
     for (int i = 0; fits && i < 6; i++)
         fits = b[i].len == lengths[i];
     const Py_ssize_t *slots = b[3].buf;
