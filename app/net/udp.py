@@ -3,10 +3,12 @@
 The receive path does only what it must (impairment, then the engine's decode + registry update);
 sends go through the same impairment model in the other direction (skipped when nothing is impaired).
 
-The loop reads at most a few datagrams each time round (uvloop 32, asyncio's own loop one), so
-a loop kept busy — ticks that run long under load — would read only that many per tick and let the
-kernel drop the rest. The control loop therefore calls :meth:`DroneEndpoint.drain` before each tick:
-it reads and handles whatever waits in the socket, through a duplicate of its descriptor.
+The endpoint binds its socket itself (:mod:`app.net.sockettransport`): the loop tells it when the
+socket can be read and it reads one batch — one ``recvmmsg`` where the system has it, else a few
+``recvfrom`` — each time round (:meth:`DroneEndpoint.readable`), so a busy fleet costs a system
+call per batch rather than per report. A loop kept busy — ticks that run long under load — would
+still read only one batch per turn and let the kernel drop the rest, so the control loop calls
+:meth:`DroneEndpoint.drain` before each tick: it reads and handles whatever waits in the socket.
 
 Latency is sampled: one received datagram in ``latency_sample_every`` (8 by default) is stamped on
 arrival, and the next send to its drone adds the time in between to :attr:`DroneEndpoint.latency`.
@@ -30,6 +32,7 @@ from app.net.batchrecv import BATCH, BatchReceiver, open_batch_receiver
 from app.net.batchsend import BatchSender, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
+from app.net.sockettransport import SocketTransport, bind_socket
 
 log = logging.getLogger(__name__)
 
@@ -37,9 +40,11 @@ SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 LATENCY_SAMPLE_EVERY = 8
 #: At most this many datagrams per :meth:`DroneEndpoint.drain` (more than a socket buffer holds).
 DRAIN_LIMIT = 8192
-#: With an after-batch step and no batch wait (compute-on-report): a drain reads this many at a
-#: time and runs the step after each, so a report read early in a long drain is not left waiting.
-STEP_BATCH = 64
+#: With an after-batch step and no batch wait (compute-on-report): the loop and a drain read this
+#: many at a time and run the step after each batch, so a report read early is not left waiting
+#: for the rest (fewer is more steps; more, longer waits: 64 gave a p99 of 2.4–2.7 ms at 750 drones
+#: where 32 gives 1.4–1.7 ms).
+STEP_BATCH = 32
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31
 #: Read size of a drain without ``recvmmsg``: far above the protocol's 180 bytes, so a longer
@@ -129,7 +134,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         sock = transport.get_extra_info("socket")
         self._batch = open_batch_sender(sock) if self._batch_calls else None
         if sock is not None:
-            self._reader = _duplicate(sock)
+            self._reader = sock if isinstance(sock, socket.socket) else _duplicate(sock)
             self._batch_reader = open_batch_receiver(self._reader) if self._batch_calls else None
             for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 try:
@@ -193,6 +198,16 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if self._after_batch is not None and not self._batch_scheduled:
             self._schedule_after_batch()
 
+    def readable(self) -> None:
+        """The loop's call when the socket can be read (:mod:`app.net.sockettransport`): one batch
+        of what waits, handled as a drain's; the loop calls again, after its timers, while more waits."""
+        now_s = self._clock()
+        if self._batch_reader is not None:
+            stepping = self._after_batch is not None and not self._batch_wait_s
+            self._drain_batches(self._batch_reader, now_s, STEP_BATCH if stepping else BATCH)
+        elif self._reader is not None:
+            self._drain_each(self._reader, now_s, STEP_BATCH)
+
     def drain(self, budget_s: float, limit: int = DRAIN_LIMIT) -> int:
         """Read and handle (as :meth:`datagram_received`) what waits in the socket now, for at most
         about ``budget_s`` of the loop's clock (an overloaded server must still tick); how many.
@@ -210,8 +225,10 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def _drain_batches(self, reader: BatchReceiver, until_s: float, limit: int) -> int:
         """At least one batch, then more while the budget lasts; a batch's datagrams share a time.
-        With an after-batch step that does not wait, batches are of :data:`STEP_BATCH` and each is
-        followed by the step."""
+        With an after-batch step that does not wait, batches are of :data:`STEP_BATCH`, each is
+        followed by the step, and a batch that came back short ends the drain: the socket was
+        empty, and what arrived during the step is the loop's to read (else, with reports arriving
+        faster than one a step, a drain would always run to its budget)."""
         count = 0
         stepping = self._after_batch is not None and not self._batch_wait_s
         size = STEP_BATCH if stepping else BATCH
@@ -234,6 +251,8 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             else:
                 self._received_batch(datagrams, senders, now_s)
             count += len(datagrams)
+            if stepping and len(datagrams) < size:
+                break
         return count
 
     def _drain_each(self, reader: socket.socket, until_s: float, limit: int) -> int:
@@ -351,12 +370,10 @@ async def open_endpoint(
     """Bind the drone endpoint on the running loop (the loop's clock is the engine's clock);
     ``batch_calls`` False keeps to one system call per datagram (``sendto``/``recvfrom``)."""
     loop = asyncio.get_running_loop()
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    _, protocol = await loop.create_datagram_endpoint(
-        lambda: DroneEndpoint(impairment, loop.time, lookup, batch_calls=batch_calls),
-        local_addr=(host, port),
-        family=family,
-    )
-    return protocol
+    sock = bind_socket(host, port)
+    endpoint = DroneEndpoint(impairment, loop.time, lookup, batch_calls=batch_calls)
+    endpoint.connection_made(cast(asyncio.DatagramTransport, SocketTransport(loop, sock)))
+    loop.add_reader(sock.fileno(), endpoint.readable)
+    return endpoint
 
 

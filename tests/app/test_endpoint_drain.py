@@ -1,4 +1,4 @@
-"""The endpoint's drain over a real socket: a busy loop reads a few datagrams per turn, a drain the rest."""
+"""The endpoint's drain over a real socket: a busy loop reads a batch per turn, a drain the rest."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_c
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             for index in range(WAITING):
                 sender.sendto(b"S%d" % index, endpoint.local_address)
-            await asyncio.sleep(0)  # one turn of the loop: it reads a few at most
+            await asyncio.sleep(0)  # one turn of the loop: it reads one batch at most
             by_loop = len(got)
             drained = endpoint.drain(budget_s=10.0)
             sender.sendto(b"X" * 1000, endpoint.local_address)
@@ -41,7 +41,8 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_c
         return by_loop, drained, drained_long, got
 
     by_loop, drained, drained_long, got = _run(use_uvloop, main)
-    assert by_loop <= 32 and by_loop + drained == WAITING and drained_long == 1
+    assert by_loop <= (BATCH if batch_calls else STEP_BATCH) < WAITING
+    assert by_loop + drained == WAITING and drained_long == 1
     assert got[:WAITING] == [b"S%d" % index for index in range(WAITING)]
     assert got[WAITING].strip(b"X") == b"" and len(got[WAITING]) > MAX_DATAGRAM_BYTES  # refused: too long
 

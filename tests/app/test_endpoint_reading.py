@@ -1,0 +1,109 @@
+"""The endpoint's own socket: the loop reads a batch per turn, a stepping drain stops once caught up."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import pytest
+import uvloop
+
+from app.net.impairment import Impairment
+from app.net.udp import STEP_BATCH, open_endpoint
+
+WAITING = 100
+TURNS = 50
+
+
+def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
+    return uvloop.run(main()) if use_uvloop else asyncio.run(main())
+
+
+async def _turns(got: list[bytes], wanted: int) -> None:
+    for _ in range(TURNS):
+        if len(got) >= wanted:
+            return
+        await asyncio.sleep(0)
+
+
+@pytest.mark.parametrize("use_uvloop", [False, True])
+def test_the_loop_reads_a_batch_per_turn_and_steps_after_each(use_uvloop: bool) -> None:
+    """Compute-on-report without a drain: every batch the loop reads is answered before the next."""
+    async def main() -> tuple[list[int], int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        got: list[bytes] = []
+        seen_by_step: list[int] = []
+        endpoint.set_handler(lambda data, address, now_s: got.append(data),
+                             lambda now_s: seen_by_step.append(len(got)))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(WAITING):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            await _turns(got, WAITING)
+        drained = endpoint.counters.drained
+        endpoint.close()
+        return seen_by_step, drained
+
+    seen_by_step, drained = _run(use_uvloop, main)
+    assert seen_by_step == [*range(STEP_BATCH, WAITING, STEP_BATCH), WAITING] and drained == 0
+
+
+def test_a_stepping_drain_stops_once_it_has_caught_up() -> None:
+    """Reports that arrive while a short batch is answered wait for the loop, not for the drain:
+    a drain that never found the socket empty would run to its budget before every tick."""
+    async def main() -> tuple[int, int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        got: list[bytes] = []
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            def step(now_s: float) -> None:
+                if len(got) == 3:  # more arrive while the first batch is answered
+                    for index in range(5):
+                        sender.sendto(b"L%d" % index, endpoint.local_address)
+
+            endpoint.set_handler(lambda data, address, now_s: got.append(data), step)
+            for index in range(3):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            first = endpoint.drain(budget_s=10.0)
+            second = endpoint.drain(budget_s=10.0)
+        endpoint.close()
+        return first, second, len(got)
+
+    assert asyncio.run(main()) == (3, 5, 8)
+
+
+def test_an_ipv6_endpoint_reads_and_answers() -> None:
+    async def main() -> tuple[tuple[str, int], bytes, bytes]:
+        endpoint = await open_endpoint("::1", 0, Impairment(), lambda address: None)
+        got: list[tuple[bytes, Any]] = []
+        endpoint.set_handler(lambda data, address, now_s: got.append((data, address)))
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as drone:
+            drone.bind(("::1", 0))
+            drone.settimeout(5.0)
+            drone.sendto(b"S1", endpoint.local_address)
+            for _ in range(TURNS):
+                if got:
+                    break
+                await asyncio.sleep(0.01)
+            endpoint.send(b"M1/2/3/4", got[0][1], None, 0.0)
+            answer = drone.recv(64)
+        local = endpoint.local_address
+        endpoint.close()
+        return local, got[0][0], answer
+
+    local, report, answer = uvloop.run(main())
+    assert local[0] == "::1" and local[1] > 0 and report == b"S1" and answer == b"M1/2/3/4"
+
+
+def test_a_send_the_socket_refuses_is_counted_and_a_closed_endpoint_sends_nothing() -> None:
+    async def main() -> tuple[int, int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        endpoint.send(b"M1/2/3/4", ("::1", 5), None, 0.0)  # an IPv6 peer on an IPv4 socket
+        errors, sent = endpoint.counters.send_errors, endpoint.counters.sent
+        endpoint.close()
+        endpoint.close()
+        endpoint.send(b"M1/2/3/4", ("127.0.0.1", 5), None, 0.0)
+        await asyncio.sleep(0)
+        return errors, sent, endpoint.counters.sent
+
+    assert uvloop.run(main()) == (1, 0, 0)
