@@ -129,12 +129,13 @@ class _Fleet:
         """Hand the period's reports to the engine (in bursts, each followed by its report-driven
         step, in compute-on-report mode); the CPU seconds the reports took (the steps' are added up
         in :attr:`step_s`)."""
-        handle, report_s, bursts = self.engine.on_datagram, 0.0, self.bursts
+        handle, report_s, bursts = self.engine.on_datagrams, 0.0, self.bursts
         for burst in range(bursts):
             at_s = start_s + self.period_s * burst / bursts
+            part = due[burst * len(due) // bursts:(burst + 1) * len(due) // bursts]
+            datagrams, addresses = [datagram for datagram, _ in part], [address for _, address in part]
             started = time.process_time()
-            for datagram, address in due[burst * len(due) // bursts:(burst + 1) * len(due) // bursts]:
-                handle(datagram, address, at_s)
+            handle(datagrams, addresses, at_s)
             handled = time.process_time()
             report_s += handled - started
             if bursts > 1:

@@ -172,6 +172,11 @@ class FleetEstimator:
         self._inbox[slot] = (report, now_s)
         return True
 
+    def intake(self) -> tuple[list[int | None], dict[int, Entry]]:
+        """What :meth:`update` writes: each slot's newest sequence number and the inbox (a new
+        dict after each fold: ask again then)."""
+        return self._newest_seq, self._inbox
+
     def _position_of(self, report: SensorReport) -> tuple[float, float, float] | None:
         """``T``; else what GPS and barometer give (NaN for what this report does not tell)."""
         if report.position_m is not None:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick, encode_motor_array
+from app.engine.ingest import open_intake
 from app.engine.models import build_groups
 from app.engine.recording import record_tick
 from app.engine.shedding import LoadShedder
@@ -103,6 +104,8 @@ class Engine(CommandMixin):
         self._heard_since_s = math.inf
         #: Told by the real-time loop how late and busy its ticks are (the evaluation never is).
         self.shedder = LoadShedder()
+        self._intake = open_intake(self.registry.address_index, self.groups, self.counters,
+                                   settings.low_battery_pct)
         self.auth: ServerAuth | None = None
         if settings.drone_keys is not None:
             self.auth = ServerAuth(KeyStore.load(settings.drone_keys), settings.allow_unauthenticated,
@@ -130,6 +133,25 @@ class Engine(CommandMixin):
 
     def drone_snapshot(self, drone_id: int, now_s: float) -> DroneSnapshot:
         return drone_snapshot(self.registry.by_id(drone_id), now_s)
+
+    def on_datagrams(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
+        """:meth:`on_datagram` for each of a batch (the endpoint's read), in order; the common
+        reports in one C call where the install built it (:mod:`app.engine.ingest`)."""
+        intake = self._intake if self.auth is None and self.recorder is None else None
+        pending = self._pending if self.settings.control_on_report else None
+        start, count = 0, len(datagrams)
+        while start < count:
+            if intake is not None:
+                start, touched = intake.ingest(datagrams, senders, start, now_s, pending)
+                if touched:
+                    self._heard(now_s)
+                if start == count:
+                    return
+            try:
+                self.on_datagram(datagrams[start], senders[start], now_s)
+            except Exception:
+                log.exception("engine failed on a datagram from %s", senders[start])
+            start += 1
 
     def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
         """Handle one datagram from a drone; never raises on anything a peer can send."""

@@ -10,7 +10,7 @@ import functools
 import math
 import operator
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -173,6 +173,18 @@ class ControlGroup:
         has_state, fresh, delay, jitter = self._report_views
         has_state[slot] = fresh[slot] = True
         delay[slot], jitter[slot] = delay_s, jitter_s
+
+    @property
+    def occupied(self) -> int:
+        """Slots that hold a drone."""
+        return self.capacity - len(self._free)
+
+    def intake(self) -> tuple[Any, ...]:
+        """What a report changes in the group, for :mod:`app.engine.ingest`: the outbound log's
+        send-time ring, the estimator's newest sequence numbers and inbox, and the arrays
+        :meth:`note_report` writes (valid until the group grows or the estimator folds)."""
+        return (*self.outbound.ring(), *self.estimator.intake(), self.has_state, self.fresh, self.delay_s,
+                self.jitter_s)
 
     def routes(self, slots: list[int]) -> tuple[list[Address], list[int]]:
         """The addresses and drone ids of ``slots`` (gathered in C, not by a Python loop)."""

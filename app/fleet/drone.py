@@ -69,6 +69,12 @@ def _absent_sensors() -> Callable[[SensorReport], object]:
 _absent: Callable[[SensorReport], object] | None = None
 
 
+def absent_sensors() -> Callable[[SensorReport], object]:
+    """What :meth:`DroneRecord.store_report` tells a report's missing sensors by (a value that
+    compares equal for reports lacking the same ones)."""
+    return _absent or _absent_sensors()
+
+
 def _reading(name: str, values: tuple[float, ...] | float, t_s: float) -> Reading:
     """A report field's values as a reading (the barometer's one number as a reading of one)."""
     numbers = (values,) if name == "baro_atm" else values
@@ -139,7 +145,7 @@ class DroneRecord:
         """Keep the last reading of every sensor the report carries, with its time. Only the report
         is kept: its readings are made when asked for (:attr:`readings`), and those of the report
         before it are kept apart only where this one lacks a sensor that one had."""
-        lacks = (_absent or _absent_sensors())(report)
+        lacks = absent_sensors()(report)
         latest = self._latest
         if latest is not None and lacks != self._latest_lacks:
             self._older.update(_readings_of(latest, self._latest_s))

@@ -82,6 +82,11 @@ class OutboundLog:
             self._ring_seq[rows, where] = numbers
             self._ring_s[rows, where] = now_s
 
+    def ring(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """The send-time ring :meth:`take_sent_s` reads, (capacity, :data:`RING`) sequence numbers
+        and times (renewed as the log grows: ask again after :meth:`grow`)."""
+        return self._ring_seq, self._ring_s
+
     def take_sent_s(self, slot: int, seq: int) -> float | None:
         """When command ``seq`` was sent to ``slot``, once (a second echo of it measures nothing);
         None if it was never sent or has left the ring."""

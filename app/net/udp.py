@@ -53,6 +53,8 @@ DRAIN_READ_BYTES = 4096
 
 DatagramHandler = Callable[[bytes, Address, float], None]
 DroneLookup = Callable[[Address], int | None]
+#: ``handler`` for a whole batch read at once: every datagram, in order (:meth:`Engine.on_datagrams`).
+BatchHandler = Callable[[list[bytes], list[Address], float], None]
 
 
 @dataclass(slots=True)
@@ -83,6 +85,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._clock = clock
         self._lookup = lookup
         self._handler: DatagramHandler | None = None
+        self._batch_handler: BatchHandler | None = None
         self._after_batch: Callable[[float], None] | None = None
         self._batch_wait_s = 0.0
         self._batch_scheduled = False
@@ -100,14 +103,16 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def set_handler(
         self, handler: DatagramHandler, after_batch: Callable[[float], None] | None = None,
-        batch_wait_s: float = 0.0,
+        batch_wait_s: float = 0.0, batch_handler: BatchHandler | None = None,
     ) -> None:
         """``handler`` gets every datagram; ``after_batch`` (optional) runs once after each burst of
         datagrams the loop delivered together (compute-on-report control) — or, with
-        ``batch_wait_s``, that long after the first datagram of a batch, gathering more."""
+        ``batch_wait_s``, that long after the first datagram of a batch, gathering more.
+        ``batch_handler`` (optional) gets, instead, each batch read at once with nothing impaired."""
         if not batch_wait_s >= 0.0:
             raise ValueError(f"batch_wait_s must be at least 0, got {batch_wait_s}")
         self._handler = handler
+        self._batch_handler = batch_handler
         self._after_batch = after_batch
         self._batch_wait_s = batch_wait_s
 
@@ -177,11 +182,17 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             for row in range(until - 1, count, every):
                 self._arrivals[senders[row]] = stamp
         self._until_sample = (until - count - 1) % every + 1
-        for data, address in zip(datagrams, senders, strict=True):
+        if self._batch_handler is not None:
             try:
-                handler(data, address, now_s)
+                self._batch_handler(datagrams, senders, now_s)
             except Exception:
-                log.exception("engine failed on a datagram from %s", address)
+                log.exception("engine failed on a batch of %d datagrams", count)
+        else:
+            for data, address in zip(datagrams, senders, strict=True):
+                try:
+                    handler(data, address, now_s)
+                except Exception:
+                    log.exception("engine failed on a datagram from %s", address)
         if self._after_batch is not None and not self._batch_scheduled:
             self._schedule_after_batch()
 

@@ -1,0 +1,107 @@
+/* What app/engine/_ingest.c and ingest_commit.c share: the names they read, the batch, a report. */
+
+#ifndef DUMBDRONE_INGEST_H
+#define DUMBDRONE_INGEST_H
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+#define SEQ_MODULUS 4294967296LL
+#define SEQ_HALF 2147483648LL
+#define NO_SEQ (-1LL)
+#define MAX_GROUPS 16
+#define LEAVE 1
+
+enum {
+    N_MODE, N_REPORTS, N_AIRFRAME, N_SLOT, N_BATTERY, N_LATEST, N_LATEST_S, N_LATEST_LACKS, N_SEQ, N_ECHO,
+    N_COMMAND_SEQ, N_HELD_MS, N_INBOUND_SEQ, N_NEWEST, N_RECEIVED, N_STALE_T, N_DUPLICATES_T, N_LOST,
+    N_RECOVERED, N_LINK, N_STALE, N_PACKETS_IN, N_LAST_SEEN, N_RTT, N_SMOOTHED, N_VARIATION, N_LAST_MS,
+    N_ALPHA, N_BETA, NAMES
+};
+extern const char *name_text[NAMES];
+extern PyObject *names[NAMES];
+
+typedef struct {
+    PyObject *airframe, *newest_seq, *inbox; /* borrowed from the caller's tuple */
+    Py_buffer *ring_seq, *ring_s, *has_state, *fresh, *delay, *jitter; /* kept from call to call */
+    Py_ssize_t capacity, ring;
+} Group;
+
+typedef struct {
+    PyObject *by_address, *pending, *decode, *report_type, *absent, *lost_mode, *now;
+    double now_s, low_battery_pct;
+    Group groups[MAX_GROUPS];
+    int group_count;
+    Py_ssize_t handled, touched, stale;
+} Batch;
+
+/* What a report and its drone are, read before anything is changed. */
+typedef struct {
+    PyObject *drone, *report, *lacks, *slot_object;
+    Group *group;
+    Py_ssize_t slot;
+    long long reports, seq, command_seq, held_ms;
+    int has_seq, has_echo;
+    PyObject *battery; /* borrowed from the report: None or an int */
+} Report;
+
+static inline int get_long(PyObject *object, int name, long long *out)
+{
+    PyObject *value = PyObject_GetAttr(object, names[name]);
+    if (value == NULL)
+        return -1;
+    if (!PyLong_CheckExact(value)) {
+        Py_DECREF(value);
+        return LEAVE;
+    }
+    *out = PyLong_AsLongLong(value);
+    Py_DECREF(value);
+    if (*out == -1 && PyErr_Occurred()) {
+        PyErr_Clear();
+        return LEAVE;
+    }
+    return 0;
+}
+
+static inline int set_long(PyObject *object, int name, long long value)
+{
+    PyObject *number = PyLong_FromLongLong(value);
+    if (number == NULL)
+        return -1;
+    int failed = PyObject_SetAttr(object, names[name], number);
+    Py_DECREF(number);
+    return failed;
+}
+
+static inline int add_long(PyObject *object, int name, long long amount)
+{
+    long long value;
+    int found = get_long(object, name, &value);
+    if (found != 0)
+        return found < 0 ? -1 : (PyErr_SetString(PyExc_TypeError, "counter is not an int"), -1);
+    return set_long(object, name, value + amount);
+}
+
+static inline int set_double(PyObject *object, int name, double value)
+{
+    PyObject *number = PyFloat_FromDouble(value);
+    if (number == NULL)
+        return -1;
+    int failed = PyObject_SetAttr(object, names[name], number);
+    Py_DECREF(number);
+    return failed;
+}
+
+static inline long long seq_delta(long long newer, long long older)
+{
+    long long diff = (newer - older) % SEQ_MODULUS;
+    if (diff < 0)
+        diff += SEQ_MODULUS;
+    return diff >= SEQ_HALF ? diff - SEQ_MODULUS : diff;
+}
+
+/* Apply a report that read_report accepted; 0, or -1 with an exception. */
+int commit_report(Batch *batch, Report *report);
+
+#endif
