@@ -79,6 +79,10 @@ def run_serve(args: argparse.Namespace) -> int:
     if problem:
         print(f"dumbdrone serve: error: drone_keys: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    problem = _check_udp(settings)
+    if problem:
+        print(f"dumbdrone serve: error: udp_port: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     if settings.api_token is None and settings.http_host not in LOOPBACK_HOSTS:
         settings = settings.model_copy(update={"api_token": secrets.token_urlsafe(24)})
@@ -89,6 +93,18 @@ def run_serve(args: argparse.Namespace) -> int:
         print("dumbdrone serve: WARNING: --allow-unauthenticated: drones without a key are accepted "
               "and anyone can pose as one", file=sys.stderr, flush=True)
     return serve(settings, args.log_level)
+
+
+def _check_udp(settings: ServerSettings) -> str:
+    """Why the drones' UDP address cannot be bound ('' when it can): said in one line before the
+    server starts, rather than as a failed start-up's traceback."""
+    from app.net.sockettransport import bind_socket
+
+    try:
+        bind_socket(settings.udp_host, settings.udp_port).close()
+    except OSError as exc:
+        return f"cannot bind {settings.udp_host}:{settings.udp_port}: {exc.strerror or exc}"
+    return ""
 
 
 def _check_keys(settings: ServerSettings) -> str:

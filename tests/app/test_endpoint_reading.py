@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 import uvloop
 
+from app.cli import main
 from app.net.impairment import Impairment
 from app.net.udp import STEP_BATCH, open_endpoint
 
@@ -107,3 +108,12 @@ def test_a_send_the_socket_refuses_is_counted_and_a_closed_endpoint_sends_nothin
         return errors, sent, endpoint.counters.sent
 
     assert uvloop.run(main()) == (1, 0, 0)
+
+
+def test_serve_on_a_udp_port_in_use_says_so_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        assert main(["serve", "--udp-port", str(port), "--no-view", "--no-console"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot bind 127.0.0.1:{port}" in err and "in use" in err
