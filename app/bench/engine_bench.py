@@ -5,8 +5,9 @@ No sockets and no event loop: N drones register with a real :class:`~app.engine.
 evenly over the control periods) and are controlled at the control rate; the process's CPU clock
 times the reports' handling and the ticks apart, over simulated seconds. What the server bench adds
 on top — the kernel's sends and receives, the event loop — is left out, so this isolates the work
-the project's own code does and compares the compiled fast paths with the Python and numpy ones
-(:data:`protocol.fastpath.NO_COMPILED_ENV`) as a ratio measured in one run.
+the project's own code does (with the garbage collector set as the server sets it) and compares
+the compiled fast paths with the Python and numpy ones (:data:`protocol.fastpath.NO_COMPILED_ENV`)
+as a ratio measured in one run.
 
 Run as ``python -m app.bench.engine_bench --drones N --seconds S --json PATH`` (one measurement, in
 whatever mode the environment sets); :func:`run_pair` alternates both modes in subprocesses.
@@ -148,7 +149,10 @@ class _Fleet:
 def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float,
                    on_report: bool = False) -> EngineCost:
     """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it."""
+    from app.serve_cli import quiet_garbage_collector
+
     fleet = _Fleet(drones, sensor_hz, control_hz, on_report)
+    quiet_garbage_collector()  # as the server sets its collector once it is up
     fleet.run(WARMUP_S)
     sent_before = fleet.engine.counters.commands_out
     fleet.step_s, fleet.steps = 0.0, 0
