@@ -42,8 +42,8 @@ LATENCY_SAMPLE_EVERY = 8
 DRAIN_LIMIT = 8192
 #: With an after-batch step and no batch wait (compute-on-report): the loop and a drain read this
 #: many at a time and run the step after each batch, so a report read early is not left waiting
-#: for the rest (fewer is more steps; more, longer waits: at 750 drones on report, runs of one hour
-#: gave a p99 of 2.7 ms with 64 and 1.4–1.7 ms with 32).
+#: for the rest (fewer is more steps; more, longer waits: at 1000 drones on report, alternated
+#: runs gave a p99 of 1.0–1.4 ms with 32 and 1.9–2.0 ms with 64, which shed fewer ticks at 1250).
 STEP_BATCH = 32
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31

@@ -117,3 +117,22 @@ def test_serve_on_a_udp_port_in_use_says_so_in_one_line(capsys: pytest.CaptureFi
         assert main(["serve", "--udp-port", str(port), "--no-view", "--no-console"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"cannot bind 127.0.0.1:{port}" in err and "in use" in err
+
+
+def test_a_batch_handler_gets_each_batch_read_whole_and_in_order() -> None:
+    async def main() -> tuple[list[list[bytes]], int, int]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
+        batches: list[list[bytes]] = []
+        one_by_one: list[bytes] = []
+        endpoint.set_handler(lambda data, address, now_s: one_by_one.append(data), None, 0.0,
+                             lambda datagrams, senders, now_s: batches.append(list(datagrams)))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(WAITING):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+            drained = endpoint.drain(budget_s=10.0)
+        endpoint.close()
+        return batches, drained, len(one_by_one)
+
+    batches, drained, one_by_one = asyncio.run(main())
+    assert [data for batch in batches for data in batch] == [b"S%d" % index for index in range(WAITING)]
+    assert drained == WAITING and one_by_one == 0
