@@ -17,6 +17,8 @@ from protocol import MAX_DATAGRAM_BYTES
 
 WAITING = 300
 SENDERS = 301  # more than one recvmmsg batch
+#: Turns of the loop a test waits at most for it to read what waits.
+LOOP_TURNS = 100
 
 
 def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
@@ -47,9 +49,11 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_c
     assert got[WAITING].strip(b"X") == b"" and len(got[WAITING]) > MAX_DATAGRAM_BYTES  # refused: too long
 
 
-def test_a_drain_answers_each_batch_it_reads_before_reading_the_next() -> None:
-    """Compute-on-report: a step runs after every batch the drain reads, not after the whole drain."""
-    async def main() -> list[int]:
+@pytest.mark.parametrize("reader", ["drain", "asyncio loop", "uvloop loop"])
+def test_each_batch_read_is_answered_before_the_next_is_read(reader: str) -> None:
+    """Compute-on-report: a step runs after every batch read — by a drain or by the loop itself —
+    not after all of them."""
+    async def main() -> tuple[list[int], int]:
         endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
         got: list[bytes] = []
         seen_by_step: list[int] = []
@@ -58,12 +62,19 @@ def test_a_drain_answers_each_batch_it_reads_before_reading_the_next() -> None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             for index in range(WAITING):
                 sender.sendto(b"S%d" % index, endpoint.local_address)
-            assert endpoint.drain(budget_s=10.0) == WAITING
+            if reader == "drain":
+                assert endpoint.drain(budget_s=10.0) == WAITING
+            for _ in range(LOOP_TURNS):
+                if len(got) >= WAITING:
+                    break
+                await asyncio.sleep(0)
+        drained = endpoint.counters.drained
         endpoint.close()
-        return seen_by_step
+        return seen_by_step, drained
 
-    seen_by_step = asyncio.run(main())
+    seen_by_step, drained = _run(reader == "uvloop loop", main)
     assert seen_by_step == [*range(STEP_BATCH, WAITING, STEP_BATCH), WAITING]
+    assert drained == (WAITING if reader == "drain" else 0)
 
 
 @pytest.mark.parametrize("batch_calls", [True, False])

@@ -1,10 +1,9 @@
-"""The endpoint's own socket: the loop reads a batch per turn, a stepping drain stops once caught up."""
+"""The endpoint's own socket: a drain stops once caught up; IPv6, refused sends, a port in use, batches."""
 
 from __future__ import annotations
 
 import asyncio
 import socket
-from collections.abc import Callable, Coroutine
 from typing import Any
 
 import pytest
@@ -12,42 +11,10 @@ import uvloop
 
 from app.cli import main
 from app.net.impairment import Impairment
-from app.net.udp import STEP_BATCH, open_endpoint
+from app.net.udp import open_endpoint
 
 WAITING = 100
 TURNS = 50
-
-
-def _run(use_uvloop: bool, main: Callable[[], Coroutine[Any, Any, Any]]) -> Any:
-    return uvloop.run(main()) if use_uvloop else asyncio.run(main())
-
-
-async def _turns(got: list[bytes], wanted: int) -> None:
-    for _ in range(TURNS):
-        if len(got) >= wanted:
-            return
-        await asyncio.sleep(0)
-
-
-@pytest.mark.parametrize("use_uvloop", [False, True])
-def test_the_loop_reads_a_batch_per_turn_and_steps_after_each(use_uvloop: bool) -> None:
-    """Compute-on-report without a drain: every batch the loop reads is answered before the next."""
-    async def main() -> tuple[list[int], int]:
-        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
-        got: list[bytes] = []
-        seen_by_step: list[int] = []
-        endpoint.set_handler(lambda data, address, now_s: got.append(data),
-                             lambda now_s: seen_by_step.append(len(got)))
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
-            for index in range(WAITING):
-                sender.sendto(b"S%d" % index, endpoint.local_address)
-            await _turns(got, WAITING)
-        drained = endpoint.counters.drained
-        endpoint.close()
-        return seen_by_step, drained
-
-    seen_by_step, drained = _run(use_uvloop, main)
-    assert seen_by_step == [*range(STEP_BATCH, WAITING, STEP_BATCH), WAITING] and drained == 0
 
 
 def test_a_stepping_drain_stops_once_it_has_caught_up() -> None:
