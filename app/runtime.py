@@ -16,6 +16,7 @@ from app.net.impairment import Impairment
 from app.net.udp import DroneEndpoint, open_endpoint
 from app.recorder import Recorder
 from app.settings import ServerSettings
+from app.ticktime import TickPulse
 
 if TYPE_CHECKING:
     from app.view import FleetView
@@ -48,6 +49,8 @@ class Runtime:
     stats: ControlLoopStats
     task: asyncio.Task[None] | None = None
     view: FleetView | None = None
+    #: Pulsed after every control tick: the view and the websocket frames wait for it.
+    after_tick: TickPulse = field(default_factory=TickPulse)
 
 
 async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[], None]) -> Runtime:
@@ -112,6 +115,7 @@ async def control_loop(runtime: Runtime) -> None:
         stats.last_tick_ms = (end_s - start_s) * 1000.0
         load = load_fraction(start_s - drain_s, end_s - start_s, runtime.engine.tick_share, period_s)
         runtime.engine.shedder.update(drain_s - scheduled_s > period_s, load)
+        runtime.after_tick.pulse()
 
 
 def load_fraction(read_s: float, tick_s: float, tick_share: float, period_s: float) -> float:

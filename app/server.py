@@ -57,6 +57,7 @@ def fleet_hub(runtime: Runtime) -> FleetHub:
     """The websocket hub, fed by the engine's registry and its events."""
     engine = runtime.engine
     clock = runtime.clock
-    hub = FleetHub(lambda: snapshot_frame(engine.registry.drones(), clock()))
+    hub = FleetHub(lambda: snapshot_frame(engine.registry.drones(), clock()),
+                   after_tick=runtime.after_tick.wait)
     engine.add_listener(hub.on_event)
     return hub

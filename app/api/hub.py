@@ -22,6 +22,7 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 
 from app.engine.fleetevents import FleetEvent
+from app.ticktime import AfterTick
 
 log = logging.getLogger(__name__)
 
@@ -95,8 +96,10 @@ class FleetHub:
     """Fans snapshots and fleet events out to every connected websocket client."""
 
     def __init__(self, build_frame: Callable[[], str], max_hz: float = MAX_SNAPSHOT_HZ,
-                 budget: float = SNAPSHOT_BUDGET, timer: Callable[[], float] = time.perf_counter) -> None:
+                 budget: float = SNAPSHOT_BUDGET, timer: Callable[[], float] = time.perf_counter,
+                 after_tick: AfterTick = None) -> None:
         self._build_frame = build_frame
+        self._after_tick = after_tick
         self._timer = timer
         self._min_interval_s = 1.0 / max_hz
         self._budget = budget
@@ -146,6 +149,8 @@ class FleetHub:
             outbox.put_snapshot(text)
 
     async def run(self) -> None:
+        """A frame for the clients every interval — just after a control tick where there is a
+        control loop to wait for (:mod:`app.ticktime`)."""
         while True:
             if self._clients:
                 try:
@@ -153,6 +158,8 @@ class FleetHub:
                 except Exception:
                     log.exception("building the fleet snapshot failed")
             await asyncio.sleep(self.stats.interval_s)
+            if self._after_tick is not None:
+                await self._after_tick()
 
     def start(self) -> None:
         self._task = asyncio.create_task(self.run(), name="fleet-hub")

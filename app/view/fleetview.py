@@ -25,6 +25,7 @@ from app.engine.commands import CommandRejected
 from app.engine.snapshot import DroneSnapshot
 from app.fleet.modes import CONTROLLED
 from app.fleet.registry import UnknownDrone
+from app.ticktime import AfterTick
 from app.view.camera import FollowState
 from app.view.fleet import FleetArrays, empty_fleet, gather_fleet, nearest_to_ray
 from app.view.frames import attitude_wxyz, wire_to_zup
@@ -91,8 +92,9 @@ class FleetView:
     """The 3D view of the fleet. Build it on the server's event loop; :meth:`start` its updates."""
 
     def __init__(self, engine: Engine, clock: Callable[[], float], host: str, port: int,
-                 update_hz: float = UPDATE_HZ) -> None:
+                 update_hz: float = UPDATE_HZ, after_tick: AfterTick = None) -> None:
         self._engine = engine
+        self._after_tick = after_tick
         self._clock = clock
         self._loop = asyncio.get_running_loop()
         self._period_s = 1.0 / update_hz
@@ -168,6 +170,8 @@ class FleetView:
                 next_s = self._clock()
             if not self._clients:
                 continue
+            if self._after_tick is not None:  # in the time the control tick leaves (app.ticktime)
+                await self._after_tick()
             try:
                 self.tick(self._clock())
             except Exception:
@@ -353,6 +357,7 @@ class FleetView:
 def start_view(runtime: Runtime) -> FleetView:
     """Start the 3D view on ``runtime.settings.viser_host``/``viser_port`` (call on the event loop)."""
     settings = runtime.settings
-    view = FleetView(runtime.engine, runtime.clock, settings.viser_host, settings.viser_port)
+    view = FleetView(runtime.engine, runtime.clock, settings.viser_host, settings.viser_port,
+                     after_tick=runtime.after_tick.wait)
     view.start()
     return view
