@@ -75,10 +75,14 @@ def absent_sensors() -> Callable[[SensorReport], object]:
     return _absent or _absent_sensors()
 
 
+def _numbers(name: str, values: tuple[float, ...] | float) -> tuple[float, ...]:
+    """A report field's values as a reading holds them (the barometer's one number as a tuple of one)."""
+    return (cast(float, values),) if name == "baro_atm" else cast(tuple[float, ...], values)
+
+
 def _reading(name: str, values: tuple[float, ...] | float, t_s: float) -> Reading:
-    """A report field's values as a reading (the barometer's one number as a reading of one)."""
-    numbers = (values,) if name == "baro_atm" else values
-    return _new_reading(Reading, (cast(tuple[float, ...], numbers), t_s))
+    """A report field's values as a reading."""
+    return _new_reading(Reading, (_numbers(name, values), t_s))
 
 
 def _readings_of(report: SensorReport, t_s: float) -> dict[str, Reading]:
@@ -172,8 +176,15 @@ class DroneRecord:
         return self._older.get(name)
 
     def reading(self, name: str) -> tuple[float, ...] | None:
-        found = self.reading_of(name)
-        return found.values if found is not None else None
+        """The values of :meth:`reading_of`, without making the reading (the 3D view asks for two
+        of every drone's at 30 Hz)."""
+        latest = self._latest
+        if latest is not None:
+            values = getattr(latest, name, None)
+            if values is not None:
+                return _numbers(name, values)
+        older = self._older.get(name)
+        return older.values if older is not None else None
 
     @property
     def altitude_m(self) -> float:

@@ -215,8 +215,8 @@ def test_each_sensors_last_reading_survives_reports_that_lack_it(
             expected[name] = Reading(values if isinstance(values, tuple) else (values,), t_s)
         assert drone.readings == expected
         assert all(drone.reading_of(name) == expected.get(name) for name in fields)
-        position = expected.get("position_m")
-        assert drone.reading("position_m") == (position.values if position is not None else None)
+        assert all(drone.reading(name) == (expected[name].values if name in expected else None)
+                   for name in fields)  # the values alone, the barometer's as a tuple of one
     assert drone.reports == 200 and drone.battery_pct is not None
 
 
