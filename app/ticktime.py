@@ -22,10 +22,8 @@ class TickPulse:
 
     def __init__(self) -> None:
         self._event = asyncio.Event()
-        self.pulses = 0
 
     def pulse(self) -> None:
-        self.pulses += 1
         self._event.set()  # wakes the waiters now; the flag is down again for the next wait
         self._event.clear()
 
