@@ -11,7 +11,7 @@ import web
 from app.api import drone_routes, network_routes, status_routes, ws
 from app.api.deps import AuthorizedDep
 from app.api.errors import install_error_handlers
-from app.api.frames import snapshot_frame
+from app.api.frames import snapshot_frame, snapshot_frame_steps
 from app.api.hub import FleetHub
 from app.api.static import ConsoleFiles
 from app.api.status_routes import runtime_stats
@@ -58,6 +58,7 @@ def fleet_hub(runtime: Runtime) -> FleetHub:
     engine = runtime.engine
     clock = runtime.clock
     hub = FleetHub(lambda: snapshot_frame(engine.registry.drones(), clock()),
-                   after_tick=runtime.after_tick.wait)
+                   after_tick=runtime.after_tick.wait,
+                   frame_steps=lambda: snapshot_frame_steps(engine.registry.drones(), clock()))
     engine.add_listener(hub.on_event)
     return hub

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Generator, Sequence
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -33,6 +33,8 @@ NUMERIC_COLUMNS: tuple[tuple[str, int], ...] = (
     ("setpoint_yaw_rad", 4), ("setpoint_pitch_rad", 4), ("setpoint_roll_rad", 4),
 )
 _SCALE = np.array([10.0**decimals for _, decimals in NUMERIC_COLUMNS])
+#: Drones gathered between two yields of :func:`snapshot_frame_steps` (about a millisecond's work).
+FRAME_CHUNK = 200
 
 
 class FleetColumns(BaseModel):
@@ -93,6 +95,11 @@ def _row(drone: DroneRecord, now_s: float) -> tuple[float, ...]:
 
 def fleet_columns(drones: Sequence[DroneRecord], now_s: float) -> dict[str, list[object]]:
     """The frame's ``drones`` object (see :class:`FleetColumns`)."""
+    return _columns(drones, [_row(drone, now_s) for drone in drones])
+
+
+def _columns(drones: Sequence[DroneRecord], rows: list[tuple[float, ...]]) -> dict[str, list[object]]:
+    """:func:`fleet_columns` from each drone's numbers (:func:`_row`), gathered beforehand."""
     columns: dict[str, list[object]] = {
         "id": [d.drone_id for d in drones],
         "mode": [d.mode.value for d in drones],
@@ -103,7 +110,7 @@ def fleet_columns(drones: Sequence[DroneRecord], now_s: float) -> dict[str, list
     if not drones:
         columns.update({name: [] for name, _ in NUMERIC_COLUMNS})
         return columns
-    values = np.array([_row(drone, now_s) for drone in drones], dtype=np.float64)
+    values = np.array(rows, dtype=np.float64)
     values = np.round(values * _SCALE) / _SCALE
     known = np.isfinite(values)
     for index, (name, _) in enumerate(NUMERIC_COLUMNS):
@@ -117,6 +124,21 @@ def fleet_columns(drones: Sequence[DroneRecord], now_s: float) -> dict[str, list
 
 def snapshot_frame(drones: Sequence[DroneRecord], now_s: float) -> str:
     """The whole frame as compact JSON text."""
-    frame = {"type": "snapshot", "t_s": round(now_s, 3), "count": len(drones),
-             "drones": fleet_columns(drones, now_s)}
+    return _encode(drones, fleet_columns(drones, now_s), now_s)
+
+
+def snapshot_frame_steps(drones: Sequence[DroneRecord], now_s: float,
+                         chunk: int = FRAME_CHUNK) -> Generator[None, None, str]:
+    """:func:`snapshot_frame` in steps: it yields after each ``chunk`` drones' numbers, so that the
+    event loop can run a control tick in between (a 1000-drone frame takes milliseconds), and
+    returns the frame (each drone's numbers as of its own step; ids, modes and flags as of the last)."""
+    rows: list[tuple[float, ...]] = []
+    for start in range(0, len(drones), chunk):
+        rows.extend(_row(drone, now_s) for drone in drones[start:start + chunk])
+        yield
+    return _encode(drones, _columns(drones, rows), now_s)
+
+
+def _encode(drones: Sequence[DroneRecord], columns: dict[str, list[object]], now_s: float) -> str:
+    frame = {"type": "snapshot", "t_s": round(now_s, 3), "count": len(drones), "drones": columns}
     return json.dumps(frame, separators=(",", ":"), allow_nan=False)

@@ -18,11 +18,15 @@ import json
 import logging
 import time
 from collections import deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Generator
 from dataclasses import dataclass
 
 from app.engine.fleetevents import FleetEvent
 from app.ticktime import AfterTick
+
+#: A frame built in steps: each ``next`` does one, the last returns the frame (see
+#: :func:`app.api.frames.snapshot_frame_steps`).
+FrameSteps = Callable[[], Generator[None, None, str]]
 
 log = logging.getLogger(__name__)
 
@@ -97,8 +101,9 @@ class FleetHub:
 
     def __init__(self, build_frame: Callable[[], str], max_hz: float = MAX_SNAPSHOT_HZ,
                  budget: float = SNAPSHOT_BUDGET, timer: Callable[[], float] = time.perf_counter,
-                 after_tick: AfterTick = None) -> None:
+                 after_tick: AfterTick = None, frame_steps: FrameSteps | None = None) -> None:
         self._build_frame = build_frame
+        self._frame_steps = frame_steps
         self._after_tick = after_tick
         self._timer = timer
         self._min_interval_s = 1.0 / max_hz
@@ -136,10 +141,12 @@ class FleetHub:
     def build(self) -> str:
         started_s = self._timer()
         text = self._build_frame()
-        cost_s = self._timer() - started_s
+        self._note_cost(self._timer() - started_s)
+        return text
+
+    def _note_cost(self, cost_s: float) -> None:
         self.stats.last_build_ms = cost_s * 1000.0
         self.stats.interval_s = max(self._min_interval_s, cost_s / self._budget)
-        return text
 
     def publish(self, text: str) -> None:
         """Put a frame in every client's box, replacing one it has not sent yet."""
@@ -148,13 +155,32 @@ class FleetHub:
         for outbox in self._clients:
             outbox.put_snapshot(text)
 
+    async def build_in_steps(self) -> str:
+        """:meth:`build` through ``frame_steps``, letting the loop run between its steps (timed
+        as the sum of the steps, for the same budget)."""
+        if self._frame_steps is None:
+            return self.build()
+        steps, cost_s = self._frame_steps(), 0.0
+        while True:
+            started_s = self._timer()
+            try:
+                next(steps)
+            except StopIteration as done:
+                text: str = done.value
+                break
+            finally:
+                cost_s += self._timer() - started_s
+            await asyncio.sleep(0)
+        self._note_cost(cost_s)
+        return text
+
     async def run(self) -> None:
         """A frame for the clients every interval — just after a control tick where there is a
-        control loop to wait for (:mod:`app.ticktime`)."""
+        control loop to wait for (:mod:`app.ticktime`), and in steps where it can be built so."""
         while True:
             if self._clients:
                 try:
-                    self.publish(self.build())
+                    self.publish(await self.build_in_steps())
                 except Exception:
                     log.exception("building the fleet snapshot failed")
             await asyncio.sleep(self.stats.interval_s)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from app.api.frames import FleetColumns, SnapshotFrame, fleet_columns, snapshot_frame
+from app.api.frames import FleetColumns, SnapshotFrame, fleet_columns, snapshot_frame, snapshot_frame_steps
 from app.api.schemas import DroneOut
 from app.engine.snapshot import drone_snapshot
 from app.fleet.drone import DroneRecord, Setpoint
@@ -67,3 +67,18 @@ def test_a_thousand_drones_make_a_compact_frame() -> None:
     frame = json.loads(text)
     assert frame["count"] == 1000 and len(frame["drones"]["altitude_m"]) == 1000
     assert len(text) < 150 * 1000  # bytes per drone: no repeated keys, short numbers
+
+
+@pytest.mark.parametrize("count", [0, 1, 200, 450])
+def test_a_frame_built_in_steps_is_the_frame_and_yields_after_each_chunk(count: int) -> None:
+    drones = [_drone(i, REPORT if i % 3 else None) for i in range(1, count + 1)]
+    steps = snapshot_frame_steps(drones, 3.0, chunk=200)
+    yields = 0
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            text = done.value
+            break
+        yields += 1
+    assert text == snapshot_frame(drones, 3.0) and yields == -(-count // 200)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Generator
 
 from app.api.hub import FleetHub
 from app.ticktime import TickPulse
@@ -70,3 +71,29 @@ def test_the_view_updates_its_clients_just_after_a_tick() -> None:
             await view.wait_closed()
 
     assert asyncio.run(scenario()) == (0, 1)
+
+
+def test_the_hub_lets_the_loop_run_between_the_steps_of_a_frame() -> None:
+    """A frame built in steps gives the loop a turn after each (a tick due meanwhile runs then)."""
+    async def scenario() -> tuple[list[str], list[int]]:
+        turns: list[int] = []
+
+        def steps() -> Generator[None, None, str]:
+            for step in range(3):
+                turns.append(step)
+                yield
+            return "frame"
+
+        async def other_task() -> None:
+            for _ in range(3):
+                turns.append(-1)
+                await asyncio.sleep(0)
+
+        hub = FleetHub(lambda: "whole", frame_steps=steps)
+        other = asyncio.create_task(other_task())
+        built = await hub.build_in_steps()
+        await other
+        return [built, hub.build()], turns
+
+    texts, turns = asyncio.run(scenario())
+    assert texts == ["frame", "whole"] and turns == [0, -1, 1, -1, 2, -1]
