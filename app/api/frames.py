@@ -33,7 +33,7 @@ NUMERIC_COLUMNS: tuple[tuple[str, int], ...] = (
     ("setpoint_yaw_rad", 4), ("setpoint_pitch_rad", 4), ("setpoint_roll_rad", 4),
 )
 _SCALE = np.array([10.0**decimals for _, decimals in NUMERIC_COLUMNS])
-#: Drones gathered between two yields of :func:`snapshot_frame_steps` (about a millisecond's work).
+#: Drones gathered between two yields of :func:`snapshot_frame_steps` (1–3 ms of work on these machines).
 FRAME_CHUNK = 200
 
 
