@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import os
 import socket
 import time
 from collections.abc import Callable
@@ -135,11 +134,11 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                 log.exception("after-batch step failed")
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self._transport = cast(asyncio.DatagramTransport, transport)  # uvloop's is not a subclass
+        self._transport = cast(asyncio.DatagramTransport, transport)  # SocketTransport is not a subclass
         sock = transport.get_extra_info("socket")
         self._batch = open_batch_sender(sock) if self._batch_calls else None
         if sock is not None:
-            self._reader = sock if isinstance(sock, socket.socket) else _duplicate(sock)
+            self._reader = sock if isinstance(sock, socket.socket) else None
             self._batch_reader = open_batch_receiver(self._reader) if self._batch_calls else None
             for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 try:
@@ -209,13 +208,19 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if self._after_batch is not None and not self._batch_scheduled:
             self._schedule_after_batch()
 
+    def _stepping(self) -> bool:
+        """Compute-on-report with no batch wait: each batch read is answered by the step at once."""
+        return self._after_batch is not None and not self._batch_wait_s
+
+    def _read_size(self) -> int:
+        return STEP_BATCH if self._stepping() else BATCH
+
     def readable(self) -> None:
         """The loop's call when the socket can be read (:mod:`app.net.sockettransport`): one batch
         of what waits, handled as a drain's; the loop calls again, after its timers, while more waits."""
         now_s = self._clock()
         if self._batch_reader is not None:
-            stepping = self._after_batch is not None and not self._batch_wait_s
-            self._drain_batches(self._batch_reader, now_s, STEP_BATCH if stepping else BATCH)
+            self._drain_batches(self._batch_reader, now_s, self._read_size())
         elif self._reader is not None:
             self._drain_each(self._reader, now_s, STEP_BATCH)
 
@@ -241,8 +246,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         empty, and what arrived during the step is the loop's to read (else, with reports arriving
         faster than one a step, a drain would always run to its budget)."""
         count = 0
-        stepping = self._after_batch is not None and not self._batch_wait_s
-        size = STEP_BATCH if stepping else BATCH
+        stepping, size = self._stepping(), self._read_size()
         while count < limit:
             now_s = self._clock()
             if count and now_s > until_s:
@@ -356,23 +360,10 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         return (str(sockname[0]), int(sockname[1])) if sockname else ("", 0)
 
     def close(self) -> None:
+        """Close the transport, and with it the socket the endpoint reads (its own)."""
         if self._transport is not None:
             self._transport.close()
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = self._batch_reader = None
-
-
-def _duplicate(sock: Any) -> socket.socket | None:
-    """A non-blocking socket on a duplicate of ``sock``'s descriptor (the loop's own socket object
-    does not read), or None if it cannot be made."""
-    try:
-        reader = socket.socket(fileno=os.dup(sock.fileno()))
-    except (OSError, AttributeError, ValueError) as exc:
-        log.warning("cannot drain the UDP socket directly: %s", exc)
-        return None
-    reader.setblocking(False)
-    return reader
+        self._reader = self._batch_reader = None
 
 
 async def open_endpoint(
