@@ -145,6 +145,7 @@ static int read_fields(Report *report)
     if (seq == NULL)
         return -1;
     Py_DECREF(seq); /* the report keeps it */
+    report->seq_object = seq;
     report->has_seq = seq != Py_None;
     if (report->has_seq) {
         report->seq = PyLong_CheckExact(seq) ? PyLong_AsLongLong(seq) : -1;

@@ -43,7 +43,7 @@ typedef struct {
     Py_ssize_t slot;
     long long reports, seq, command_seq, held_ms;
     int has_seq, has_echo;
-    PyObject *battery; /* borrowed from the report: None or an int */
+    PyObject *battery, *seq_object; /* borrowed from the report: None or an int each */
 } Report;
 
 static inline int get_long(PyObject *object, int name, long long *out)

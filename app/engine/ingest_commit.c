@@ -103,10 +103,8 @@ static int estimator_update(Batch *batch, Report *report)
             if (seq_delta(report->seq, before) <= 0)
                 return 0;
         }
-        PyObject *seq = PyObject_GetAttr(report->report, names[N_SEQ]);
-        if (seq == NULL)
-            return -1;
-        PyList_SetItem(group->newest_seq, report->slot, seq); /* steals the reference */
+        Py_INCREF(report->seq_object);
+        PyList_SetItem(group->newest_seq, report->slot, report->seq_object); /* steals the reference */
     }
     PyObject *entry = PyTuple_Pack(2, report->report, batch->now);
     if (entry == NULL)
