@@ -7,7 +7,7 @@
  * operations and their order are numpy's, so the states agree but for libm's rounding of the
  * trigonometric functions.
  *
- * state: (capacity, 33) float64, updated in place at the given slots (unique); slots: (n,) intp;
+ * state: (capacity, 34) float64, updated in place at the given slots (unique); slots: (n,) intp;
  * inbound: (n, 14) float64 (inbox.py's columns); settings: the EstimatorSettings used. */
 
 #define PY_SSIZE_T_CLEAN
@@ -16,7 +16,7 @@
 
 enum { POSITION = 0, VELOCITY = 3, ROTATION = 6, RATES = 9, READ_AT = 12, ANCHOR = 13, ANCHOR_AT = 16,
        ANCHOR_SEQ = 19, GYRO_RAW = 22, GYRO_BIAS = 25, LAST_AT = 28, LAST_SEQ = 29, PERIOD = 30,
-       ATTITUDE_AT = 31, ATTITUDE_SEQ = 32, WIDTH = 33 };
+       ATTITUDE_AT = 31, ATTITUDE_SEQ = 32, BIAS_SAMPLES = 33, WIDTH = 34 };
 enum { IN_POSITION = 0, IN_ROTATION = 3, IN_GYRO = 6, IN_ACCEL = 9, IN_TIME = 12, IN_SEQ = 13, IN_WIDTH = 14 };
 
 #define SEQ_MODULUS 4294967296.0
@@ -106,7 +106,8 @@ static void fold_gyro_bias(double *b, const double *in, double now, const Settin
     for (int c = 0; c < 3; c++)
         middle[c] = previous[c] + 0.5 * delta[c], rates[c] = delta[c] / elapsed;
     euler_rates_to_body(middle, rates, implied);
-    double alpha = elapsed / (elapsed + s->gyro_bias_tau_s);
+    double alpha = np_maximum(elapsed / (elapsed + s->gyro_bias_tau_s), 1.0 / (b[BIAS_SAMPLES] + 1.0));
+    b[BIAS_SAMPLES] += 1.0;
     for (int c = 0; c < 3; c++) {
         double bias = b[GYRO_BIAS + c];
         double learned = bias + alpha * (0.5 * (gyro[c] + previous_gyro[c]) - implied[c] - bias);

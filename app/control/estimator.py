@@ -112,9 +112,9 @@ _POSITION, _VELOCITY, _ROTATION, _RATES, _READ_AT = slice(0, 3), slice(3, 6), sl
 _READING = slice(0, 13)
 _ANCHOR, _ANCHOR_AT, _ANCHOR_SEQ = slice(13, 16), slice(16, 19), slice(19, 22)
 _GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
-_LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ = 28, 29, 30, 31, 32
+_LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ, _BIAS_SAMPLES = 28, 29, 30, 31, 32, 33
 _YAW = _ROTATION.start
-_WIDTH = 33
+_WIDTH = 34
 
 
 class FleetEstimator:
@@ -156,6 +156,7 @@ class FleetEstimator:
         row[:] = np.nan
         row[_VELOCITY] = 0.0
         row[_GYRO_BIAS] = 0.0
+        row[_BIAS_SAMPLES] = 0.0
         row[_PERIOD] = self.settings.report_period_s
         self._inbox.pop(slot, None)
         self._newest_seq[slot] = None
@@ -267,7 +268,11 @@ class FleetEstimator:
 
     def _fold_gyro_bias(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
         """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
-        minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``)."""
+        minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``),
+        and, until that many samples were taken, their plain mean: a mean of attitude changes is the
+        whole change over the whole time (its noise falls as 1/time, not as 1/√time), so the bias is
+        known within a couple of seconds of the first reports — before a take-off, where a rate error
+        would tilt a drone on a long link for a whole round trip."""
         settings = self.settings
         rotation, previous = inbound[:, IN_ROTATION], block[:, _ROTATION]
         gyro, previous_gyro = inbound[:, IN_GYRO], block[:, _GYRO_RAW]
@@ -290,10 +295,11 @@ class FleetEstimator:
         delta[:, 0] = np.mod(delta[:, 0] + math.pi, TWO_PI) - math.pi
         safe = np.where(usable, elapsed, 1.0)[:, None]
         implied = euler_rates_to_body(previous + 0.5 * delta, delta / safe)
-        bias = block[:, _GYRO_BIAS]
-        alpha = safe / (safe + settings.gyro_bias_tau_s)
+        bias, samples = block[:, _GYRO_BIAS], block[:, _BIAS_SAMPLES]
+        alpha = np.maximum(safe / (safe + settings.gyro_bias_tau_s), 1.0 / (samples + 1.0)[:, None])
         learned = clamp(bias + alpha * (0.5 * (gyro + previous_gyro) - implied - bias), -0.2, 0.2)
         np.copyto(bias, learned, where=usable[:, None])
+        np.add(samples, 1.0, out=samples, where=usable)
 
     def _fold_attitude(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
         measured = inbound[:, IN_ROTATION]

@@ -77,7 +77,7 @@ Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, "EstimatorSettings"],
 @functools.cache
 def compiled_fold() -> Fold | None:
     """``fold(state, slots, rows, settings)``: fold each row (:func:`report_rows`) into the row of
-    ``state`` (capacity, 33) of its slot, in place — what the estimator's numpy fold computes, to
+    ``state`` (capacity, 34) of its slot, in place — what the estimator's numpy fold computes, to
     within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
     module = compiled_module("app.control._fold")
     if module is None:

@@ -178,6 +178,22 @@ def test_gyro_bias_is_learned_from_the_rotation_readings() -> None:
     assert estimator.reading(slot)[0].rates_rad_s[0] == pytest.approx(true_rates, abs=0.002)
 
 
+def test_the_gyro_bias_is_known_within_two_seconds_of_the_first_reports() -> None:
+    """At rest, with R's and the gyro's white noise and a gyro turn-on bias: the mean of the first
+    samples has the bias within 2 s (the slow average alone would still be 60 % off)."""
+    estimator = FleetEstimator(1)
+    slot = np.zeros(1, dtype=np.intp)
+    rng = np.random.default_rng(8)
+    bias = np.array([0.02, -0.015, 0.01])
+    for seq in range(1, 41):
+        rotation = np.array([1.0, 0.0, 0.0]) + rng.normal(0.0, 0.002, 3)
+        gyro = bias + rng.normal(0.0, 0.005, 3)
+        report = SensorReport(rotation_rad=tuple(rotation), gyro_rad_s=tuple(gyro), seq=seq)
+        estimator.update(0, seq * 0.05, report)
+        learned = gyro - estimator.reading(slot)[0].rates_rad_s[0]
+    assert learned == pytest.approx(bias, abs=0.003)
+
+
 def test_the_compiled_and_python_inbox_rows_agree() -> None:
     from app.control import inbox
 
