@@ -1,9 +1,9 @@
 /* The latency predictor's replay of the commands in flight, compiled (app/control/predictor.py).
  *
  * predict() is what Predictor.predict does with numpy once it has the window of commands: the
- * spans each command of the window was in effect (_spans), the replay of the window through the
- * nominal model (_simulate: motor lag, thrust, inertia, drag, gravity) from the reading, and the
- * result with NaN wherever the reading had NaN. It goes drone by drone instead of command by
+ * spans each command of the window was in effect (nominalreplay.spans), the replay of the window
+ * through the nominal model (NominalReplay.simulate: motor lag, thrust, inertia, drag, gravity)
+ * from the reading, and the result with NaN wherever the reading had NaN. It goes drone by drone instead of command by
  * command, with the same operations in the same order on the same doubles — the integration steps
  * of each command are as many as the longest span of that age among all drones needs — so it gives
  * numpy's results to the last bit or so (only libm's exp, sin and cos may differ from numpy's by
@@ -14,7 +14,7 @@
  *                                        those to start from (derived where there is no gyro)
  *   sent_at                              (ages, n) newest command first (-inf: none)
  *   wrench                               (ages, 4, n) thrust, yaw, pitch, roll of each command
- *   start                                (n,) when the window starts; `now` when it ends
+ *   start, end                           (n,) when each drone's window starts and ends
  *   out_*                                (n, 3) the predicted state, written
  *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step
  *
@@ -36,7 +36,7 @@ typedef struct {
     double position[3], velocity[3], rotation[3], rates[3], applied[4];
 } Flight;
 
-/* Predictor._advance for one drone: one step of dt under a constant command. */
+/* NominalReplay._advance for one drone: one step of dt under a constant command. */
 static void advance(Flight *f, const double command[4], double dt, const Model *m)
 {
     double tau = m->tau, decay = 1.0 - exp(dt * (-1.0 / tau));
@@ -90,19 +90,19 @@ static void advance(Flight *f, const double command[4], double dt, const Model *
 }
 
 typedef struct {
-    const double *position, *velocity, *rotation, *given_rates, *rates, *sent_at, *wrench, *start;
-    double now, max_step, *inside, *out[4];
+    const double *position, *velocity, *rotation, *given_rates, *rates, *sent_at, *wrench, *start, *end;
+    double max_step, *inside, *out[4];
     Py_ssize_t n, ages;
     long long *pieces;
 } Window;
 
-/* The end of command `age`'s span for drone j (the newest one's is now). */
+/* The end of command `age`'s span for drone j (the newest one's is the window's end). */
 static double span_end(const Window *w, Py_ssize_t age, Py_ssize_t j)
 {
-    return age == 0 ? w->now : np_minimum(w->sent_at[(age - 1) * w->n + j], w->now);
+    return age == 0 ? w->end[j] : np_minimum(w->sent_at[(age - 1) * w->n + j], w->end[j]);
 }
 
-/* _spans' `inside` for every (age, drone), and each age's integration steps from its longest. */
+/* spans()' `inside` for every (age, drone), and each age's integration steps from its longest. */
 static void spans(Window *w)
 {
     for (Py_ssize_t age = 0; age < w->ages; age++) {
@@ -161,10 +161,10 @@ static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
         }
 }
 
-#define BUFFERS 12
+#define BUFFERS 13
 
-/* predict(position, velocity, rotation, given_rates, rates, sent_at, wrench, start, out_position,
- *         out_velocity, out_rotation, out_rates, now, n, ages, max_step, tau, inverse_inertia_yaw,
+/* predict(position, velocity, rotation, given_rates, rates, sent_at, wrench, start, end, out_position,
+ *         out_velocity, out_rotation, out_rates, n, ages, max_step, tau, inverse_inertia_yaw,
  *         _pitch, _roll, mass, drag_per_kg, gravity): given_rates are the reading's (NaN where it
  *         has none: the result's are NaN there too), rates those to start the replay from. */
 static PyObject *predict(PyObject *module, PyObject *args)
@@ -173,13 +173,13 @@ static PyObject *predict(PyObject *module, PyObject *args)
     Window w;
     Model m;
     memset(b, 0, sizeof(b));
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*w*w*w*w*dnndddddddd", &b[0], &b[1], &b[2], &b[3], &b[4],
-                          &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &b[11], &w.now, &w.n, &w.ages, &w.max_step, &m.tau,
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*w*w*w*w*nndddddddd", &b[0], &b[1], &b[2], &b[3], &b[4],
+                          &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &b[11], &b[12], &w.n, &w.ages, &w.max_step, &m.tau,
                           &m.inverse_inertia[0], &m.inverse_inertia[1], &m.inverse_inertia[2], &m.mass,
                           &m.drag_per_kg, &m.gravity))
         return NULL;
     Py_ssize_t n = w.n, ages = w.ages, cell = (Py_ssize_t)sizeof(double);
-    Py_ssize_t lengths[BUFFERS] = {3 * n, 3 * n, 3 * n, 3 * n, 3 * n, ages * n, ages * 4 * n, n,
+    Py_ssize_t lengths[BUFFERS] = {3 * n, 3 * n, 3 * n, 3 * n, 3 * n, ages * n, ages * 4 * n, n, n,
                                    3 * n, 3 * n, 3 * n, 3 * n};
     int fits = n >= 0 && ages > 0 && w.max_step > 0;
     for (int i = 0; fits && i < BUFFERS; i++)
@@ -193,9 +193,9 @@ static PyObject *predict(PyObject *module, PyObject *args)
         PyErr_NoMemory();
     } else {
         w.position = b[0].buf, w.velocity = b[1].buf, w.rotation = b[2].buf, w.given_rates = b[3].buf;
-        w.rates = b[4].buf, w.sent_at = b[5].buf, w.wrench = b[6].buf, w.start = b[7].buf;
+        w.rates = b[4].buf, w.sent_at = b[5].buf, w.wrench = b[6].buf, w.start = b[7].buf, w.end = b[8].buf;
         for (int field = 0; field < 4; field++)
-            w.out[field] = b[8 + field].buf;
+            w.out[field] = b[9 + field].buf;
         spans(&w);
         for (Py_ssize_t j = 0; j < n; j++)
             predict_drone(&w, j, &m);

@@ -25,8 +25,9 @@ from app.control.frames import c_floats, c_slots
 from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
-#: ``predict(reading, rates, sent_at, wrench, start, now_s)``: see :func:`compiled_replay`.
-Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, float], StateBatch]
+#: ``predict(reading, rates, sent_at, wrench, start, end_s)``: see :func:`compiled_replay`.
+Replay = Callable[[StateBatch, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray | float],
+                  StateBatch]
 Slots = NDArray[np.intp]
 #: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
 Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray, int, bool],
@@ -38,9 +39,10 @@ Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], boo
 def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | None:
     """For the nominal ``model`` (motor lag τ, 1/I yaw, 1/I pitch, 1/I roll, mass, drag per kg,
     gravity, as the predictor derives them), ``predict(reading, rates, sent_at, wrench, start,
-    now_s)`` is the state of each drone of ``reading`` (its body ``rates`` (n, 3) to start from, NaN for no
-    gyro) at ``now_s`` after the commands of its window — ``sent_at`` (ages, n) and ``wrench``
-    (ages, 4, n), newest first — from ``start`` (n,) on, in steps of at most ``max_step_s``.
+    end_s)`` is the state of each drone of ``reading`` (its body ``rates`` (n, 3) to start from, NaN for no
+    gyro) at ``end_s`` (n,) or one time for all, after the commands of its window — ``sent_at``
+    (ages, n) and ``wrench`` (ages, 4, n), newest first — from ``start`` (n,) on, in steps of at
+    most ``max_step_s``.
     ``None`` where the module was not built."""
     module = compiled_module("app.control._replay")
     if module is None:
@@ -48,12 +50,13 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
     kernel = module.predict
 
     def predict(reading: StateBatch, rates: FloatArray, sent_at: FloatArray, wrench: FloatArray,
-                start: FloatArray, now_s: float) -> StateBatch:
+                start: FloatArray, end_s: FloatArray | float) -> StateBatch:
         ages, n = sent_at.shape
         out = [np.empty((n, 3)) for _ in range(4)]
+        ends = np.full(n, end_s) if isinstance(end_s, float) else c_floats(end_s)
         kernel(c_floats(reading.position_m), c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
                c_floats(reading.rates_rad_s), c_floats(rates), c_floats(sent_at), c_floats(wrench),
-               c_floats(start), *out, now_s, n, ages, max_step_s, *model)
+               c_floats(start), ends, *out, n, ages, max_step_s, *model)
         return StateBatch(*out)
 
     return predict

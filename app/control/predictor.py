@@ -11,7 +11,6 @@ hover command, i.e. about constant velocity. Only the round trip is needed, not 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,12 +29,16 @@ from app.control.frames import (
     wrap_angle,
 )
 from app.control.mixer import Mixer
+from app.control.nominalreplay import MAX_STEP_S, NominalReplay, spans
+from app.control.rateobserver import RateBlend, RateObserver
 
 FloatArray = NDArray[np.float64]
 
 
 #: :meth:`Predictor._newer_count` reads a whole history at once up to this many entries.
 _GATHER_AT_ONCE = 4096
+#: How the gyro's rates are blended with the model's for long horizons, unless told otherwise.
+DEFAULT_BLEND = RateBlend()
 
 
 class Predictor:
@@ -47,20 +50,17 @@ class Predictor:
     """
 
     def __init__(
-        self, model: ControllerModel, capacity: int, *, history: int = 80, max_horizon_s: float = 1.5
+        self, model: ControllerModel, capacity: int, *, history: int = 80, max_horizon_s: float = 1.5,
+        rate_blend: RateBlend | None = DEFAULT_BLEND,
     ) -> None:
         self.model = model
         self.max_horizon_s = max_horizon_s
         self._history = history
         self._mixer = Mixer(model)
-        self._inverse_inertia = 1.0 / np.asarray(model.inertia_ypr_kg_m2, dtype=np.float64)[:, None]
         self._hover = np.array([model.weight_n, 0.0, 0.0, 0.0])
-        self._tau = max(model.motor_lag_s, 1e-6)
-        self._drag_per_kg = model.drag_n_s_m / model.mass_kg
+        self._replay = NominalReplay(model)
         #: The window's spans, replay and result compiled (app/control/_replay.c), or None: numpy.
-        self._compiled = compiled_replay(
-            (self._tau, *self._inverse_inertia[:, 0].tolist(), model.mass_kg, self._drag_per_kg,
-             model.gravity_m_s2), _MAX_STEP_S)
+        self._compiled = compiled_replay(self._replay.constants(), MAX_STEP_S)
         self._compiled_window = compiled_window()
         self._compiled_record = compiled_record(self._mixer.allocation, self._mixer.max_thrust_n,
                                                 self._mixer.curve_k)
@@ -74,6 +74,8 @@ class Predictor:
         #: slot's history, newest first, is in time order and :meth:`_newer_count` may stop early.
         self._in_order = True
         self._latest_sent_s = -math.inf
+        #: The gyro's rates blended with the model's for long horizons (None: the gyro's as they are).
+        self._observer = None if rate_blend is None else RateObserver(rate_blend, 0)
         self.grow(capacity)
 
     @property
@@ -99,6 +101,8 @@ class Predictor:
             self._euler_rates,
         )
         self._attitude, self._attitude_at, self._euler_rates = attitude, attitude_at, euler_rates
+        if self._observer is not None:
+            self._observer.grow(capacity)
 
     def reset(self, slot: int) -> None:
         """Forget one slot's command history and attitude memory."""
@@ -107,6 +111,8 @@ class Predictor:
         self._attitude[slot] = np.nan
         self._attitude_at[slot] = np.nan
         self._euler_rates[slot] = 0.0
+        if self._observer is not None:
+            self._observer.reset(slot)
 
     def record(self, slots: NDArray[np.intp], sent_at_s: float, motors_pct: FloatArray) -> None:
         """Remember the commands sent to ``slots`` at ``sent_at_s`` (motor percent, label order)."""
@@ -139,12 +145,26 @@ class Predictor:
         if not (horizon > 0).any():
             return reading
         start = now_s - horizon
-        sent_at, wrench = self._window(slots, start)
         rates = self._start_rates(slots, reading, now_s - age_s)
+        if self._observer is not None:
+            rates = self._observer.rates(slots, rates, now_s - age_s, now_s - total, horizon, self._carry)
+        sent_at, wrench = self._window(slots, start)
         if self._compiled is not None:
             return self._compiled(reading, rates, sent_at, wrench, start, now_s)
-        before, inside = _spans(sent_at, start, now_s)
-        return self._simulate(reading, rates, wrench, before, inside)
+        before, inside = spans(sent_at, start, now_s)
+        return self._replay.simulate(reading, rates, wrench, before, inside)
+
+    def _carry(self, slots: NDArray[np.intp], rates: FloatArray, from_s: FloatArray,
+               to_s: FloatArray) -> FloatArray:
+        """The body rates at ``to_s`` of drones that had ``rates`` at ``from_s`` (send times), under the
+        commands sent between: the replay's, which do not depend on the rest of the state."""
+        zeros = np.zeros_like(rates)
+        start = StateBatch(zeros, zeros, zeros, rates)
+        sent_at, wrench = self._window(slots, from_s)
+        if self._compiled is not None:
+            return self._compiled(start, rates, sent_at, wrench, from_s, to_s).rates_rad_s
+        before, inside = spans(sent_at, from_s, to_s)
+        return self._replay.simulate(start, rates, wrench, before, inside).rates_rad_s
 
     def _start_rates(self, slots: NDArray[np.intp], reading: StateBatch, read_at_s: FloatArray) -> FloatArray:
         """Body rates to start the replay from: the gyro's, else the attitude's change between the
@@ -214,181 +234,9 @@ class Predictor:
                 return age
         return self._history
 
-    def _simulate(
-        self,
-        reading: StateBatch,
-        rates: FloatArray,
-        wrench: FloatArray,
-        before: FloatArray,
-        inside: FloatArray,
-    ) -> StateBatch:
-        """Replay the commands, oldest first: ``before`` (ages, n) seconds of each only move the
-        motors' lag state, ``inside`` seconds of each also move the drone."""
-        flight = _Flight(reading, rates, wrench[-1])
-        leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
-        longest: list[float] = inside.max(axis=1).tolist()
-        lead_decay = 1.0 - np.exp(-before / self._tau) if any(leads) else before
-        for age in range(wrench.shape[0] - 1, -1, -1):
-            command = wrench[age]
-            if leads[age]:
-                gap = command - flight.applied
-                gap *= lead_decay[age]
-                flight.applied += gap
-            if longest[age] <= 0.0:
-                continue
-            pieces = max(1, math.ceil(longest[age] / _MAX_STEP_S))
-            step = self._step(command, inside[age] / pieces)
-            for _ in range(pieces):
-                self._advance(flight, step)
-        return flight.result(reading)
-
-    def _step(self, command: FloatArray, dt: FloatArray) -> _Step:
-        """What every step of one command's span shares (the step ``dt`` (n,) is the same)."""
-        tau = self._tau
-        decay = 1.0 - np.exp(dt * (-1.0 / tau))
-        return _Step(
-            dt=dt,
-            half_dt=0.5 * dt,
-            decay=decay,
-            tau_decay=tau * decay,
-            tau_dt=tau * dt,
-            command=command,
-            command_dt=command * dt,
-            half_dt2_command=(0.5 * dt * dt) * command[1:],
-            lift_divisor=self.model.mass_kg * np.maximum(dt, 1e-9),
-            drag_divisor=1.0 + self._drag_per_kg * dt,
-        )
-
-    def _advance(self, flight: _Flight, step: _Step) -> None:
-        """One step of the nominal model under a constant command; the lagged wrench is integrated
-        exactly (once for rates and velocity, twice for the attitude)."""
-        gap = step.command - flight.applied
-        lag_area = gap * step.tau_decay
-        once = step.command_dt - lag_area
-        twice = step.half_dt2_command - gap[1:] * step.tau_dt
-        twice += lag_area[1:] * self._tau
-        flight.applied += gap * step.decay
-        body = flight.rates * step.dt
-        body += twice * self._inverse_inertia
-        turn = _euler_rates(flight.rotation, body)
-        middle = 0.5 * turn
-        middle += flight.rotation
-        flight.rotation += turn
-        flight.rates += once[1:] * self._inverse_inertia
-        accel = _thrust_direction(middle)
-        accel *= once[0] / step.lift_divisor
-        accel[1] -= self.model.gravity_m_s2
-        previous = flight.velocity
-        velocity = accel * step.dt
-        velocity += previous
-        velocity /= step.drag_divisor
-        flight.position += (previous + velocity) * step.half_dt
-        flight.velocity = velocity
-
-
-class _Step(NamedTuple):
-    """Per-row constants of the steps that replay one command ((n,), or (components, n))."""
-
-    dt: FloatArray
-    half_dt: FloatArray
-    decay: FloatArray
-    tau_decay: FloatArray
-    tau_dt: FloatArray
-    command: FloatArray
-    command_dt: FloatArray
-    half_dt2_command: FloatArray
-    lift_divisor: FloatArray
-    drag_divisor: FloatArray
-
-
-class _Flight:
-    """The state being replayed, component-major (3, n) (mutable scratch of :meth:`Predictor._simulate`)."""
-
-    def __init__(self, reading: StateBatch, rates: FloatArray, applied: FloatArray) -> None:
-        columns = np.concatenate((reading.position_m, reading.velocity_m_s, reading.rotation_rad), axis=1).T
-        start = np.ascontiguousarray(columns)
-        if not np.isfinite(start).all():
-            np.nan_to_num(start, copy=False)
-        self.position, self.velocity, self.rotation = start[0:3], start[3:6], start[6:9]
-        self.has_gyro = rows_finite(rates)
-        self.rates = np.where(self.has_gyro, rates.T, 0.0)
-        self.applied = applied.copy()
-
-    def result(self, reading: StateBatch) -> StateBatch:
-        """The replayed state, (n, 3) again, NaN wherever ``reading`` was."""
-        self.rotation[0] = wrap_angle(self.rotation[0])
-        rates = np.where(self.has_gyro[:, None], self.rates.T, math.nan)
-        given = reading.position_m + reading.velocity_m_s
-        given += reading.rotation_rad
-        given += reading.rates_rad_s
-        if not np.isnan(given).any():  # NaN anywhere in the reading makes its sum NaN there
-            return StateBatch(self.position.T, self.velocity.T, self.rotation.T, rates)
-        return StateBatch(
-            _nan_where(reading.position_m, self.position.T),
-            _nan_where(reading.velocity_m_s, self.velocity.T),
-            _nan_where(reading.rotation_rad, self.rotation.T),
-            _nan_where(reading.rates_rad_s, rates),
-        )
-
 
 #: Commands replayed before the window only to settle the motors' lag state.
 _LAG_WARMUP = 3
-#: Longest single integration step of the replay.
-_MAX_STEP_S = 0.025
-
-
-def _spans(sent_at: FloatArray, start: FloatArray, now_s: float) -> tuple[FloatArray, FloatArray]:
-    """Per command (ages, n) of the window: seconds it was in effect before ``start`` (motor lag
-    only; at most 1000 for a command with no send time) and between ``start`` and ``now_s``."""
-    ends = np.empty_like(sent_at)
-    ends[0] = now_s
-    np.minimum(sent_at[:-1], now_s, out=ends[1:])
-    with np.errstate(invalid="ignore"):
-        inside = ends - np.maximum(sent_at, start)
-        before = np.minimum(ends, start) - sent_at
-    np.maximum(inside, 0.0, out=inside)
-    np.maximum(before, 0.0, out=before)
-    if not np.isfinite(inside).all():
-        inside = np.nan_to_num(inside)
-    if not np.isfinite(before).all():
-        before = np.nan_to_num(before, posinf=1e3)
-    return before, inside
-
-
-def _nan_where(given: FloatArray, new: FloatArray) -> FloatArray:
-    """``new`` with NaN wherever ``given`` is NaN."""
-    missing = np.isnan(given)
-    return np.where(missing, math.nan, new) if missing.any() else new
-
-
-def _euler_rates(rotation: FloatArray, body: FloatArray) -> FloatArray:
-    """:func:`~app.control.frames.body_to_euler_rates`, component-major: (3, n) → (3, n)."""
-    cosines, sines = np.cos(rotation[1:]), np.sin(rotation[1:])
-    cp, sp, cr, sr = np.maximum(cosines[0], 1e-3), sines[0], cosines[1], sines[1]
-    rates = np.empty_like(body)
-    yaw = rates[0]
-    np.multiply(cr, body[0], out=yaw)
-    yaw -= sr * body[1]
-    yaw /= cp
-    np.multiply(sr, body[0], out=rates[1])
-    rates[1] += cr * body[1]
-    np.multiply(sp, yaw, out=rates[2])
-    np.subtract(body[2], rates[2], out=rates[2])
-    return rates
-
-
-def _thrust_direction(rotation: FloatArray) -> FloatArray:
-    """World direction of body +y (the thrust) for (3, n) yaw, pitch, roll, as (3, n)."""
-    (cy, cp, cr), (sy, sp, sr) = np.cos(rotation), np.sin(rotation)
-    direction = np.empty_like(rotation)
-    np.multiply(cy, sp, out=direction[0])
-    direction[0] *= cr
-    np.subtract(sy * sr, direction[0], out=direction[0])
-    np.multiply(cp, cr, out=direction[1])
-    np.multiply(sy, sp, out=direction[2])
-    direction[2] *= cr
-    direction[2] += cy * sr
-    return direction
 
 
 def predict_state(state: StateBatch, delay_s: FloatArray) -> StateBatch:

@@ -76,3 +76,15 @@ def test_table_rows_carry_the_paper_and_our_median() -> None:
     assert row.yaw_settle_min_s is not None and row.yaw_settle_s is not None
     assert row.yaw_settle_min_s <= row.yaw_settle_s <= (row.yaw_settle_max_s or 0.0)
     assert "| 0 | 0 | 0 | Pass | 4.27 |" in markdown_table([row])
+
+
+def test_800_ms_with_5_pct_loss_hovers() -> None:
+    """Table 2's hardest row, on two drones of one world: a round trip of 1.6 s leaves the replay's
+    start rates and the gyro's bias at take-off to tilt the drone for a whole round trip, and the
+    hover window (60 s after 15 s to climb) still holds it within the 0.5 m the table allows."""
+    cases = [NetworkCase(800.0, 5.0, 0.0)] * 2
+    outcomes = run_cases(cases, [1, 2], EvalConfig(yaw_window_s=1.0), world_seed=1)
+    for outcome in outcomes:
+        result = outcome.result
+        assert result.hover_pass and not result.ground_contact
+        assert result.max_drift_m < 0.5 and result.max_tilt_deg < 3.0
