@@ -146,7 +146,7 @@ class Predictor:
             return reading
         start = now_s - horizon
         rates = self._start_rates(slots, reading, now_s - age_s)
-        if self._observer is not None:
+        if self._observer is not None and self._observer.blends(horizon):
             rates = self._observer.rates(slots, rates, now_s - age_s, now_s - total, horizon, self._carry)
         sent_at, wrench = self._window(slots, start)
         if self._compiled is not None:

@@ -68,6 +68,10 @@ class RateObserver:
         self._heard_at[slot] = np.nan
         self._read_at[slot] = np.nan
 
+    def blends(self, horizon_s: FloatArray) -> bool:
+        """Whether any replay of ``horizon_s`` is long enough to start from blended rates."""
+        return bool(horizon_s.max(initial=0.0) > self.settings.knee_s)
+
     def gains(self, horizon_s: FloatArray) -> FloatArray:
         """The gyro's share (n,) for replays of ``horizon_s``."""
         settings = self.settings
@@ -78,7 +82,7 @@ class RateObserver:
         """The rates (n, 3) to start each replay from: ``measured`` (the gyro's, NaN for none) where
         the horizon is short, else the blend, updated once per reading (``heard_at_s``: when it
         arrived; ``read_at_s``: its time in send time)."""
-        if not (horizon_s > self.settings.knee_s).any():
+        if not self.blends(horizon_s):
             return measured
         gain = self.gains(horizon_s)
         rows = np.flatnonzero((gain < 1.0) & rows_finite(measured) & np.isfinite(read_at_s))
