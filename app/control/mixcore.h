@@ -1,7 +1,8 @@
 /* The mixer of the compiled cascade (app/control/_cascade.c; app/control/mixer.py, Mixer.mix):
  * the allocation's pseudo-inverse applied motor by motor, with the same desaturation — tilt
  * scaled only if it cannot fit at any collective, the collective shifted so tilt and yaw fit, yaw
- * scaled if it still cannot — and the thrust curve's inverse. */
+ * scaled to the most that fits at some collective if it still cannot — and the thrust curve's
+ * inverse. */
 
 #ifndef DUMBDRONE_MIXCORE_H
 #define DUMBDRONE_MIXCORE_H
@@ -18,6 +19,21 @@ static void extremes(const double *values, Py_ssize_t count, double *low, double
     }
 }
 
+/* Mixer._yaw_room for one drone: the largest yaw scale in [0, 1] at which some collective fits
+ * (pairs of motors closing by no more than EPS_N, or already filled by the tilt, do not limit it). */
+static double yaw_room(const Fleet *f, const double *tilt, const double *yaw)
+{
+    Py_ssize_t m = f->motors;
+    double room = INFINITY;
+    for (Py_ssize_t j = 0; j < m; j++)
+        for (Py_ssize_t k = 0; k < m; k++) {
+            double spread = tilt[j] - tilt[k], closing = yaw[j] - yaw[k];
+            double limit = closing > EPS_N ? np_maximum(f->max_thrust - spread, 0.0) / closing : INFINITY;
+            room = np_minimum(room, limit);
+        }
+    return bound(room, 0.0, 1.0);
+}
+
 /* Mixer._fit for one drone: the collective per motor and the yaw scale. */
 static double fit(const Fleet *f, double wanted, const double *tilt, const double *yaw, double *yaw_scale)
 {
@@ -30,18 +46,12 @@ static double fit(const Fleet *f, double wanted, const double *tilt, const doubl
     *yaw_scale = 1.0;
     if (low <= high)
         return bound(wanted, low, high);
-    extremes(tilt, m, &lowest, &highest);
-    double middle = bound(0.5 * (low + high), -lowest, top - highest), room = INFINITY;
-    for (Py_ssize_t k = 0; k < m; k++) {
-        double motor_room = yaw[k] > 0 ? (top - middle - tilt[k]) / yaw[k]
-                                       : (yaw[k] < 0 ? (middle + tilt[k]) / -yaw[k] : INFINITY);
-        room = k == 0 ? motor_room : np_minimum(room, motor_room);
-    }
-    *yaw_scale = bound(room, 0.0, 1.0);
+    *yaw_scale = yaw_room(f, tilt, yaw);
     for (Py_ssize_t k = 0; k < m; k++)
         both[k] = tilt[k] + *yaw_scale * yaw[k];
     extremes(both, m, &lowest, &highest);
-    return bound(wanted, np_minimum(-lowest, middle), np_maximum(top - highest, middle));
+    low = -lowest, high = top - highest;
+    return bound(wanted, low, np_maximum(low, high));
 }
 
 /* Mixer.thrust_to_pct of one motor. */

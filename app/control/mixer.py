@@ -7,7 +7,9 @@ A +yaw +pitch +roll, B −yaw +pitch −roll, C −yaw −pitch +roll, D +yaw �
 
 Desaturation (vectorised, PX4-style): roll/pitch are scaled only if they cannot fit at any
 collective; the collective is shifted down or up so that roll/pitch and yaw fit; if yaw still
-cannot fit it is scaled. Per axis, the result says which way each could not be applied.
+cannot fit it is scaled to the most that fits at some collective (an exact bound, so the yaw
+given up moves continuously with the tilt). Per axis, the result says which way each could not
+be applied.
 """
 
 from __future__ import annotations
@@ -113,28 +115,33 @@ class Mixer:
         self, wanted: FloatArray, tilt: FloatArray, yaw: FloatArray
     ) -> tuple[FloatArray, FloatArray | None]:
         """Collective per motor and yaw scale (both (n,)): the collective nearest ``wanted`` at
-        which tilt and yaw fit; if there is none, the yaw scale that fits around the collective
-        placed best for yaw. ``tilt`` and ``yaw`` are (motors, n). The yaw scale is None where
-        every row fits (all 1)."""
+        which tilt and yaw fit; if there is none, the largest yaw scale at which some collective
+        fits (:meth:`_yaw_room`) and the collective nearest ``wanted`` there. ``tilt`` and ``yaw``
+        are (motors, n). The yaw scale is None where every row fits (all 1)."""
         top = self.max_thrust_n
-        tilt_low, tilt_high = -tilt.min(axis=0), top - tilt.max(axis=0)
         both = tilt + yaw
         low, high = -both.min(axis=0), top - both.max(axis=0)
         fits = low <= high
         if fits.all():
             return clamp(wanted, low, high), None
-        middle = clamp(0.5 * (low + high), tilt_low, tilt_high)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(
-                yaw > 0, (top - middle - tilt) / yaw, np.where(yaw < 0, (middle + tilt) / -yaw, np.inf)
-            )
-        yaw_scale = np.where(fits, 1.0, clamp(room.min(axis=0), 0.0, 1.0))
+        yaw_scale = np.where(fits, 1.0, self._yaw_room(tilt, yaw))
         scaled = tilt + yaw_scale * yaw
         low, high = -scaled.min(axis=0), top - scaled.max(axis=0)
-        collective = np.where(
-            fits, clamp(wanted, low, high), clamp(wanted, np.minimum(low, middle), np.maximum(high, middle))
-        )
-        return collective, yaw_scale
+        return clamp(wanted, low, np.maximum(low, high)), yaw_scale
+
+    def _yaw_room(self, tilt: FloatArray, yaw: FloatArray) -> FloatArray:
+        """The largest s in [0, 1] (n,) at which tilt + s·yaw spans no more than a motor's range:
+        for every pair of motors j, k, (t_j − t_k) + s·(y_j − y_k) ≤ top. Exact where the range
+        is tight (a tilt that fills it, whose extreme motors push yaw the same way, keeps all the
+        yaw a shifted collective allows), so the scale moves continuously with the tilt. A pair
+        whose yaw parts differ by no more than ``_EPS_N`` (two motors spinning the same way, up to
+        the pseudo-inverse's rounding) does not limit it, nor does a pair the tilt alone fills."""
+        spread = tilt[:, None, :] - tilt[None, :, :]
+        closing = yaw[:, None, :] - yaw[None, :, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.maximum(self.max_thrust_n - spread, 0.0)
+            bound = np.where(closing > _EPS_N, room / closing, np.inf)
+        return clamp(bound.min(axis=(0, 1)), 0.0, 1.0)
 
     def thrust_to_pct(self, thrust_n: FloatArray) -> FloatArray:
         """Invert thrust = max·(k·u² + (1−k)·u) for u, as percent in [0, 100]."""

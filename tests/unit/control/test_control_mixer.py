@@ -82,6 +82,22 @@ def test_yaw_gives_way_before_roll_and_pitch() -> None:
     assert mix.saturation[0, YAW] == 1 and mix.saturation[0, PITCH] == 0
 
 
+def test_a_tilt_that_fills_the_motor_range_keeps_the_yaw_a_shifted_collective_allows() -> None:
+    """Pitch and roll together load motor A most and D least, and both push +yaw: with the tilt
+    growing past what the motors can span (then scaled to span it exactly), a small +yaw still
+    fits by moving the collective — it must not be kept or dropped on the tilt's last bit."""
+    model = quad_model()
+    mixer = Mixer(model)
+    yaw_n_m = 0.05
+    limit_n_m = model.max_thrust_per_motor_n / (4.0 * np.abs(mixer.mixing[0, PITCH]))  # A − D = top
+    delivered = []
+    for torque in np.linspace(0.95, 1.05, 201) * limit_n_m:
+        mix = mixer.mix(np.array([[model.weight_n, yaw_n_m, torque, torque]]))
+        delivered.append(mix.wrench[0, YAW])
+    assert min(delivered) == pytest.approx(yaw_n_m, rel=1e-6)
+    assert max(delivered) == pytest.approx(yaw_n_m, rel=1e-6)
+
+
 def test_impossible_roll_is_scaled_and_flagged_and_negative_thrust_raised() -> None:
     model = quad_model()
     mixer = Mixer(model)
