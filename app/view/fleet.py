@@ -1,8 +1,9 @@
 """The fleet as arrays for the 3D view, read from the registry's last sensor readings.
 
-One pass over the drone records copies the reading tuples into one flat list of floats (no object
-per drone); every conversion after that is numpy over the whole fleet. Drones that have left
-(``D``) or have not reported a position (``T``) yet are not drawn.
+One pass over the drone records copies the readings' numbers into one table — compiled
+(``app/view/_gather.c``) where the install built it, else a Python loop into a flat list of
+floats (no object per drone); every conversion after that is numpy over the whole fleet. Drones
+that have left (``D``) or have not reported a position (``T``) yet are not drawn.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from numpy.typing import NDArray
 
 from app.fleet.drone import DroneRecord
 from app.fleet.modes import Mode
-from app.view.colours import MODE_INDEX, fleet_colours
+from app.view.colours import MODE_INDEX, MODE_ORDER, fleet_colours
 from app.view.frames import attitude_wxyz, wire_to_zup
+from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 _LEVEL = (0.0, 0.0, 0.0)
@@ -61,10 +63,19 @@ def _flat_readings(drones: Iterable[DroneRecord]) -> list[float]:
     return flat
 
 
+def fleet_table(drones: Iterable[DroneRecord]) -> FloatArray:
+    """(drawn, 9): id, mode index, battery % (NaN: none), position, rotation of each drawn drone."""
+    module = compiled_module("app.view._gather")
+    if module is not None:
+        packed = module.rows(drones, MODE_ORDER, Mode.DISCONNECTED)
+        return np.frombuffer(packed, dtype=np.float64).reshape(-1, _COLUMNS)
+    flat = _flat_readings(drones)
+    return np.fromiter(flat, dtype=np.float64, count=len(flat)).reshape(-1, _COLUMNS)
+
+
 def gather_fleet(drones: Iterable[DroneRecord]) -> FleetArrays:
     """The drawable drones of ``drones`` (in their order) as arrays."""
-    flat = _flat_readings(drones)
-    table = np.fromiter(flat, dtype=np.float64, count=len(flat)).reshape(-1, _COLUMNS)
+    table = fleet_table(drones)
     table = table[np.isfinite(table[:, 3:6]).all(axis=1)]
     if table.shape[0] == 0:
         return empty_fleet()
