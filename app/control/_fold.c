@@ -20,6 +20,7 @@ enum { POSITION = 0, VELOCITY = 3, ROTATION = 6, RATES = 9, READ_AT = 12, ANCHOR
 enum { IN_POSITION = 0, IN_ROTATION = 3, IN_GYRO = 6, IN_ACCEL = 9, IN_TIME = 12, IN_SEQ = 13, IN_WIDTH = 14 };
 
 #define SEQ_MODULUS 4294967296.0
+#define BIAS_PRIOR 2.0 /* estimator.py's _BIAS_PRIOR */
 #define HALF_SEQ 2147483648.0
 #define TWO_PI (2.0 * M_PI)
 
@@ -106,7 +107,8 @@ static void fold_gyro_bias(double *b, const double *in, double now, const Settin
     for (int c = 0; c < 3; c++)
         middle[c] = previous[c] + 0.5 * delta[c], rates[c] = delta[c] / elapsed;
     euler_rates_to_body(middle, rates, implied);
-    double alpha = np_maximum(elapsed / (elapsed + s->gyro_bias_tau_s), 1.0 / (b[BIAS_SAMPLES] + 1.0));
+    double first_mean = 1.0 / (b[BIAS_SAMPLES] + BIAS_PRIOR + 1.0);
+    double alpha = np_maximum(elapsed / (elapsed + s->gyro_bias_tau_s), first_mean);
     b[BIAS_SAMPLES] += 1.0;
     for (int c = 0; c < 3; c++) {
         double bias = b[GYRO_BIAS + c];

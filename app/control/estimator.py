@@ -115,6 +115,8 @@ _GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
 _LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ, _BIAS_SAMPLES = 28, 29, 30, 31, 32, 33
 _YAW = _ROTATION.start
 _WIDTH = 34
+#: The gyro bias's first mean counts this many samples of no bias before the first one.
+_BIAS_PRIOR = 2.0
 
 
 class FleetEstimator:
@@ -269,10 +271,11 @@ class FleetEstimator:
     def _fold_gyro_bias(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
         """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
         minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``),
-        and, until that many samples were taken, their plain mean: a mean of attitude changes is the
-        whole change over the whole time (its noise falls as 1/time, not as 1/√time), so the bias is
-        known within a couple of seconds of the first reports — before a take-off, where a rate error
-        would tilt a drone on a long link for a whole round trip."""
+        and, while it has taken fewer samples than that average spans, their mean (after two samples
+        of no bias, so that one noisy first difference is not taken whole): a mean of attitude changes
+        is the whole change over the whole time (its noise falls as 1/time, not as 1/√time), so the
+        bias is known within a couple of seconds of the first reports — before a take-off, where a
+        rate error would tilt a drone on a long link for a whole round trip."""
         settings = self.settings
         rotation, previous = inbound[:, IN_ROTATION], block[:, _ROTATION]
         gyro, previous_gyro = inbound[:, IN_GYRO], block[:, _GYRO_RAW]
@@ -296,7 +299,8 @@ class FleetEstimator:
         safe = np.where(usable, elapsed, 1.0)[:, None]
         implied = euler_rates_to_body(previous + 0.5 * delta, delta / safe)
         bias, samples = block[:, _GYRO_BIAS], block[:, _BIAS_SAMPLES]
-        alpha = np.maximum(safe / (safe + settings.gyro_bias_tau_s), 1.0 / (samples + 1.0)[:, None])
+        first_mean = 1.0 / (samples + _BIAS_PRIOR + 1.0)
+        alpha = np.maximum(safe / (safe + settings.gyro_bias_tau_s), first_mean[:, None])
         learned = clamp(bias + alpha * (0.5 * (gyro + previous_gyro) - implied - bias), -0.2, 0.2)
         np.copyto(bias, learned, where=usable[:, None])
         np.add(samples, 1.0, out=samples, where=usable)

@@ -6,6 +6,9 @@ the server sent over the last ``age_s + rtt_s`` seconds (each applied rtt/2 afte
 the predictor re-plays that stretch of its command history through the nominal model (motor lag,
 thrust, inertia, drag, gravity) starting from the reading. With no history it falls back to a
 hover command, i.e. about constant velocity. Only the round trip is needed, not how it splits.
+On a long horizon the replay starts from the gyro's rates blended with the model's own
+(:mod:`app.control.rateobserver`): carried through that long a replay, the gyro's noise alone
+would tilt the prediction.
 """
 
 from __future__ import annotations

@@ -191,7 +191,7 @@ def test_the_gyro_bias_is_known_within_two_seconds_of_the_first_reports() -> Non
         report = SensorReport(rotation_rad=tuple(rotation), gyro_rad_s=tuple(gyro), seq=seq)
         estimator.update(0, seq * 0.05, report)
         learned = gyro - estimator.reading(slot)[0].rates_rad_s[0]
-    assert learned == pytest.approx(bias, abs=0.003)
+    assert learned == pytest.approx(bias, abs=0.004)
 
 
 def test_the_compiled_and_python_inbox_rows_agree() -> None:
