@@ -64,14 +64,19 @@ static inline int get_long(PyObject *object, int name, long long *out)
     return 0;
 }
 
-static inline int set_long(PyObject *object, int name, long long value)
+/* Set attribute `name` to `number`, a new reference it takes (NULL: the failed making of one). */
+static inline int set_new(PyObject *object, int name, PyObject *number)
 {
-    PyObject *number = PyLong_FromLongLong(value);
     if (number == NULL)
         return -1;
     int failed = PyObject_SetAttr(object, names[name], number);
     Py_DECREF(number);
     return failed;
+}
+
+static inline int set_long(PyObject *object, int name, long long value)
+{
+    return set_new(object, name, PyLong_FromLongLong(value));
 }
 
 static inline int add_long(PyObject *object, int name, long long amount)
@@ -85,12 +90,7 @@ static inline int add_long(PyObject *object, int name, long long amount)
 
 static inline int set_double(PyObject *object, int name, double value)
 {
-    PyObject *number = PyFloat_FromDouble(value);
-    if (number == NULL)
-        return -1;
-    int failed = PyObject_SetAttr(object, names[name], number);
-    Py_DECREF(number);
-    return failed;
+    return set_new(object, name, PyFloat_FromDouble(value));
 }
 
 static inline long long seq_delta(long long newer, long long older)
