@@ -3,11 +3,11 @@
  * predict() is what Predictor.predict does with numpy once it has the window of commands: the
  * spans each command of the window was in effect (nominalreplay.spans), the replay of the window
  * through the nominal model (NominalReplay.simulate: motor lag, thrust, inertia, drag, gravity)
- * from the reading, and the result with NaN wherever the reading had NaN. It goes drone by drone instead of command by
- * command, with the same operations in the same order on the same doubles — the integration steps
- * of each command are as many as the longest span of that age among all drones needs — so it gives
- * numpy's results to the last bit or so (only libm's exp, sin and cos may differ from numpy's by
- * an ulp). Every array is C-contiguous float64:
+ * from the reading, and the result with NaN wherever the reading had NaN. It goes drone by drone
+ * instead of command by command, with the same operations in the same order on the same doubles —
+ * the integration steps of each command are as many as the longest span of that age among all
+ * drones needs — so it gives numpy's results to the last bit or so (only libm's exp, sin and cos
+ * may differ from numpy's by an ulp). Every array is C-contiguous float64:
  *
  *   position, velocity, rotation         (n, 3) the reading
  *   given_rates, rates                   (n, 3) the reading's body rates (NaN: no gyro), and

@@ -148,9 +148,10 @@ class Predictor:
         if not (horizon > 0).any():
             return reading
         start = now_s - horizon
-        rates = self._start_rates(slots, reading, now_s - age_s)
+        heard_at_s = now_s - age_s
+        rates = self._start_rates(slots, reading, heard_at_s)
         if self._observer is not None and self._observer.blends(horizon):
-            rates = self._observer.rates(slots, rates, now_s - age_s, now_s - total, horizon, self._carry)
+            rates = self._observer.rates(slots, rates, heard_at_s, now_s - total, horizon, self._carry)
         sent_at, wrench = self._window(slots, start)
         if self._compiled is not None:
             return self._compiled(reading, rates, sent_at, wrench, start, now_s)

@@ -82,8 +82,6 @@ class RateObserver:
         """The rates (n, 3) to start each replay from: ``measured`` (the gyro's, NaN for none) where
         the horizon is short, else the blend, updated once per reading (``heard_at_s``: when it
         arrived; ``read_at_s``: its time in send time)."""
-        if not self.blends(horizon_s):
-            return measured
         gain = self.gains(horizon_s)
         rows = np.flatnonzero((gain < 1.0) & rows_finite(measured) & np.isfinite(read_at_s))
         if rows.size == 0:
