@@ -2,7 +2,8 @@
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
-app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), and the engine's
+app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the outbound log's bookkeeping
+(app/fleet/_outbound.c), and the engine's
 handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
@@ -42,6 +43,7 @@ setup(ext_modules=[
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.view._gather", ["app/view/_gather.c"], optional=True),
+    Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
               depends=["app/engine/ingest.h"], libraries=["m"], extra_compile_args=NUMPY_ROUNDING,
               optional=True),

@@ -20,7 +20,7 @@
  *
  * Arrays, one tuple of them in this order (C-contiguous; float64 unless said; `cap` slots, `n`
  * rows, `m` motors):
- *   banks        four times params (8, cap, 3), state (9, cap, 3) updated, periods (3,): the
+ *   banks        four times params (cap, 3, 8), state (cap, 3, 9) updated, periods (3,): the
  *                position, velocity, attitude and rate banks
  *   fleet        max_speed (cap,), position_braking (cap, 2), attitude_braking (cap, 3), the
  *                derivative's last attitude (cap, 3), held time (cap,) and rates (cap, 3) updated,
@@ -281,18 +281,18 @@ static int buffers_fit(const Py_buffer *b, Py_ssize_t cap, Py_ssize_t n, Py_ssiz
     return 1;
 }
 
-static Bank bank_of(const Py_buffer *b, int first, const int *uses, Py_ssize_t cap)
+static Bank bank_of(const Py_buffer *b, int first, const int *uses)
 {
-    Bank bank = {b[first].buf, b[first + 2].buf, b[first + 1].buf, cap * 3, {uses[0], uses[1], uses[2]}};
+    Bank bank = {b[first].buf, b[first + 2].buf, b[first + 1].buf, {uses[0], uses[1], uses[2]}};
     return bank;
 }
 
-static void fill(Fleet *f, Batch *batch, const Py_buffer *b, const int uses[12], Py_ssize_t cap, Py_ssize_t n)
+static void fill(Fleet *f, Batch *batch, const Py_buffer *b, const int uses[12], Py_ssize_t n)
 {
-    f->position = bank_of(b, B_POSITION_BANK, uses, cap);
-    f->velocity = bank_of(b, B_VELOCITY_BANK, uses + 3, cap);
-    f->attitude = bank_of(b, B_ATTITUDE_BANK, uses + 6, cap);
-    f->rate = bank_of(b, B_RATE_BANK, uses + 9, cap);
+    f->position = bank_of(b, B_POSITION_BANK, uses);
+    f->velocity = bank_of(b, B_VELOCITY_BANK, uses + 3);
+    f->attitude = bank_of(b, B_ATTITUDE_BANK, uses + 6);
+    f->rate = bank_of(b, B_RATE_BANK, uses + 9);
     f->max_speed = b[B_MAX_SPEED].buf, f->position_braking = b[B_POSITION_BRAKING].buf;
     f->attitude_braking = b[B_ATTITUDE_BRAKING].buf, f->last = b[B_LAST].buf, f->held = b[B_HELD].buf;
     f->derived = b[B_DERIVED].buf, f->max_tilt = b[B_MAX_TILT].buf, f->tan_max_tilt = b[B_TAN_MAX_TILT].buf;
@@ -354,7 +354,7 @@ static PyObject *compute(PyObject *module, PyObject *args)
     if (distinct < 0)
         goto done;
     if (distinct) {
-        fill(&f, &batch, b, uses, cap, n);
+        fill(&f, &batch, b, uses, n);
         for (Py_ssize_t row = 0; row < n; row++)
             control_row(&f, &batch, row);
     }

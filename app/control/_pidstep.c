@@ -6,8 +6,8 @@
  * usable keeps its old state. Every new state is computed from the old before any is stored, as
  * numpy does (a slot given twice gets its last row's).
  *
- * Arrays (C-contiguous float64 unless said): params (8, capacity, axes), state (9, capacity, axes)
- * updated in place for the given slots, slots (n,) intp, new (9, n, axes) written, measurement and
+ * Arrays (C-contiguous float64 unless said): params (capacity, axes, 8), state (capacity, axes, 9)
+ * updated in place for the given slots — each loop's fields side by side —, slots (n,) intp, new (9, n, axes) written, measurement and
  * setpoint (n, axes), dt (n,), rate (n, axes) or None, saturation (n, axes) int8 or None,
  * gain_scale (n,) or None, periods (axes,) (0: no wrap). */
 
@@ -60,22 +60,22 @@ static int required_fit(Buffers *b, Py_ssize_t capacity, Py_ssize_t n, Py_ssize_
     return 1;
 }
 
-static void step_all(Buffers *b, Py_ssize_t capacity, Py_ssize_t n, Py_ssize_t axes, Uses uses)
+static void step_all(Buffers *b, Py_ssize_t n, Py_ssize_t axes, Uses uses)
 {
     const double *params = b->params.buf, *measurement = b->measurement.buf, *setpoint = b->setpoint.buf;
     const double *dt = b->dt.buf, *periods = b->periods.buf, *rate = b->rate.buf, *scale = b->scale.buf;
     const signed char *saturation = b->saturation.buf;
     const Py_ssize_t *slots = b->slots.buf;
     double *state = b->state.buf, *new = b->new.buf;
-    Py_ssize_t stride = capacity * axes, out_stride = n * axes;
+    Py_ssize_t out_stride = n * axes;
     for (Py_ssize_t row = 0; row < n; row++) {
         for (Py_ssize_t axis = 0; axis < axes; axis++) {
             Py_ssize_t cell = row * axes + axis, at = slots[row] * axes + axis;
-            Loop loop = {params + at, stride, measurement[cell], setpoint[cell], dt[row],
+            Loop loop = {params + at * PARAMS, 1, measurement[cell], setpoint[cell], dt[row],
                          scale != NULL ? scale[row] : 1.0, periods[axis], rate != NULL, scale != NULL,
                          saturation != NULL ? saturation[cell] : 0, rate != NULL ? rate[cell] : 0.0};
             double values[STATES];
-            pid_loop_values(&loop, state + at, stride, values, uses);
+            pid_loop_values(&loop, state + at * STATES, 1, values, uses);
             for (int field = 0; field < STATES; field++)
                 new[cell + field * out_stride] = values[field];
         }
@@ -83,7 +83,7 @@ static void step_all(Buffers *b, Py_ssize_t capacity, Py_ssize_t n, Py_ssize_t a
     for (Py_ssize_t row = 0; row < n; row++)
         for (Py_ssize_t axis = 0; axis < axes; axis++)
             for (int field = 0; field < STATES; field++)
-                state[slots[row] * axes + axis + field * stride] = new[row * axes + axis + field * out_stride];
+                state[(slots[row] * axes + axis) * STATES + field] = new[row * axes + axis + field * out_stride];
 }
 
 /* step(params, state, slots, new, measurement, setpoint, dt, rate, saturation, gain_scale, periods,
@@ -111,7 +111,7 @@ static PyObject *step(PyObject *module, PyObject *args)
         release_all(&b);
         return NULL;
     }
-    step_all(&b, capacity, n, axes, uses);
+    step_all(&b, n, axes, uses);
     release_all(&b);
     Py_RETURN_NONE;
 }

@@ -21,10 +21,10 @@ static const int TERM_FIELDS[TERMS] = {ERROR, P, I, D, OUTPUT};
 
 static const double MIN_TILT_COS = 0.5, EPS_N = 1e-9;
 
+/* A bank's arrays, cell-major: a loop's PARAMS params and STATES state fields side by side. */
 typedef struct {
     const double *params, *periods;
     double *state;
-    Py_ssize_t stride; /* capacity · 3 */
     Uses uses;
 } Bank;
 
@@ -63,20 +63,20 @@ static signed char sign_flag(double value)
 /* One loop of `bank` at `at` (slot · 3 + axis) stepped and stored: its new state in `values`. */
 static void bank_step(const Bank *bank, Loop *loop, Py_ssize_t at, double values[STATES])
 {
-    loop->par = bank->params + at;
-    loop->stride = bank->stride;
+    loop->par = bank->params + at * PARAMS;
+    loop->stride = 1;
     loop->period = bank->periods[at % 3];
     loop->has_scale = 1; /* a scale of 1 leaves kp and ki as they are, as no scale does */
-    double *state = bank->state + at;
-    pid_loop_values(loop, state, bank->stride, values, bank->uses);
+    double *state = bank->state + at * STATES;
+    pid_loop_values(loop, state, 1, values, bank->uses);
     for (int field = 0; field < STATES; field++)
-        state[field * bank->stride] = values[field];
+        state[field] = values[field];
 }
 
 static void reset_loop(const Bank *bank, Py_ssize_t at, double values[STATES])
 {
     for (int field = 0; field < STATES; field++)
-        bank->state[at + field * bank->stride] = values[field] = 0.0;
+        bank->state[at * STATES + field] = values[field] = 0.0;
 }
 
 static void put_terms(const Batch *b, const Row *r, int loop, const double values[STATES], double output)

@@ -46,8 +46,9 @@ def _stages(controller: FleetController) -> tuple[Arrays, tuple[bool, ...]]:
     kernel updates their state in place), and the banks' ``uses`` flags."""
     position, attitude, derivative = controller.position, controller.attitude, controller.attitude.derivative
     first, second, third, fourth = position.position, position.velocity, attitude.bank, controller.rate.bank
-    arrays = (first._params, first._state, first._period, second._params, second._state, second._period,
-              third._params, third._state, third._period, fourth._params, fourth._state, fourth._period,
+    arrays = (first._param_cells, first._state_cells, first._period, second._param_cells, second._state_cells,
+              second._period, third._param_cells, third._state_cells, third._period, fourth._param_cells,
+              fourth._state_cells, fourth._period,
               position._max_speed, position._braking, attitude._braking, derivative._last, derivative._held_s,
               derivative._rate, controller._max_tilt, controller._tan_max_tilt, controller._knee_s,
               controller._min_scale, controller._mix_saturation, controller._accel_saturation,

@@ -19,7 +19,8 @@ from protocol.fastpath import compiled_module
 
 FloatArray = NDArray[np.float64]
 #: ``step(params, state, slots, measurement, setpoint, dt_s, rate, saturation, gain_scale, periods,
-#: uses)``: the new state block (states, n, axes) of ``slots``, also written into ``state``.
+#: uses)``, the bank's arrays cell-major — params (capacity, axes, 8), state (capacity, axes, 9): the
+#: new state block (states, n, axes) of ``slots``, also written into ``state``.
 BankStep = Callable[
     [FloatArray, FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray | None,
      NDArray[np.int8] | None, FloatArray | None, FloatArray, tuple[bool, bool, bool]],
@@ -43,7 +44,7 @@ def compiled_bank_step() -> BankStep | None:
              setpoint: FloatArray, dt_s: FloatArray, rate: FloatArray | None,
              saturation: NDArray[np.int8] | None, gain_scale: FloatArray | None, periods: FloatArray,
              uses: tuple[bool, bool, bool]) -> FloatArray:
-        states, capacity, axes = state.shape
+        capacity, axes, states = state.shape
         rows = c_slots(slots)
         new = np.empty((states, rows.size, axes))
         kernel(params, state, rows, new, _floats(measurement), _floats(setpoint), _floats(dt_s),

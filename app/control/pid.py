@@ -177,14 +177,18 @@ class PidBank:
             raise ValueError(f"need {axes} wrap periods, got {len(periods)}")
         self._period = np.asarray(periods, dtype=np.float64)
         self._wrapped_axes = [axis for axis, period in enumerate(periods) if period > 0]
-        self._params = np.zeros((_PARAMS, 0, axes))
-        self._state = np.zeros((_STATES, 0, axes))
+        #: Each loop's fields side by side, (capacity, axes, fields): one drone's loops lie in a
+        #: few cache lines, which a step over scattered drones reads (the compiled paths take these).
+        self._param_cells = np.zeros((0, axes, _PARAMS))
+        self._state_cells = np.zeros((0, axes, _STATES))
+        #: The same memory as (fields, capacity, axes) views, as the numpy rules read it.
+        self._params, self._state = _fields_first(self._param_cells), _fields_first(self._state_cells)
         self._uses = (False, False, False)
         self.grow(capacity)
 
     @property
     def capacity(self) -> int:
-        return int(self._params.shape[1])
+        return int(self._param_cells.shape[0])
 
     @property
     def uses_derivative(self) -> bool:
@@ -196,12 +200,14 @@ class PidBank:
         old = self.capacity
         if capacity <= old:
             return
-        params = np.zeros((_PARAMS, capacity, self.axes))
+        cells = np.zeros((capacity, self.axes, _PARAMS))
+        params = _fields_first(cells)
         params[[_OUT_MIN, _I_MIN]], params[[_OUT_MAX, _I_MAX]] = -np.inf, np.inf
-        params[:, :old] = self._params
-        state = np.zeros((_STATES, capacity, self.axes))
-        state[:, :old] = self._state
-        self._params, self._state = params, state
+        cells[:old] = self._param_cells
+        state_cells = np.zeros((capacity, self.axes, _STATES))
+        state_cells[:old] = self._state_cells
+        self._param_cells, self._state_cells = cells, state_cells
+        self._params, self._state = params, _fields_first(state_cells)
 
     def configure_loop(self, slot: int, axis: int, loop: LoopGains, output_min: float,
                        output_max: float) -> None:
@@ -271,8 +277,8 @@ class PidBank:
         where the install built it (:mod:`app.control.fastpid`), else numpy; the same results."""
         compiled = compiled_bank_step()
         if compiled is not None:
-            new = compiled(self._params, self._state, slots, measurement, setpoint, dt_s, rate, saturation,
-                           gain_scale, self._period, self._uses)
+            new = compiled(self._param_cells, self._state_cells, slots, measurement, setpoint, dt_s, rate,
+                           saturation, gain_scale, self._period, self._uses)
             return BankTerms(new[_ERROR], new[_P], new[_I], new[_D], new[_OUTPUT], new[_RATE])
         index = slot_index(slots)
         old = _columns(self._state, index)
@@ -403,6 +409,12 @@ def _used(term: int, values: FloatArray | float) -> bool:
         return bool(np.any(np.greater(values, 0.0) if term == _TAU else np.not_equal(values, 0.0)))
     value = float(values)
     return value > 0.0 if term == _TAU else value != 0.0
+
+
+def _fields_first(cells: FloatArray) -> FloatArray:
+    """A (capacity, axes, fields) block seen as (fields, capacity, axes), the same memory."""
+    view: FloatArray = np.moveaxis(cells, -1, 0)
+    return view
 
 
 def _columns(array: FloatArray, index: Index) -> FloatArray:

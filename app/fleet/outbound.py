@@ -3,15 +3,20 @@
 Kept in arrays so that a tick's bookkeeping for every command is a handful of numpy writes rather
 than a Python loop over the drones. The send times of the last :data:`RING` commands of each slot
 are what a report's echo (``e<seq>/<held>``) is matched against to measure the round trip.
+Numbering and logging a batch of commands is compiled (``app/fleet/_outbound.c``) where the install
+built it — the same writes, without numpy's cost per call that a step of a few drones pays.
 """
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from app.control.frames import c_slots
+from protocol.fastpath import compiled_module
 from protocol.link import SEQ_MODULUS
 
 #: Send times kept per slot (a power of two; an echo older than this many commands is not measured).
@@ -32,6 +37,7 @@ class OutboundLog:
         self._ring_seq = np.full((0, RING), NO_SEQ, dtype=np.int64)
         self._ring_s = np.zeros((0, RING))
         self._ring_views = self._views()
+        self._compiled: ModuleType | None = compiled_module("app.fleet._outbound")
         self.grow(capacity)
 
     @property
@@ -66,12 +72,22 @@ class OutboundLog:
     def next_seqs(self, slots: NDArray[np.intp]) -> NDArray[np.int64]:
         """The sequence number the next command of each slot carries (:data:`NO_SEQ` for none);
         as ``protocol.link.seq_next``: wrapping from 2³² − 1 to 0."""
+        if self._compiled is not None:
+            seqs = np.empty(slots.shape[0], dtype=np.int64)
+            self._compiled.next_seqs(self.sequenced, self.command_seq, c_slots(slots), seqs, SEQ_MODULUS,
+                                     NO_SEQ)
+            return seqs
         following = (self.command_seq[slots] + 1) % SEQ_MODULUS
         return np.where(self.sequenced[slots], following, NO_SEQ)
 
     def record(self, slots: NDArray[np.intp], seqs: NDArray[np.int64], motors_pct: NDArray[np.float64],
                now_s: float) -> None:
         """Commands with ``seqs`` (from :meth:`next_seqs`) and ``motors_pct`` were sent to ``slots``."""
+        if self._compiled is not None and slots.size and self._compiled.record(
+                self.commands_out, self.motors_pct, self.command_seq, self._ring_seq, self._ring_s,
+                c_slots(slots), np.ascontiguousarray(seqs, dtype=np.int64),
+                np.ascontiguousarray(motors_pct, dtype=np.float64), now_s, NO_SEQ):
+            return
         self.commands_out[slots] += 1
         self.motors_pct[slots] = motors_pct
         sequenced = seqs != NO_SEQ

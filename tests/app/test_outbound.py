@@ -52,6 +52,41 @@ def test_a_send_time_is_taken_once_and_only_while_in_the_ring() -> None:
     assert log.take_sent_s(0, newest - 1) is None and log.commands_out[0] == 0
 
 
+def _log_pair(capacity: int) -> tuple[OutboundLog, OutboundLog]:
+    compiled, plain = OutboundLog(4, capacity), OutboundLog(4, capacity)
+    if compiled._compiled is None:
+        pytest.skip("app.fleet._outbound was not built")
+    plain._compiled = None
+    return compiled, plain
+
+
+def _log_arrays(log: OutboundLog) -> list[np.ndarray]:
+    return [log.sequenced, log.command_seq, log.commands_out, log.motors_pct, *log.ring()]
+
+
+def test_the_compiled_log_numbers_and_logs_as_numpy_does() -> None:
+    """Random batches of slots — v1 and v2 drones, numbers about to wrap, a slot named twice (the
+    compiled record then leaves it to numpy) — leave both logs with the same arrays and numbers."""
+    rng = np.random.default_rng(7)
+    compiled, plain = _log_pair(capacity=12)
+    for slot in range(12):
+        start = MAX_SEQ - int(rng.integers(0, 3)) if slot % 3 == 0 else 0
+        for log in (compiled, plain):
+            log.attach(slot, sequenced=slot % 4 != 0)
+            log.command_seq[slot] = start
+    for step in range(400):
+        slots = rng.choice(12, size=int(rng.integers(1, 9)), replace=bool(rng.random() < 0.2)).astype(np.intp)
+        motors = rng.uniform(0.0, 100.0, (slots.size, 4))
+        seqs = compiled.next_seqs(slots)
+        np.testing.assert_array_equal(seqs, plain.next_seqs(slots))
+        for log in (compiled, plain):
+            log.record(slots, seqs, motors, now_s=0.01 * step)
+        for mine, theirs in zip(_log_arrays(compiled), _log_arrays(plain), strict=True):
+            np.testing.assert_array_equal(mine, theirs)
+    assert compiled.command_seq[3] < 400  # slot 3 started within 2 of 2³² − 1 and wrapped
+    assert compiled.take_sent_s(3, int(compiled.command_seq[3])) is not None
+
+
 @dataclass
 class PlainTransport:
     sent: list[tuple[bytes, Address]] = field(default_factory=list)
