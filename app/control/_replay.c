@@ -210,12 +210,12 @@ static PyObject *predict(PyObject *module, PyObject *args)
 
 /* The newest commands of slot `slot` sent after `start`: with the history in time order (newest first)
  * they lead its ring from `head` on, so the count stops at the first that is not; else all are counted. */
-static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t capacity, Py_ssize_t head,
+static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t head,
                         Py_ssize_t slot, double start, int in_order)
 {
     Py_ssize_t count = 0;
     for (Py_ssize_t age = 0; age < history; age++) {
-        int after = ring_sent[((head - age) % history + history) % history * capacity + slot] > start;
+        int after = ring_sent[slot * history + ((head - age) % history + history) % history] > start;
         if (!after && in_order)
             break;
         count += after;
@@ -225,16 +225,16 @@ static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t 
 
 /* The newest `ages` entries of `slot`'s ring, newest first, into column 0 of out_sent (ages, n)
  * and out_wrench (ages, 4, n) (pointers to the drone's column); one never sent reads as hover. */
-static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_t history, Py_ssize_t capacity,
-                   Py_ssize_t head, Py_ssize_t slot, const double hover[4], Py_ssize_t ages, Py_ssize_t n,
+static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_t history, Py_ssize_t head,
+                   Py_ssize_t slot, const double hover[4], Py_ssize_t ages, Py_ssize_t n,
                    double *out_sent, double *out_wrench)
 {
     for (Py_ssize_t age = 0; age < ages; age++) {
         Py_ssize_t row = ((head - age) % history + history) % history;
-        double sent = ring_sent[row * capacity + slot];
+        double sent = ring_sent[slot * history + row];
         out_sent[age * n] = sent;
         for (int c = 0; c < 4; c++)
-            out_wrench[(age * 4 + c) * n] = isfinite(sent) ? ring_wrench[(row * 4 + c) * capacity + slot] : hover[c];
+            out_wrench[(age * 4 + c) * n] = isfinite(sent) ? ring_wrench[(slot * history + row) * 4 + c] : hover[c];
     }
 }
 
@@ -242,8 +242,9 @@ static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_
  *        lag_warmup, in_order) -> ages: Predictor._window — the send times (ages, n) and wrenches
  * (ages, 4, n) of each slot's newest `ages` commands, newest first, where `ages` is the most any slot
  * was sent after its `start` plus one plus `lag_warmup` (at most the history); a command never sent
- * (-inf, not finite) reads as `hover`. ring_sent (history, capacity), ring_wrench (history, 4,
- * capacity), heads (capacity,) intp, slots (n,) intp, start (n,), hover (4,); the outputs have room
+ * (-inf, not finite) reads as `hover`. ring_sent (capacity, history), ring_wrench (capacity,
+ * history, 4) — a slot's ring in one block —, heads (capacity,) intp, slots (n,) intp, start
+ * (n,), hover (4,); the outputs have room
  * for the whole history and their first `ages` rows are written. */
 static PyObject *window(PyObject *module, PyObject *args)
 {
@@ -268,12 +269,12 @@ static PyObject *window(PyObject *module, PyObject *args)
         const double *ring_sent = b[0].buf, *ring_wrench = b[1].buf, *start = b[4].buf, *hover = b[5].buf;
         double *out_sent = b[6].buf, *out_wrench = b[7].buf;
         for (Py_ssize_t j = 0; j < n; j++) {
-            Py_ssize_t count = newer(ring_sent, history, capacity, heads[slots[j]], slots[j], start[j], in_order);
+            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], start[j], in_order);
             ages = count > ages ? count : ages;
         }
         ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
         for (Py_ssize_t j = 0; j < n; j++)
-            gather(ring_sent, ring_wrench, history, capacity, heads[slots[j]], slots[j], hover, ages, n,
+            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover, ages, n,
                    out_sent + j, out_wrench + j);
     }
     for (int i = 0; i < 8; i++)
@@ -294,7 +295,7 @@ static double thrust_of(double pct, double max_thrust, double curve_k)
 /* The predictor's history rings and each slot's newest entry. */
 typedef struct {
     double *sent, *wrench;
-    Py_ssize_t *heads, history, capacity;
+    Py_ssize_t *heads, history;
 } Ring;
 
 /* One command into `slot`'s ring: its head moves one on, there go the send time and the wrench
@@ -302,17 +303,17 @@ typedef struct {
 static void log_command(const Ring *ring, Py_ssize_t slot, double sent_at, const double *percent,
                         const double *allocation, Py_ssize_t motors, double max_thrust, double curve_k)
 {
-    Py_ssize_t head = (ring->heads[slot] + 1) % ring->history, capacity = ring->capacity;
+    Py_ssize_t head = (ring->heads[slot] + 1) % ring->history, at = slot * ring->history + head;
     double thrust[MAX_MOTORS];
     for (Py_ssize_t m = 0; m < motors; m++)
         thrust[m] = thrust_of(percent[m], max_thrust, curve_k);
     ring->heads[slot] = head;
-    ring->sent[head * capacity + slot] = sent_at;
+    ring->sent[at] = sent_at;
     for (int row = 0; row < 4; row++) {
         double wrench = 0.0;
         for (Py_ssize_t m = 0; m < motors; m++)
             wrench += allocation[row * motors + m] * thrust[m];
-        ring->wrench[(head * 4 + row) * capacity + slot] = wrench;
+        ring->wrench[at * 4 + row] = wrench;
     }
 }
 
@@ -343,7 +344,7 @@ static PyObject *record(PyObject *module, PyObject *args)
     if (!fits) {
         PyErr_SetString(PyExc_ValueError, "record: an array does not fit the history, slot and motor counts");
     } else if (once >= 0) {
-        Ring ring = {b[0].buf, b[1].buf, b[2].buf, history, capacity};
+        Ring ring = {b[0].buf, b[1].buf, b[2].buf, history};
         for (Py_ssize_t j = 0; once && j < n; j++)
             log_command(&ring, slots[j], sent_at, (const double *)b[4].buf + j * motors, b[5].buf, motors,
                         max_thrust, curve_k);

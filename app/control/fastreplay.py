@@ -65,7 +65,7 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
 @functools.cache
 def compiled_window() -> Window | None:
     """``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: from a command
-    history — ``sent_at`` (history, capacity) and ``wrench`` (history, 4, capacity) rings, each slot's
+    history — ``sent_at`` (capacity, history) and ``wrench`` (capacity, history, 4) rings, each slot's
     newest at ``heads[slot]`` — the send times (ages, n) and wrenches (ages, 4, n) of ``slots``,
     newest first, as many ages as the slot sent the most commands after its ``start`` (n,) plus one
     plus ``lag_warmup``, at most the history; an entry never sent reads as ``hover`` (4,).
@@ -78,7 +78,7 @@ def compiled_window() -> Window | None:
 
     def window(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, start: FloatArray,
                hover: FloatArray, lag_warmup: int, in_order: bool) -> tuple[FloatArray, FloatArray]:
-        history, capacity = sent_at.shape
+        capacity, history = sent_at.shape
         rows = c_slots(slots)
         out_sent, out_wrench = np.empty((history, rows.size)), np.empty((history, 4, rows.size))
         ages = kernel(sent_at, wrench, heads, rows, c_floats(start), hover, out_sent, out_wrench, history,
@@ -103,7 +103,7 @@ def compiled_record(allocation: FloatArray, max_thrust_n: float, curve_k: float)
 
     def record(sent_at: FloatArray, wrench: FloatArray, heads: Slots, slots: Slots, motors_pct: FloatArray,
                sent_at_s: float) -> bool:
-        history, capacity = sent_at.shape
+        capacity, history = sent_at.shape
         rows = c_slots(slots)
         return kernel(sent_at, wrench, heads, rows, c_floats(motors_pct), matrix, sent_at_s, max_thrust_n,
                       curve_k, history, capacity, rows.size, motors)

@@ -67,8 +67,12 @@ class Predictor:
         self._compiled_window = compiled_window()
         self._compiled_record = compiled_record(self._mixer.allocation, self._mixer.max_thrust_n,
                                                 self._mixer.curve_k)
-        self._sent_at = np.full((history, 0), -np.inf)
-        self._wrench = np.zeros((history, 4, 0))
+        #: Each slot's ring in one block — send times (capacity, history), wrenches (capacity,
+        #: history, 4) — as the compiled window and record take them; numpy reads the same memory
+        #: as ``_sent_at`` (history, capacity) and ``_wrench`` (history, 4, capacity).
+        self._sent_cells = np.full((0, history), -np.inf)
+        self._wrench_cells = np.zeros((0, history, 4))
+        self._sent_at, self._wrench = self._sent_cells.T, self._wrench_cells.transpose(1, 2, 0)
         self._head = np.zeros(0, dtype=np.intp)
         self._attitude = np.full((0, 3), np.nan)
         self._attitude_at = np.full(0, np.nan)
@@ -89,13 +93,14 @@ class Predictor:
         old = self.capacity
         if capacity <= old:
             return
-        sent_at = np.full((self._history, capacity), -np.inf)
-        sent_at[:, :old] = self._sent_at
-        wrench = np.zeros((self._history, 4, capacity))
-        wrench[:, :, :old] = self._wrench
+        sent_cells = np.full((capacity, self._history), -np.inf)
+        sent_cells[:old] = self._sent_cells
+        wrench_cells = np.zeros((capacity, self._history, 4))
+        wrench_cells[:old] = self._wrench_cells
         head = np.zeros(capacity, dtype=np.intp)
         head[:old] = self._head
-        self._sent_at, self._wrench, self._head = sent_at, wrench, head
+        self._sent_cells, self._wrench_cells, self._head = sent_cells, wrench_cells, head
+        self._sent_at, self._wrench = sent_cells.T, wrench_cells.transpose(1, 2, 0)
         attitude, attitude_at = np.full((capacity, 3), np.nan), np.full(capacity, np.nan)
         euler_rates = np.zeros((capacity, 3))
         attitude[:old], attitude_at[:old], euler_rates[:old] = (
@@ -123,7 +128,8 @@ class Predictor:
             self._in_order = False
         self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
         log = self._compiled_record
-        if log is not None and log(self._sent_at, self._wrench, self._head, slots, motors_pct, sent_at_s):
+        if log is not None and log(self._sent_cells, self._wrench_cells, self._head, slots, motors_pct,
+                                   sent_at_s):
             return
         head = (self._head[slots] + 1) % self._history
         self._head[slots] = head
@@ -142,10 +148,9 @@ class Predictor:
         report that arrived ``age_s`` ago) and each drone's round-trip time ``rtt_s``."""
         total = age_s + rtt_s
         horizon = clamp(total, 0.0, self.max_horizon_s)
-        finite = np.isfinite(total)
-        if not finite.all():
-            horizon = np.where(finite, horizon, 0.0)
-        if not (horizon > 0).any():
+        if not math.isfinite(float(total.sum())):  # a NaN or ∞ among them (or a sum past the doubles)
+            horizon = np.where(np.isfinite(total), horizon, 0.0)
+        if not (horizon.size and horizon.max() > 0):
             return reading
         start = now_s - horizon
         heard_at_s = now_s - age_s
@@ -203,8 +208,8 @@ class Predictor:
         before the one in effect at ``start`` (they set the motors' lag state); missing history
         reads as hover. Slots recorded together share a head: then each age is one row."""
         if self._compiled_window is not None:
-            return self._compiled_window(self._sent_at, self._wrench, self._head, slots, start, self._hover,
-                                         _LAG_WARMUP, self._in_order)
+            return self._compiled_window(self._sent_cells, self._wrench_cells, self._head, slots, start,
+                                         self._hover, _LAG_WARMUP, self._in_order)
         head = self._head[slots]
         uniform = bool((head == head[0]).all())
         rows = slot_index(slots) if uniform else slots

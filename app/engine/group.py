@@ -267,7 +267,7 @@ class ControlGroup:
         if not compensate:
             return self.estimator.state(slots, now_s), None
         reading, read_at_s = self.estimator.reading(slots)
-        age_s = np.maximum(nan_to(now_s - read_at_s, 0.0), 0.0)
+        age_s = np.fmax(now_s - read_at_s, 0.0)  # NaN (never read) as 0
         rtt_s = self.delay_s[slots]
         if not self.shed:
             predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
