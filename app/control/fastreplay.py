@@ -52,7 +52,7 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
     def predict(reading: StateBatch, rates: FloatArray, sent_at: FloatArray, wrench: FloatArray,
                 start: FloatArray, end_s: FloatArray | float) -> StateBatch:
         ages, n = sent_at.shape
-        out = [np.empty((n, 3)) for _ in range(4)]
+        out = tuple(np.empty((4, n, 3)))  # four C-contiguous (n, 3) outputs in one allocation
         ends = np.full(n, end_s) if isinstance(end_s, float) else c_floats(end_s)
         kernel(c_floats(reading.position_m), c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
                c_floats(reading.rates_rad_s), c_floats(rates), c_floats(sent_at), c_floats(wrench),

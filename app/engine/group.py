@@ -234,13 +234,16 @@ class ControlGroup:
         motors_ctrl = np.zeros((0, self.motor_count))
         if controlled.size:
             dt_s = self._dt(controlled, now_s)
-            self._descend(controlled, dt_s, landing_speed_m_s)
+            landing = bool(self.descending.any())  # one check of the group for both landing steps
+            if landing:
+                self._descend(controlled, dt_s, landing_speed_m_s)
             state, delay_s = self._state(controlled, now_s, compensate)
             targets = self._targets(controlled)
             output = self.controller.compute(controlled, state, targets, dt_s, delay_s=delay_s)
             motors_ctrl = output.motors_pct
             self.predictor.record(controlled, now_s, motors_ctrl)
-            touchdowns = self._touchdowns(controlled, state)
+            if landing:
+                touchdowns = self._touchdowns(controlled, state)
         if idle.size:
             slots = np.concatenate([controlled, idle]).astype(np.intp)
             motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
