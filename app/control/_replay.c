@@ -18,8 +18,10 @@
  *   out_*                                (n, 3) the predicted state, written
  *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step
  *
- * window() gathers that window from the predictor's command history (Predictor._window), and
- * record() logs the commands just sent into it (Predictor.record). */
+ * window() gathers that window from the predictor's command history (Predictor._window),
+ * record() logs the commands just sent into it (Predictor.record), and forecast() does a whole
+ * Predictor.predict — horizons, window and replay — in one call where every drone has a gyro and
+ * no horizon needs the rate blend. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -282,6 +284,119 @@ static PyObject *window(PyObject *module, PyObject *args)
     return fits ? PyLong_FromSsize_t(ages) : NULL;
 }
 
+/* The scalars of forecast(): the history and batch sizes, the horizon's rules, the replay's model. */
+typedef struct {
+    Py_ssize_t history, capacity, n, lag_warmup;
+    int in_order;
+    double now, max_horizon, knee, max_step;
+    Model m;
+} Forecast;
+
+/* Predictor.predict's horizons: age + rtt clamped to [0, max_horizon], 0 where not finite; into
+ * `start` (now − horizon) and `end` (now). 1 when the fast path applies: some horizon above 0 and
+ * none beyond the knee of the rate blend (a knee below 0: no blend), every drone with a gyro. */
+static int horizons(const Forecast *f, const double *age, const double *rtt, const double *rates, double *start,
+                    double *end)
+{
+    int some = 0;
+    for (Py_ssize_t j = 0; j < f->n; j++) {
+        double total = age[j] + rtt[j];
+        double horizon = isfinite(total) ? np_minimum(np_maximum(total, 0.0), f->max_horizon) : 0.0;
+        if ((f->knee >= 0.0 && horizon > f->knee) || !rows_finite3(rates + 3 * j))
+            return 0;
+        some = some || horizon > 0.0;
+        start[j] = f->now - horizon;
+        end[j] = f->now;
+    }
+    return some;
+}
+
+/* The window of every drone (window()) and its replay (predict()) into `w`, whose reading and
+ * outputs are set; 1 done, 0 where the fast path does not apply, -1 out of memory. */
+static int forecast_all(Window *w, const Forecast *f, const double *ring_sent, const double *ring_wrench,
+                        const Py_ssize_t *heads, const Py_ssize_t *slots, const double *hover,
+                        const double *age, const double *rtt)
+{
+    Py_ssize_t n = f->n, history = f->history;
+    double *times = malloc((size_t)(2 * n + 1) * sizeof(double));
+    double *sent = malloc((size_t)(history * n + 1) * sizeof(double));
+    double *wrench = malloc((size_t)(history * 4 * n + 1) * sizeof(double));
+    w->inside = malloc((size_t)(history * n + 1) * sizeof(double));
+    w->pieces = malloc((size_t)history * sizeof(long long));
+    int done = times && sent && wrench && w->inside && w->pieces ? 1 : -1;
+    if (done == 1)
+        done = horizons(f, age, rtt, w->rates, times, times + n);
+    if (done == 1) {
+        Py_ssize_t ages = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], times[j], f->in_order);
+            ages = count > ages ? count : ages;
+        }
+        ages = ages + 1 + f->lag_warmup < history ? ages + 1 + f->lag_warmup : history;
+        for (Py_ssize_t j = 0; j < n; j++)
+            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover, ages, n, sent + j, wrench + j);
+        w->n = n, w->ages = ages, w->max_step = f->max_step;
+        w->sent_at = sent, w->wrench = wrench, w->start = times, w->end = times + n;
+        spans(w);
+        for (Py_ssize_t j = 0; j < n; j++)
+            predict_drone(w, j, &f->m);
+    }
+    free(times);
+    free(sent);
+    free(wrench);
+    free(w->inside);
+    free(w->pieces);
+    return done;
+}
+
+#define FORECAST_BUFFERS 14
+
+/* forecast(ring_sent, ring_wrench, heads, slots, position, velocity, rotation, rates, age, rtt, hover,
+ *          out_position, out_velocity, out_rotation, out_rates, history, capacity, n, lag_warmup,
+ *          in_order, now, max_horizon, knee, max_step, tau, inverse_inertia_yaw, _pitch, _roll, mass,
+ *          drag_per_kg, gravity) -> done: Predictor.predict in one call — the horizons of the
+ * reading's `age` and round trip `rtt` (n,), window() from the history (its arrays as there) and
+ * predict() from the reading (n, 3 each; the gyro's rates to start from) into the outputs (n, 3).
+ * False, with nothing written, where it does not apply (see horizons(); the caller then takes the
+ * steps one by one). */
+static PyObject *forecast(PyObject *module, PyObject *args)
+{
+    Py_buffer b[FORECAST_BUFFERS + 1];
+    Forecast f;
+    memset(b, 0, sizeof(b));
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*y*w*w*w*w*nnnnpddddddddddd", &b[0], &b[1], &b[2], &b[3],
+                          &b[4], &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &b[11], &b[12], &b[13], &b[14],
+                          &f.history, &f.capacity, &f.n, &f.lag_warmup, &f.in_order, &f.now, &f.max_horizon,
+                          &f.knee, &f.max_step, &f.m.tau, &f.m.inverse_inertia[0], &f.m.inverse_inertia[1],
+                          &f.m.inverse_inertia[2], &f.m.mass, &f.m.drag_per_kg, &f.m.gravity))
+        return NULL;
+    Py_ssize_t n = f.n, cell = (Py_ssize_t)sizeof(double), index = (Py_ssize_t)sizeof(Py_ssize_t);
+    Py_ssize_t lengths[FORECAST_BUFFERS + 1] = {
+        f.history * f.capacity * cell, f.history * 4 * f.capacity * cell, f.capacity * index, n * index,
+        3 * n * cell, 3 * n * cell, 3 * n * cell, 3 * n * cell, n * cell, n * cell, 4 * cell,
+        3 * n * cell, 3 * n * cell, 3 * n * cell, 3 * n * cell};
+    int fits = f.history > 0 && n >= 0 && f.lag_warmup >= 0 && f.max_step > 0;
+    for (int i = 0; fits && i <= FORECAST_BUFFERS; i++)
+        fits = b[i].len == lengths[i];
+    int done = -2;
+    if (!fits) {
+        PyErr_SetString(PyExc_ValueError, "forecast: an array does not fit the history, slot and drone counts");
+    } else if (slots_in_range(b[3].buf, n, f.capacity, "forecast")) {
+        Window w;
+        w.position = b[4].buf, w.velocity = b[5].buf, w.rotation = b[6].buf;
+        w.given_rates = w.rates = b[7].buf;
+        for (int field = 0; field < 4; field++)
+            w.out[field] = b[11 + field].buf;
+        done = n == 0 ? 0
+                      : forecast_all(&w, &f, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[10].buf, b[8].buf, b[9].buf);
+        if (done < 0)
+            PyErr_NoMemory();
+    }
+    for (int i = 0; i <= FORECAST_BUFFERS; i++)
+        PyBuffer_Release(&b[i]);
+    return done >= 0 ? PyBool_FromLong(done) : NULL;
+}
+
 /* The most motors an airframe of the record may have (an octocopter has 8). */
 #define MAX_MOTORS 32
 
@@ -359,6 +474,7 @@ static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "Predict each drone's state by replaying its commands in flight."},
     {"window", window, METH_VARARGS, "Gather each drone's newest commands from the predictor's history."},
     {"record", record, METH_VARARGS, "Log the commands just sent into the predictor's history."},
+    {"forecast", forecast, METH_VARARGS, "The window and replay of every drone in one call."},
     {NULL, NULL, 0, NULL},
 };
 

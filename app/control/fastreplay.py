@@ -9,13 +9,15 @@ arithmetic in the same order: the two agree to within libm's rounding of exp, si
 :meth:`~app.control.predictor.Predictor._window`'s numpy gathers), and :func:`compiled_record`
 logs the commands sent into it (:meth:`~app.control.predictor.Predictor.record`; the wrench summed
 motor by motor where numpy leaves the product to BLAS: the same to within an ulp).
+:func:`compiled_forecast` does the predictor's horizons, window and replay in one call — the same
+C, so the same doubles as the three steps — for the batches it applies to.
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +34,8 @@ Slots = NDArray[np.intp]
 #: ``window(sent_at, wrench, heads, slots, start, hover, lag_warmup, in_order)``: see :func:`compiled_window`.
 Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray, int, bool],
                   tuple[FloatArray, FloatArray]]
+#: ``forecast(history, reading, age_s, rtt_s, now_s, max_horizon_s, knee_s)``: see :func:`compiled_forecast`.
+Forecast = Callable[["History", StateBatch, FloatArray, FloatArray, float, float, float], StateBatch | None]
 #: ``record(sent_at, wrench, heads, slots, motors_pct, sent_at_s)``: see :func:`compiled_record`.
 Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
 
@@ -109,3 +113,46 @@ def compiled_record(allocation: FloatArray, max_thrust_n: float, curve_k: float)
                       curve_k, history, capacity, rows.size, motors)
 
     return record
+
+
+class History(NamedTuple):
+    """What :func:`compiled_forecast` reads of the predictor's history: the rings as
+    :func:`compiled_window` takes them, the slots of the batch, the hover wrench of a command never
+    sent, the commands replayed before a window only for the motors' lag, and whether each ring is in
+    time order."""
+
+    sent_at: FloatArray
+    wrench: FloatArray
+    heads: Slots
+    slots: Slots
+    hover: FloatArray
+    lag_warmup: int
+    in_order: bool
+
+
+def compiled_forecast(model: tuple[float, ...], max_step_s: float) -> Forecast | None:
+    """For the nominal ``model`` (as :func:`compiled_replay` takes it), ``forecast(history, reading,
+    age_s, rtt_s, now_s, max_horizon_s, knee_s)``: the state of each slot of ``history`` when a command
+    sent at ``now_s`` lands, from ``reading`` (as of ``age_s`` ago) and its round trip ``rtt_s`` —
+    :meth:`~app.control.predictor.Predictor.predict`'s horizons (age + rtt within [0, max_horizon_s]),
+    :func:`compiled_window` and :func:`compiled_replay` in one call. ``None``, with nothing changed,
+    where every horizon is 0, one exceeds ``knee_s`` (the rate blend's; below 0: none) or a drone
+    has no gyro: the predictor then takes those steps itself. ``None`` where the module was not built."""
+    module = compiled_module("app.control._replay")
+    if module is None:
+        return None
+    kernel = cast(Callable[..., bool], module.forecast)
+
+    def forecast(history: History, reading: StateBatch, age_s: FloatArray, rtt_s: FloatArray, now_s: float,
+                 max_horizon_s: float, knee_s: float) -> StateBatch | None:
+        capacity, ring = history.sent_at.shape
+        rows = c_slots(history.slots)
+        out = tuple(np.empty((4, rows.size, 3)))
+        done = kernel(history.sent_at, history.wrench, history.heads, rows, c_floats(reading.position_m),
+                      c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
+                      c_floats(reading.rates_rad_s), c_floats(age_s), c_floats(rtt_s), history.hover, *out,
+                      ring, capacity, rows.size, history.lag_warmup, history.in_order, now_s, max_horizon_s,
+                      knee_s, max_step_s, *model)
+        return StateBatch(*out) if done else None
+
+    return forecast

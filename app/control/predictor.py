@@ -19,7 +19,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
-from app.control.fastreplay import compiled_record, compiled_replay, compiled_window
+from app.control.fastreplay import (
+    History,
+    compiled_forecast,
+    compiled_record,
+    compiled_replay,
+    compiled_window,
+)
 from app.control.fleet import StateBatch
 from app.control.frames import (
     Index,
@@ -65,6 +71,9 @@ class Predictor:
         #: The window's spans, replay and result compiled (app/control/_replay.c), or None: numpy.
         self._compiled = compiled_replay(self._replay.constants(), MAX_STEP_S)
         self._compiled_window = compiled_window()
+        #: The horizons, window and replay in one compiled call, or None (also with no compiled replay).
+        self._forecast = None if self._compiled is None else compiled_forecast(self._replay.constants(),
+                                                                               MAX_STEP_S)
         self._compiled_record = compiled_record(self._mixer.allocation, self._mixer.max_thrust_n,
                                                 self._mixer.curve_k)
         #: Each slot's ring in one block — send times (capacity, history), wrenches (capacity,
@@ -146,6 +155,13 @@ class Predictor:
     ) -> StateBatch:
         """The state of each slot when a command sent at ``now_s`` arrives, from ``reading`` (as of a
         report that arrived ``age_s`` ago) and each drone's round-trip time ``rtt_s``."""
+        if self._forecast is not None:
+            knee_s = -1.0 if self._observer is None else self._observer.settings.knee_s
+            history = History(self._sent_cells, self._wrench_cells, self._head, slots, self._hover,
+                              _LAG_WARMUP, self._in_order)
+            predicted = self._forecast(history, reading, age_s, rtt_s, now_s, self.max_horizon_s, knee_s)
+            if predicted is not None:  # else it did not apply (see compiled_forecast): step by step
+                return predicted
         total = age_s + rtt_s
         horizon = clamp(total, 0.0, self.max_horizon_s)
         if not math.isfinite(float(total.sum())):  # a NaN or ∞ among them (or a sum past the doubles)

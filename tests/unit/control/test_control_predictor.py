@@ -9,6 +9,7 @@ import pytest
 from control_plant import Plant
 
 from app.airframes import quad_model
+from app.control import fastreplay
 from app.control import predictor as predictor_module
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
@@ -135,7 +136,7 @@ def _random_window(rng: np.random.Generator, count: int) -> tuple[list[Predictor
     """Two predictors, compiled and numpy, given the same history: some slots commanded at every
     tick, others now and then (their heads differ), with jittered send times."""
     compiled, plain = Predictor(quad_model(), count), Predictor(quad_model(), count)
-    plain._compiled = None
+    plain._compiled = plain._forecast = None
     assert compiled._compiled is not None, "the install did not build app/control/_replay.c"
     now = 0.0
     for tick in range(50):
@@ -169,6 +170,44 @@ def test_the_compiled_and_numpy_replays_agree() -> None:
             for predictor in predictors]
     for name in STATE_FIELDS:
         np.testing.assert_allclose(getattr(part[0], name), getattr(part[1], name), rtol=1e-12, atol=1e-12)
+
+
+def _gyro_reading(rng: np.random.Generator, count: int) -> StateBatch:
+    return StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 1.0, (count, 3)),
+                      rng.uniform(-0.6, 0.6, (count, 3)), rng.normal(0.0, 1.0, (count, 3)))
+
+
+def test_the_one_call_forecast_gives_the_step_by_step_doubles() -> None:
+    """Every drone with a gyro and no horizon past the rate blend's knee: the fused call's state is
+    the compiled window and replay's, to the bit; where it does not apply it changes nothing."""
+    rng = np.random.default_rng(21)
+    count = 160
+    (fused, steps), now = _random_window(rng, count)
+    steps._compiled = Predictor(quad_model(), 1)._compiled
+    assert fused._forecast is not None, "the install did not build app/control/_replay.c"
+    reading = _gyro_reading(rng, count)
+    reading.position_m[::13] = np.nan
+    age_s, rtt_s = rng.uniform(0.0, 0.05, count), rng.uniform(0.0, 0.2, count)
+    rtt_s[::11], rtt_s[::29] = 0.0, np.inf
+    for subset in (np.arange(count, dtype=np.intp), rng.permutation(count)[:7]):
+        rows = StateBatch(*(getattr(reading, name)[subset] for name in STATE_FIELDS))
+        one, two = (predictor.predict(subset, rows, age_s[subset], rtt_s[subset], now)
+                    for predictor in (fused, steps))
+        for name in STATE_FIELDS:
+            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+        assert not np.allclose(np.nan_to_num(one.position_m), np.nan_to_num(rows.position_m))
+    history = fused_history(fused, np.arange(count, dtype=np.intp))
+    lacking = _gyro_reading(rng, count)
+    lacking.rates_rad_s[3] = np.nan
+    assert fused._forecast(history, lacking, age_s, rtt_s, now, 3.0, 0.25) is None  # a drone without a gyro
+    assert fused._forecast(history, reading, age_s + 0.3, rtt_s, now, 3.0, 0.25) is None  # past the knee
+    assert fused._forecast(history, reading, 0 * age_s, np.zeros(count), now, 3.0, 0.25) is None  # no horizon
+    assert fused._forecast(history, reading, age_s + 0.3, rtt_s, now, 3.0, -1.0) is not None  # no blend
+
+
+def fused_history(predictor: Predictor, slots: np.ndarray) -> fastreplay.History:
+    return fastreplay.History(predictor._sent_cells, predictor._wrench_cells, predictor._head, slots,
+                              predictor._hover, predictor_module._LAG_WARMUP, predictor._in_order)
 
 
 @pytest.mark.parametrize("in_order", [True, False])
