@@ -56,7 +56,8 @@ class TargetBatch:
     pitch_rad: FloatArray  # (n,) used when not holding position
     roll_rad: FloatArray  # (n,) used when not holding position
     hold_position: NDArray[np.bool_]  # (n,) True: x/z loops set pitch/roll
-    motors_on: NDArray[np.bool_]  # (n,) False: all motors 0 and the slot's state reset
+    #: (n,) False: all motors 0 and the slot's state reset; None: every row's motors on.
+    motors_on: NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,11 +204,13 @@ class FleetController:
         (:mod:`app.control.fastcascade`), else numpy; the same results, to within libm's rounding.
         """
         on = target.motors_on
-        all_on = bool(on.all())
+        all_on = on is None or bool(on.all())
         compiled = compiled_cascade() if all_on else None
         result = None if compiled is None else compiled(self, slots, state, target, dt_s, delay_s)
         if result is not None:
             return ControlOutput(*result)
+        if on is None:
+            on = np.ones(slots.size, dtype=bool)
         if not all_on:
             self._reset_slots(slots[~on])
         dt = dt_s if all_on else np.where(on, dt_s, np.nan)

@@ -299,7 +299,6 @@ class ControlGroup:
             pitch_rad=self.target_pitch_rad[slots],
             roll_rad=self.target_roll_rad[slots],
             hold_position=self.hold_position[slots],
-            motors_on=np.ones(slots.size, dtype=bool),
         )
 
     def _touchdowns(self, slots: NDArray[np.intp], state: StateBatch) -> tuple[int, ...]:
