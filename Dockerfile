@@ -7,7 +7,7 @@ COPY protocol ./protocol
 COPY app ./app
 COPY sim ./sim
 COPY web ./web
-# gcc builds the compiled fast paths (protocol/_speedups.c, _motors.c, app/control/_*.c, app/net/_sendmany.c), then leaves
+# gcc builds the compiled fast paths (the C modules setup.py lists), then leaves
 # the image.
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && pip install --no-cache-dir . \
