@@ -36,7 +36,7 @@ def control_module(name: str, *headers: str) -> Extension:
 setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
-    control_module("_replay", SLOTS),
+    control_module("_replay", SLOTS, "app/control/replaycore.h"),
     control_module("_fold"),
     control_module("_pidstep", PIDCORE),
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),

@@ -6,10 +6,10 @@
  * usable keeps its old state. Every new state is computed from the old before any is stored, as
  * numpy does (a slot given twice gets its last row's).
  *
- * Arrays (C-contiguous float64 unless said): params (capacity, axes, 8), state (capacity, axes, 9)
- * updated in place for the given slots — each loop's fields side by side —, slots (n,) intp, new (9, n, axes) written, measurement and
- * setpoint (n, axes), dt (n,), rate (n, axes) or None, saturation (n, axes) int8 or None,
- * gain_scale (n,) or None, periods (axes,) (0: no wrap). */
+ * Arrays (C-contiguous float64 unless said): params (capacity, axes, 8) and state (capacity, axes,
+ * 9), each loop's fields side by side, the state updated in place for the given slots; slots (n,)
+ * intp, new (9, n, axes) written, measurement and setpoint (n, axes), dt (n,), rate (n, axes) or
+ * None, saturation (n, axes) int8 or None, gain_scale (n,) or None, periods (axes,) (0: no wrap). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
