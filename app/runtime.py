@@ -69,7 +69,7 @@ async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[],
     engine = Engine(settings, endpoint, recorder)
     holder.append(engine)
     endpoint.set_handler(engine.on_datagram, engine.flush_pending if settings.control_on_report else None,
-                         settings.report_batch_ms / 1000.0, engine.on_datagrams)
+                         settings.report_batch_ms / 1000.0, engine.on_datagrams, settings.step_batch)
     runtime = Runtime(settings, engine, endpoint, impairment, recorder, loop.time, loop.time(),
                       ControlLoopStats())
     runtime.task = asyncio.create_task(control_loop(runtime), name="control-loop")

@@ -28,6 +28,8 @@ FLAGS: tuple[tuple[str, type, str], ...] = (
     ("control_hz", float, "control rate in Hz (default 50)"),
     ("report_batch_ms", float, "with --control-on-report: wait this long after a batch's first report "
                                "for more before computing (default 0: each burst at once)"),
+    ("step_batch", int, "with --control-on-report: the most reports one step answers, read at once "
+                        "(default 32; more: less CPU at large fleets, more latency)"),
     ("latency_ms", float, "artificial one-way latency, both directions (default 0)"),
     ("jitter_ms", float, "artificial jitter, ± ms uniform (default 0)"),
     ("loss_pct", float, "artificial packet loss per direction, %% (default 0)"),

@@ -31,6 +31,10 @@ class ServerSettings(BaseSettings):
     #: batch for more (0: each burst the loop reads at once). More wait, fewer steps: less CPU,
     #: more latency.
     report_batch_ms: float = Field(0.0, ge=0.0, le=100.0)
+    #: With ``control_on_report`` and no batch wait: the most reports the socket is read for at a
+    #: time, each batch answered by one step before the next is read. Larger: fewer steps (less CPU
+    #: at large fleets), a longer wait for the batch's first report.
+    step_batch: int = Field(32, ge=1, le=256)
     latency_ms: float = Field(0.0, ge=0.0, le=10_000.0)
     jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)
     loss_pct: float = Field(0.0, ge=0.0, le=100.0)

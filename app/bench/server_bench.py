@@ -87,6 +87,7 @@ class BenchConfig:
     register_timeout_s: float = 10.0
     control_on_report: bool = False
     report_batch_ms: float = 0.0
+    step_batch: int = 32
     drone_keys: Path | None = None
     viewers: bool = False
 
@@ -255,7 +256,8 @@ def server_command(kind: ServerKind, config: BenchConfig, udp_port: int, http_po
     command = [sys.executable, "-m", "app.cli", "serve", *common,
                "--viser-port", str(free_port(socket.SOCK_STREAM)), "--no-console"]
     keys = ["--drone-keys", str(config.drone_keys)] if config.drone_keys is not None else []
-    on_report = ["--control-on-report", "--report-batch-ms", f"{config.report_batch_ms:g}"]
+    on_report = ["--control-on-report", "--report-batch-ms", f"{config.report_batch_ms:g}",
+                 "--step-batch", str(config.step_batch)]
     return command + keys + (on_report if config.control_on_report else [])
 
 

@@ -64,6 +64,8 @@ def register(bench_targets: Subparsers) -> None:
                         help="run the server with --control-on-report")
     server.add_argument("--report-batch-ms", type=float, default=0.0, metavar="MS",
                         help="with --control-on-report: the server's --report-batch-ms (default 0)")
+    server.add_argument("--step-batch", type=int, default=32, metavar="N",
+                        help="with --control-on-report: the server's --step-batch (default 32)")
     server.add_argument("--drone-keys", type=Path, metavar="FILE",
                         help="authenticated mode: the server and the synthetic drones use this key store "
                              "(keys new --drones N); the naive baseline stays unauthenticated")
@@ -281,21 +283,28 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """What is wrong with the arguments, in one line, or None (the server's settings give the bounds)."""
+    if args.warmup < 0:
+        return "--warmup must be >= 0"
+    for flag, name in (("--report-batch-ms", "report_batch_ms"), ("--step-batch", "step_batch")):
+        low, high = setting_bounds(name)
+        if not low <= getattr(args, name) <= high:
+            return f"{flag} must be within {low:g}..{high:g}"
+    return None
+
+
 def run_bench_server(args: argparse.Namespace) -> int:
     from app.bench.server_bench import BenchConfig, BenchError, run_comparison, run_server, run_sweep
 
-    if args.warmup < 0:
-        print("dumbdrone bench server: error: --warmup must be >= 0", file=sys.stderr)
-        return EXIT_USAGE
-    low_ms, high_ms = setting_bounds("report_batch_ms")
-    if not low_ms <= args.report_batch_ms <= high_ms:
-        print(f"dumbdrone bench server: error: --report-batch-ms must be within {low_ms:g}..{high_ms:g}",
-              file=sys.stderr)
+    problem = _bad_argument(args)
+    if problem is not None:
+        print(f"dumbdrone bench server: error: {problem}", file=sys.stderr)
         return EXIT_USAGE
     config = BenchConfig(
         drones=args.drones or 2000, duration_s=args.duration, control_hz=args.control_hz,
         sensor_hz=args.sensor_hz, warmup_s=args.warmup, control_on_report=args.control_on_report,
-        report_batch_ms=args.report_batch_ms, drone_keys=args.drone_keys,
+        report_batch_ms=args.report_batch_ms, step_batch=args.step_batch, drone_keys=args.drone_keys,
     )
     baseline = args.baseline == "naive"
     previous = signal.signal(signal.SIGTERM, _terminate)

@@ -40,9 +40,10 @@ LATENCY_SAMPLE_EVERY = 8
 #: At most this many datagrams per :meth:`DroneEndpoint.drain` (more than a socket buffer holds).
 DRAIN_LIMIT = 8192
 #: With an after-batch step and no batch wait (compute-on-report): the loop and a drain read this
-#: many at a time and run the step after each batch, so a report read early is not left waiting
-#: for the rest (fewer is more steps; more, longer waits: at 1000 drones on report, alternated
-#: runs gave a p99 of 1.0–1.4 ms with 32 and 1.9–2.0 ms with 64, which shed fewer ticks at 1250).
+#: many at a time by default (``step_batch``, the server's ``--step-batch``) and run the step after
+#: each batch, so a report read early is not left waiting for the rest (fewer is more steps; more,
+#: longer waits: at 1000 drones on report, alternated runs gave a p99 of 1.0–1.4 ms with 32 and
+#: 1.9–2.0 ms with 64, which shed fewer ticks at 1250).
 STEP_BATCH = 32
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31
@@ -87,6 +88,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._batch_handler: BatchHandler | None = None
         self._after_batch: Callable[[float], None] | None = None
         self._batch_wait_s = 0.0
+        self._step_batch = STEP_BATCH
         self._batch_scheduled = False
         self._transport: asyncio.DatagramTransport | None = None
         self._batch_calls = batch_calls
@@ -102,18 +104,22 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def set_handler(
         self, handler: DatagramHandler, after_batch: Callable[[float], None] | None = None,
-        batch_wait_s: float = 0.0, batch_handler: BatchHandler | None = None,
+        batch_wait_s: float = 0.0, batch_handler: BatchHandler | None = None, step_batch: int = STEP_BATCH,
     ) -> None:
         """``handler`` gets every datagram; ``after_batch`` (optional) runs once after each burst of
         datagrams the loop delivered together (compute-on-report control) — or, with
         ``batch_wait_s``, that long after the first datagram of a batch, gathering more.
-        ``batch_handler`` (optional) gets, instead, each batch read at once with nothing impaired."""
+        ``batch_handler`` (optional) gets, instead, each batch read at once with nothing impaired.
+        ``step_batch``: with an after-batch step and no wait, the most datagrams read per step."""
         if not batch_wait_s >= 0.0:
             raise ValueError(f"batch_wait_s must be at least 0, got {batch_wait_s}")
+        if not 1 <= step_batch <= BATCH:
+            raise ValueError(f"step_batch must be within 1..{BATCH}, got {step_batch}")
         self._handler = handler
         self._batch_handler = batch_handler
         self._after_batch = after_batch
         self._batch_wait_s = batch_wait_s
+        self._step_batch = step_batch
 
     def _schedule_after_batch(self) -> None:
         self._batch_scheduled = True
@@ -213,7 +219,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         return self._after_batch is not None and not self._batch_wait_s
 
     def _read_size(self) -> int:
-        return STEP_BATCH if self._stepping() else BATCH
+        return self._step_batch if self._stepping() else BATCH
 
     def readable(self) -> None:
         """The loop's call when the socket can be read (:mod:`app.net.sockettransport`): one batch
@@ -222,7 +228,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if self._batch_reader is not None:
             self._drain_batches(self._batch_reader, now_s, self._read_size())
         elif self._reader is not None:
-            self._drain_each(self._reader, now_s, STEP_BATCH)
+            self._drain_each(self._reader, now_s, self._step_batch)
 
     def drain(self, budget_s: float, limit: int = DRAIN_LIMIT) -> int:
         """Read and handle (as :meth:`datagram_received`) what waits in the socket now, for at most
@@ -241,7 +247,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def _drain_batches(self, reader: BatchReceiver, until_s: float, limit: int) -> int:
         """At least one batch, then more while the budget lasts; a batch's datagrams share a time.
-        With an after-batch step that does not wait, batches are of :data:`STEP_BATCH`, each is
+        With an after-batch step that does not wait, batches are of the step batch, each is
         followed by the step, and a batch that came back short ends the drain: the socket was
         empty, and what arrived during the step is the loop's to read (else, with reports arriving
         faster than one a step, a drain would always run to its budget)."""

@@ -307,3 +307,15 @@ def test_a_report_batch_beyond_range_is_one_line_and_exit_2(capsys: pytest.Captu
     config = BenchConfig(drones=5, control_on_report=True, report_batch_ms=4.0)
     command = server_command("dumbdrone", config, 14444, 8000)
     assert command[command.index("--report-batch-ms") + 1] == "4" and "--control-on-report" in command
+
+
+@pytest.mark.parametrize("value", ["0", "257"])
+def test_a_step_batch_beyond_range_is_one_line_and_exit_2(value: str,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parser().parse_args(["server", "--drones", "5", "--control-on-report", "--step-batch", value])
+    assert args.handler(args) == EXIT_USAGE
+    error = capsys.readouterr().err.strip()
+    assert error.count("\n") == 0 and "--step-batch must be within 1..256" in error
+    config = BenchConfig(drones=5, control_on_report=True, step_batch=64)
+    command = server_command("dumbdrone", config, 14444, 8000)
+    assert command[command.index("--step-batch") + 1] == "64"

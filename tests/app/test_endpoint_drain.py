@@ -49,16 +49,18 @@ def test_a_drain_reads_every_waiting_datagram_in_order(use_uvloop: bool, batch_c
     assert got[WAITING].strip(b"X") == b"" and len(got[WAITING]) > MAX_DATAGRAM_BYTES  # refused: too long
 
 
-@pytest.mark.parametrize("reader", ["drain", "asyncio loop", "uvloop loop"])
-def test_each_batch_read_is_answered_before_the_next_is_read(reader: str) -> None:
+@pytest.mark.parametrize(("reader", "step_batch"),
+                         [("drain", STEP_BATCH), ("asyncio loop", STEP_BATCH), ("uvloop loop", STEP_BATCH),
+                          ("drain", 48), ("uvloop loop", 7)])
+def test_each_batch_read_is_answered_before_the_next_is_read(reader: str, step_batch: int) -> None:
     """Compute-on-report: a step runs after every batch read — by a drain or by the loop itself —
-    not after all of them."""
+    not after all of them; a batch is ``step_batch`` datagrams (the server's --step-batch)."""
     async def main() -> tuple[list[int], int]:
         endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)
         got: list[bytes] = []
         seen_by_step: list[int] = []
         endpoint.set_handler(lambda data, address, now_s: got.append(data),
-                             lambda now_s: seen_by_step.append(len(got)))
+                             lambda now_s: seen_by_step.append(len(got)), step_batch=step_batch)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             for index in range(WAITING):
                 sender.sendto(b"S%d" % index, endpoint.local_address)
@@ -73,7 +75,7 @@ def test_each_batch_read_is_answered_before_the_next_is_read(reader: str) -> Non
         return seen_by_step, drained
 
     seen_by_step, drained = _run(reader == "uvloop loop", main)
-    assert seen_by_step == [*range(STEP_BATCH, WAITING, STEP_BATCH), WAITING]
+    assert seen_by_step == [*range(step_batch, WAITING, step_batch), WAITING]
     assert drained == (WAITING if reader == "drain" else 0)
 
 
