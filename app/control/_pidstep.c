@@ -71,11 +71,11 @@ static void step_all(Buffers *b, Py_ssize_t n, Py_ssize_t axes, Uses uses)
     for (Py_ssize_t row = 0; row < n; row++) {
         for (Py_ssize_t axis = 0; axis < axes; axis++) {
             Py_ssize_t cell = row * axes + axis, at = slots[row] * axes + axis;
-            Loop loop = {params + at * PARAMS, 1, measurement[cell], setpoint[cell], dt[row],
+            Loop loop = {params + at * PARAMS, measurement[cell], setpoint[cell], dt[row],
                          scale != NULL ? scale[row] : 1.0, periods[axis], rate != NULL, scale != NULL,
                          saturation != NULL ? saturation[cell] : 0, rate != NULL ? rate[cell] : 0.0};
             double values[STATES];
-            pid_loop_values(&loop, state + at * STATES, 1, values, uses);
+            pid_loop_values(&loop, state + at * STATES, values, uses);
             for (int field = 0; field < STATES; field++)
                 new[cell + field * out_stride] = values[field];
         }

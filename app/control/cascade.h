@@ -64,11 +64,10 @@ static signed char sign_flag(double value)
 static void bank_step(const Bank *bank, Loop *loop, Py_ssize_t at, double values[STATES])
 {
     loop->par = bank->params + at * PARAMS;
-    loop->stride = 1;
     loop->period = bank->periods[at % 3];
     loop->has_scale = 1; /* a scale of 1 leaves kp and ki as they are, as no scale does */
     double *state = bank->state + at * STATES;
-    pid_loop_values(loop, state, 1, values, bank->uses);
+    pid_loop_values(loop, state, values, bank->uses);
     for (int field = 0; field < STATES; field++)
         state[field] = values[field];
 }

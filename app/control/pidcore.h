@@ -8,8 +8,8 @@
  * anti-windup freeze and bounds, the clamped output; a loop whose measurement, setpoint or dt is
  * not usable gets its old state. Bounds clamp as np.maximum and np.minimum do: a NaN stays NaN.
  *
- * Layouts: a bank's params are PARAMS fields and its state STATES fields, each field a block of
- * (capacity, axes) doubles, so one loop's fields lie `stride` = capacity · axes apart. */
+ * Layouts: a bank's arrays are cell-major, (capacity, axes, fields): one loop's PARAMS params lie
+ * side by side, and so do its STATES state fields. */
 
 #ifndef DUMBDRONE_PIDCORE_H
 #define DUMBDRONE_PIDCORE_H
@@ -27,8 +27,7 @@ typedef struct {
 
 /* The loop's inputs and gains at one (row, axis). */
 typedef struct {
-    const double *par; /* PARAMS values, `stride` apart */
-    Py_ssize_t stride;
+    const double *par; /* the loop's PARAMS values */
     double measurement, setpoint, dt, scale, period;
     int has_rate, has_scale, saturation;
     double rate;
@@ -49,19 +48,19 @@ static double bound(double value, double low, double high)
     return np_minimum(np_maximum(value, low), high);
 }
 
-#define PAR(field) (loop->par[(field) * loop->stride])
+#define PAR(field) (loop->par[(field)])
 
-static double measured_rate(const Loop *loop, const double *old, Py_ssize_t stride, int filters)
+static double measured_rate(const Loop *loop, const double *old, int filters)
 {
-    int has_previous = old[HAS_PREVIOUS * stride] > 0;
+    int has_previous = old[HAS_PREVIOUS] > 0;
     double raw;
     if (loop->has_rate && isfinite(loop->rate))
         raw = loop->rate;
     else
-        raw = has_previous ? wrap(loop->measurement - old[PREVIOUS * stride], loop->period) / loop->dt : 0.0;
+        raw = has_previous ? wrap(loop->measurement - old[PREVIOUS], loop->period) / loop->dt : 0.0;
     if (!filters)
         return raw;
-    double alpha = loop->dt / (loop->dt + PAR(TAU)), previous_rate = old[RATE * stride];
+    double alpha = loop->dt / (loop->dt + PAR(TAU)), previous_rate = old[RATE];
     return has_previous ? previous_rate + alpha * (raw - previous_rate) : raw;
 }
 
@@ -82,13 +81,13 @@ static double integrate(const Loop *loop, const double *out, double integral, do
 }
 
 /* PidBank._step for one loop whose inputs are usable: `out` gets the STATES values. */
-static void step_loop(const Loop *loop, const double *old, Py_ssize_t old_stride, double out[STATES], Uses uses)
+static void step_loop(const Loop *loop, const double *old, double out[STATES], Uses uses)
 {
     out[ERROR] = wrap(loop->setpoint - loop->measurement, loop->period);
     double kp = loop->has_scale ? PAR(KP) * loop->scale : PAR(KP);
     out[P] = kp * out[ERROR];
     if (uses.uses_d) {
-        out[RATE] = measured_rate(loop, old, old_stride, uses.filters);
+        out[RATE] = measured_rate(loop, old, uses.filters);
         out[D] = -(PAR(KD) * out[RATE]);
     } else {
         out[RATE] = loop->has_rate && !isnan(loop->rate) ? loop->rate : 0.0;
@@ -96,7 +95,7 @@ static void step_loop(const Loop *loop, const double *old, Py_ssize_t old_stride
     }
     if (uses.uses_i) {
         double ki = loop->has_scale ? PAR(KI) * loop->scale : PAR(KI);
-        out[INTEGRAL] = integrate(loop, out, old[INTEGRAL * old_stride], ki, uses.uses_d);
+        out[INTEGRAL] = integrate(loop, out, old[INTEGRAL], ki, uses.uses_d);
     } else {
         out[INTEGRAL] = 0.0;
     }
@@ -111,18 +110,17 @@ static void step_loop(const Loop *loop, const double *old, Py_ssize_t old_stride
 
 #undef PAR
 
-/* One loop's new state (PidBank.update): stepped where its inputs are usable, else the old state
- * `old` (fields `stride` apart). */
-static void pid_loop_values(const Loop *loop, const double *old, Py_ssize_t stride, double values[STATES],
-                            Uses uses)
+/* One loop's new state (PidBank.update): stepped where its inputs are usable, else its old state
+ * `old` (STATES fields). */
+static void pid_loop_values(const Loop *loop, const double *old, double values[STATES], Uses uses)
 {
     int usable = isfinite(loop->measurement + loop->setpoint) && loop->dt > 0 && loop->dt < INFINITY;
     if (usable) {
-        step_loop(loop, old, stride, values, uses);
+        step_loop(loop, old, values, uses);
         return;
     }
     for (int field = 0; field < STATES; field++)
-        values[field] = old[field * stride];
+        values[field] = old[field];
 }
 
 #endif
