@@ -79,8 +79,7 @@ def compiled_cascade() -> Cascade | None:
         count, motor_count = rows.size, controller.motor_count
         motors, saturated = np.empty((count, motor_count)), np.empty(count, dtype=np.bool_)
         terms = np.empty((LOOP_COUNT, TERM_COUNT, count))
-        batch = (rows, c_floats(state.position_m), c_floats(state.velocity_m_s), c_floats(state.rotation_rad),
-                 c_floats(state.rates_rad_s), c_floats(target.position_m), c_floats(target.yaw_rad),
+        batch = (rows, *state.c_arrays(), c_floats(target.position_m), c_floats(target.yaw_rad),
                  c_floats(target.pitch_rad), c_floats(target.roll_rad),
                  np.ascontiguousarray(target.hold_position, dtype=np.bool_), c_floats(dt_s))
         arrays, uses = _stages(controller)

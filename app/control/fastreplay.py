@@ -58,9 +58,8 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
         ages, n = sent_at.shape
         out = tuple(np.empty((4, n, 3)))  # four C-contiguous (n, 3) outputs in one allocation
         ends = np.full(n, end_s) if isinstance(end_s, float) else c_floats(end_s)
-        kernel(c_floats(reading.position_m), c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
-               c_floats(reading.rates_rad_s), c_floats(rates), c_floats(sent_at), c_floats(wrench),
-               c_floats(start), ends, *out, n, ages, max_step_s, *model)
+        kernel(*reading.c_arrays(), c_floats(rates), c_floats(sent_at), c_floats(wrench), c_floats(start),
+               ends, *out, n, ages, max_step_s, *model)
         return StateBatch(*out)
 
     return predict
@@ -148,11 +147,9 @@ def compiled_forecast(model: tuple[float, ...], max_step_s: float) -> Forecast |
         capacity, ring = history.sent_at.shape
         rows = c_slots(history.slots)
         out = tuple(np.empty((4, rows.size, 3)))
-        done = kernel(history.sent_at, history.wrench, history.heads, rows, c_floats(reading.position_m),
-                      c_floats(reading.velocity_m_s), c_floats(reading.rotation_rad),
-                      c_floats(reading.rates_rad_s), c_floats(age_s), c_floats(rtt_s), history.hover, *out,
-                      ring, capacity, rows.size, history.lag_warmup, history.in_order, now_s, max_horizon_s,
-                      knee_s, max_step_s, *model)
+        done = kernel(history.sent_at, history.wrench, history.heads, rows, *reading.c_arrays(),
+                      c_floats(age_s), c_floats(rtt_s), history.hover, *out, ring, capacity, rows.size,
+                      history.lag_warmup, history.in_order, now_s, max_horizon_s, knee_s, max_step_s, *model)
         return StateBatch(*out) if done else None
 
     return forecast

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel, Gains
 from app.control.attitude import AttitudeStage
 from app.control.fastcascade import TERM_COUNT, compiled_cascade
-from app.control.frames import Trig, clamp, nan_to, rows_finite
+from app.control.frames import Trig, c_floats, clamp, nan_to, rows_finite
 from app.control.mixer import THRUST, Mixer
 from app.control.pid import BankTerms
 from app.control.position import PositionOutput, PositionStage, TiltThrust, tilt_and_thrust
@@ -45,6 +45,11 @@ class StateBatch:
     velocity_m_s: FloatArray  # (n, 3)
     rotation_rad: FloatArray  # (n, 3) yaw, pitch, roll
     rates_rad_s: FloatArray  # (n, 3) yaw, pitch, roll body rates; NaN rows = no gyro
+
+    def c_arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The four fields as the compiled kernels take them (C-contiguous float64, see ``c_floats``)."""
+        return (c_floats(self.position_m), c_floats(self.velocity_m_s), c_floats(self.rotation_rad),
+                c_floats(self.rates_rad_s))
 
 
 @dataclass(frozen=True, slots=True)
