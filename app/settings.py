@@ -34,6 +34,7 @@ class ServerSettings(BaseSettings):
     #: With ``control_on_report`` and no batch wait: the most reports the socket is read for at a
     #: time, each batch answered by one step before the next is read. Larger: fewer steps (less CPU
     #: at large fleets), a longer wait for the batch's first report.
+    #: (app.net.udp's STEP_BATCH and batchrecv's BATCH, not imported here: a test holds them equal.)
     step_batch: int = Field(32, ge=1, le=256)
     latency_ms: float = Field(0.0, ge=0.0, le=10_000.0)
     jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)

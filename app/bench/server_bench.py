@@ -87,7 +87,8 @@ class BenchConfig:
     register_timeout_s: float = 10.0
     control_on_report: bool = False
     report_batch_ms: float = 0.0
-    step_batch: int = 32
+    #: The server's ``--step-batch`` (None: its own default).
+    step_batch: int | None = None
     drone_keys: Path | None = None
     viewers: bool = False
 
@@ -257,7 +258,7 @@ def server_command(kind: ServerKind, config: BenchConfig, udp_port: int, http_po
                "--viser-port", str(free_port(socket.SOCK_STREAM)), "--no-console"]
     keys = ["--drone-keys", str(config.drone_keys)] if config.drone_keys is not None else []
     on_report = ["--control-on-report", "--report-batch-ms", f"{config.report_batch_ms:g}",
-                 "--step-batch", str(config.step_batch)]
+                 *(["--step-batch", str(config.step_batch)] if config.step_batch is not None else [])]
     return command + keys + (on_report if config.control_on_report else [])
 
 

@@ -64,8 +64,8 @@ def register(bench_targets: Subparsers) -> None:
                         help="run the server with --control-on-report")
     server.add_argument("--report-batch-ms", type=float, default=0.0, metavar="MS",
                         help="with --control-on-report: the server's --report-batch-ms (default 0)")
-    server.add_argument("--step-batch", type=int, default=32, metavar="N",
-                        help="with --control-on-report: the server's --step-batch (default 32)")
+    server.add_argument("--step-batch", type=int, metavar="N",
+                        help="with --control-on-report: the server's --step-batch (default: the server's)")
     server.add_argument("--drone-keys", type=Path, metavar="FILE",
                         help="authenticated mode: the server and the synthetic drones use this key store "
                              "(keys new --drones N); the naive baseline stays unauthenticated")
@@ -289,7 +289,8 @@ def _bad_argument(args: argparse.Namespace) -> str | None:
         return "--warmup must be >= 0"
     for flag, name in (("--report-batch-ms", "report_batch_ms"), ("--step-batch", "step_batch")):
         low, high = setting_bounds(name)
-        if not low <= getattr(args, name) <= high:
+        value = getattr(args, name)
+        if value is not None and not low <= value <= high:
             return f"{flag} must be within {low:g}..{high:g}"
     return None
 

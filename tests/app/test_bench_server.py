@@ -307,6 +307,7 @@ def test_a_report_batch_beyond_range_is_one_line_and_exit_2(capsys: pytest.Captu
     config = BenchConfig(drones=5, control_on_report=True, report_batch_ms=4.0)
     command = server_command("dumbdrone", config, 14444, 8000)
     assert command[command.index("--report-batch-ms") + 1] == "4" and "--control-on-report" in command
+    assert "--step-batch" not in command  # unless given, the server's own default
 
 
 @pytest.mark.parametrize("value", ["0", "257"])

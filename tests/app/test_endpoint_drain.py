@@ -129,3 +129,13 @@ def test_a_drain_samples_latency_as_the_loop_does(batch_calls: bool) -> None:
 
     drained, samples = asyncio.run(main())
     assert drained == SENDERS and samples == len(range(0, SENDERS, LATENCY_SAMPLE_EVERY))  # 1st, 9th, …
+
+
+def test_the_step_batch_setting_defaults_to_the_endpoints_and_is_bounded_by_one_read() -> None:
+    """The server's ``step_batch`` setting spells the endpoint's default and the largest read (one
+    ``recvmmsg``) as numbers of its own, so as not to import the socket code: they must agree."""
+    from app.bench.server_cli import setting_bounds
+    from app.settings import ServerSettings
+
+    assert ServerSettings().step_batch == STEP_BATCH
+    assert setting_bounds("step_batch") == (1.0, float(BATCH))
