@@ -42,6 +42,7 @@ setup(ext_modules=[
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
+    Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
     Extension("app.view._gather", ["app/view/_gather.c"], optional=True),
     Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],

@@ -1,10 +1,13 @@
-"""Many datagrams from one socket in one system call: Linux's ``recvmmsg(2)`` through ctypes.
+"""Many datagrams from one socket in one system call: Linux's ``recvmmsg(2)``.
 
 The endpoint's drain (:meth:`app.net.udp.DroneEndpoint.drain`) reads what waits in the socket
 before each tick — hundreds of reports under load. One ``recvmmsg`` call fills a fixed array of
 buffers and ``sockaddr``s for up to :data:`BATCH` datagrams, instead of a ``recvfrom`` each
 (measured here: 1.4 µs per datagram against 2.4). Each sender's ``sockaddr`` is turned into an
-``(host, port)`` address once and cached (bounded).
+``(host, port)`` address once and cached (bounded). Where the install built
+``app/net/_recvmany.c``, C makes the call, builds the lists and keeps the addresses (1.1 µs per
+datagram against 2.2 through ctypes, the kernel's share included: at 40 000 reports a second that
+is 4 % of a core); else ctypes and numpy do.
 
 A buffer holds :data:`READ_BYTES`, well above the protocol's 180-byte limit: a longer datagram is
 cut there and still refused as too long. :func:`open_batch_receiver` returns ``None`` where the
@@ -23,6 +26,7 @@ import numpy as np
 
 from app.fleet.drone import Address
 from app.net.batchsend import MMSGHDR_BYTES, SOCKADDR_BYTES, linux_call
+from protocol.fastpath import compiled_module
 
 BATCH = 256
 READ_BYTES = 512
@@ -61,12 +65,19 @@ class BatchReceiver:
         self._lengths = self._headers.view(np.uint32)[:, _MSG_LEN_WORD32]
         self._addresses: dict[bytes, Address] = {}
         self.calls = 0
+        module = compiled_module("app.net._recvmany")
+        #: The same call compiled (``app/net/_recvmany.c``), or None.
+        self._compiled: Callable[[int, int], tuple[list[bytes], list[Address]]] | None = (
+            getattr(module, "receive", None) if module is not None else None)
 
     def receive(self, limit: int = BATCH) -> tuple[list[bytes], list[Address]]:
         """The datagrams waiting (up to ``limit``, at most :data:`BATCH`) and their senders; empty
         when none wait. Raises ``OSError`` for an error the socket reports."""
-        self._headers[:, 1] = SOCKADDR_BYTES
         wanted = max(1, min(limit, BATCH))
+        if self._compiled is not None:
+            self.calls += 1
+            return self._compiled(self._fileno, wanted)
+        self._headers[:, 1] = SOCKADDR_BYTES
         while True:
             self.calls += 1
             count = self._recvmmsg(self._fileno, ctypes.c_void_p(self._headers.ctypes.data), wanted,

@@ -4,6 +4,8 @@ in order."""
 from __future__ import annotations
 
 import asyncio
+import errno
+import importlib
 import socket
 import sys
 import time
@@ -11,8 +13,8 @@ import time
 import pytest
 
 from app.fleet.drone import Address
-from app.net import batchsend
-from app.net.batchrecv import BATCH, open_batch_receiver, unpack_sockaddr
+from app.net import batchrecv, batchsend
+from app.net.batchrecv import ADDRESS_CACHE_LIMIT, BATCH, READ_BYTES, open_batch_receiver, unpack_sockaddr
 from app.net.batchsend import SOCKADDR_BYTES, open_batch_sender, pack_sockaddr
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
@@ -22,13 +24,16 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="se
 
 @pytest.fixture(autouse=True, params=["compiled", "ctypes"])
 def send_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Every test runs with the compiled sender (app/net/_sendmany.c) and with the ctypes one."""
+    """Every test runs with the compiled sender and receiver (app/net/_sendmany.c, _recvmany.c) and
+    with the ctypes ones."""
     if request.param == "ctypes":
         monkeypatch.setattr(batchsend, "compiled_module", lambda name: None)
+        monkeypatch.setattr(batchrecv, "compiled_module", lambda name: None)
     else:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            sender = open_batch_sender(probe)
+            sender, receiver = open_batch_sender(probe), open_batch_receiver(probe)
             assert sender is not None and sender._compiled is not None, "_sendmany.c was not built"
+            assert receiver is not None and receiver._compiled is not None, "_recvmany.c was not built"
     return str(request.param)
 
 
@@ -180,3 +185,61 @@ def test_one_call_reads_a_batch_with_every_sender(host: str) -> None:
         assert got == expected and receiver.calls == 4
         for sender in senders:
             sender.close()
+
+
+def test_a_batch_keeps_to_its_limit_and_cuts_a_long_datagram_at_the_buffer(send_path: str) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
+        server.bind(("127.0.0.1", 0))
+        server.setblocking(False)
+        receiver = open_batch_receiver(server)
+        assert receiver is not None
+        senders = _receivers(2)
+        sizes = [0, READ_BYTES + 100, 7, READ_BYTES, 1]
+        for index, size in enumerate(sizes):
+            senders[index % 2].sendto(bytes([65 + index]) * size, server.getsockname())
+        first, rest = receiver.receive(2), receiver.receive()
+        assert [len(datagram) for datagram in first[0] + rest[0]] == [0, READ_BYTES, 7, READ_BYTES, 1]
+        assert first[0][1] == b"B" * READ_BYTES
+        assert first[1] + rest[1] == [_address(senders[index % 2]) for index in range(len(sizes))]
+        for sender in senders:
+            sender.close()
+
+
+def test_hundreds_of_senders_are_each_told_apart_again_and_again() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
+        server.bind(("127.0.0.1", 0))
+        server.setblocking(False)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        receiver = open_batch_receiver(server)
+        assert receiver is not None
+        senders = _receivers(300)
+        for _ in range(2):  # the second round's senders are all known ones
+            for index, sender in enumerate(senders):
+                sender.sendto(b"%d" % index, server.getsockname())
+            datagrams: list[bytes] = []
+            addresses: list[Address] = []
+            while len(datagrams) < len(senders):
+                batch, from_ = receiver.receive()
+                assert batch, "a datagram went missing"
+                datagrams += batch
+                addresses += from_
+            assert addresses == [_address(senders[int(datagram)]) for datagram in datagrams]
+            assert sorted(map(int, datagrams)) == list(range(len(senders)))
+        for sender in senders:
+            sender.close()
+
+
+def test_a_closed_socket_raises_with_its_error() -> None:
+    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver = open_batch_receiver(server)
+    assert receiver is not None
+    server.close()
+    with pytest.raises(OSError) as raised:
+        receiver.receive()
+    assert raised.value.errno == errno.EBADF
+
+
+def test_the_compiled_receiver_has_the_modules_sizes() -> None:
+    module = importlib.import_module("app.net._recvmany")
+    assert (module.BATCH, module.READ_BYTES, module.ADDRESS_CACHE_LIMIT) == (BATCH, READ_BYTES,
+                                                                             ADDRESS_CACHE_LIMIT)
