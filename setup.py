@@ -2,9 +2,9 @@
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
-app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the outbound log's bookkeeping
-(app/fleet/_outbound.c), and the engine's
-handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c).
+app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
+receiver's recvmmsg call (app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
+and the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
