@@ -54,8 +54,14 @@ static int get_double(PyObject *object, int name, double *out)
     return *out == -1.0 && PyErr_Occurred() ? -1 : 0;
 }
 
-/* RttEstimator.measured(sent_s, held_ms, now_s). */
-static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s)
+/* The round trip's smoothed value and variation after a report, where it measured one. */
+typedef struct {
+    int known;
+    double smoothed_ms, variation_ms;
+} Measured;
+
+/* RttEstimator.measured(sent_s, held_ms, now_s); `measured` gets the new smoothed values. */
+static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s, Measured *measured)
 {
     double sample = (now_s - sent_s) * 1000.0 - (double)held_ms;
     sample = sample > 0.0 ? sample : 0.0; /* max(0.0, sample), NaN included */
@@ -66,6 +72,7 @@ static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s
         return -1;
     if (smoothed == Py_None) {
         Py_DECREF(smoothed);
+        *measured = (Measured){1, sample, sample / 2.0};
         return set_double(rtt, N_SMOOTHED, sample) < 0 || set_double(rtt, N_VARIATION, sample / 2.0) < 0 ? -1 : 0;
     }
     double mean = PyFloat_AsDouble(smoothed), variation, alpha, beta;
@@ -75,11 +82,12 @@ static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s
         return -1;
     variation += beta * (fabs(sample - mean) - variation);
     mean += alpha * (sample - mean);
+    *measured = (Measured){1, mean, variation};
     return set_double(rtt, N_VARIATION, variation) < 0 || set_double(rtt, N_SMOOTHED, mean) < 0 ? -1 : 0;
 }
 
 /* The echo's round trip, once per command (OutboundLog.take_sent_s, then measure). */
-static int echo_round_trip(Batch *batch, Report *report, PyObject *rtt)
+static int echo_round_trip(Batch *batch, Report *report, PyObject *rtt, Measured *measured)
 {
     Group *group = report->group;
     Py_ssize_t at = report->slot * group->ring + (Py_ssize_t)(report->command_seq % group->ring);
@@ -87,7 +95,7 @@ static int echo_round_trip(Batch *batch, Report *report, PyObject *rtt)
     if (*sent_seq != report->command_seq)
         return 0;
     *sent_seq = NO_SEQ;
-    return measure(rtt, ((double *)group->ring_s->buf)[at], report->held_ms, batch->now_s);
+    return measure(rtt, ((double *)group->ring_s->buf)[at], report->held_ms, batch->now_s, measured);
 }
 
 /* FleetEstimator.update: the report into the inbox unless an older one than the slot's newest. */
@@ -114,16 +122,28 @@ static int estimator_update(Batch *batch, Report *report)
     return failed;
 }
 
-/* ControlGroup.note_report: the slot has a state, is fresh, and its round trip and jitter. */
-static int note_report(Report *report, PyObject *rtt)
+/* The round trip's smoothed value (0 before the first) and variation: as just measured, or read. */
+static int round_trip_of(PyObject *rtt, const Measured *measured, double *delay_ms, double *jitter_ms)
 {
-    Group *group = report->group;
+    if (measured->known) {
+        *delay_ms = measured->smoothed_ms;
+        *jitter_ms = measured->variation_ms;
+        return 0;
+    }
     PyObject *smoothed = PyObject_GetAttr(rtt, names[N_SMOOTHED]);
     if (smoothed == NULL)
         return -1;
-    double delay_ms = smoothed == Py_None ? 0.0 : PyFloat_AsDouble(smoothed), jitter_ms;
+    *delay_ms = smoothed == Py_None ? 0.0 : PyFloat_AsDouble(smoothed);
     Py_DECREF(smoothed);
-    if ((delay_ms == -1.0 && PyErr_Occurred()) || get_double(rtt, N_VARIATION, &jitter_ms) < 0)
+    return (*delay_ms == -1.0 && PyErr_Occurred()) || get_double(rtt, N_VARIATION, jitter_ms) < 0 ? -1 : 0;
+}
+
+/* ControlGroup.note_report: the slot has a state, is fresh, and its round trip and jitter. */
+static int note_report(Report *report, PyObject *rtt, const Measured *measured)
+{
+    Group *group = report->group;
+    double delay_ms, jitter_ms;
+    if (round_trip_of(rtt, measured, &delay_ms, &jitter_ms) < 0)
         return -1;
     Py_ssize_t slot = report->slot;
     ((char *)group->has_state->buf)[slot] = 1;
@@ -191,8 +211,9 @@ int commit_report(Batch *batch, Report *report)
     PyObject *rtt = PyObject_GetAttr(drone, names[N_RTT]);
     if (rtt == NULL)
         return -1;
-    failed = (report->has_echo && echo_round_trip(batch, report, rtt) < 0) || estimator_update(batch, report) < 0
-             || note_report(report, rtt) < 0;
+    Measured measured = {0, 0.0, 0.0};
+    failed = (report->has_echo && echo_round_trip(batch, report, rtt, &measured) < 0)
+             || estimator_update(batch, report) < 0 || note_report(report, rtt, &measured) < 0;
     Py_DECREF(rtt);
     return failed ? -1 : store(batch, report);
 }
