@@ -21,12 +21,35 @@
 
 #include "ingest.h"
 
+#include <structmember.h>
+
 const char *name_text[NAMES] = {
     "mode", "reports", "airframe", "slot", "battery_pct", "_latest", "_latest_s", "_latest_lacks", "seq",
     "echo", "command_seq", "held_ms", "inbound_seq", "_newest", "_received", "_stale", "_duplicates",
     "_lost", "_recovered", "link", "stale", "packets_in", "last_seen_s", "rtt", "smoothed_ms",
     "variation_ms", "last_ms", "_alpha", "_beta"};
 PyObject *names[NAMES];
+SlotWay slot_ways[NAMES][SLOT_WAYS];
+
+const SlotWay *look_up_slot(PyTypeObject *type, int name)
+{
+    Py_ssize_t offset = 0;
+    int settable = 0;
+    if (type->tp_getattro == PyObject_GenericGetAttr) {
+        PyObject *descriptor = _PyType_Lookup(type, names[name]); /* borrowed; sets no error */
+        if (descriptor != NULL && Py_IS_TYPE(descriptor, &PyMemberDescr_Type)) {
+            PyMemberDef *member = ((PyMemberDescrObject *)descriptor)->d_member;
+            if (member->type == T_OBJECT_EX && member->offset > 0) {
+                offset = member->offset;
+                settable = !(member->flags & READONLY) && type->tp_setattro == PyObject_GenericSetAttr;
+            }
+        }
+    }
+    SlotWay *ways = slot_ways[name];
+    ways[1] = ways[0]; /* the newest first, the older second */
+    ways[0] = (SlotWay){type, type->tp_version_tag, offset, settable};
+    return &ways[0];
+}
 
 /* The arrays' buffers, kept from one call to the next while the caller passes the same arrays
  * (a kept buffer holds its array, so the same pointer is the same array): acquiring 18 of them
@@ -113,7 +136,7 @@ static Group *group_of(Batch *batch, PyObject *airframe)
 /* The drone's side of read_report: LEAVE unless it is one the fast path handles. */
 static int read_drone(Batch *batch, Report *report)
 {
-    PyObject *mode = PyObject_GetAttr(report->drone, names[N_MODE]);
+    PyObject *mode = get_attr(report->drone, N_MODE);
     if (mode == NULL)
         return -1;
     Py_DECREF(mode); /* compared by identity only */
@@ -122,14 +145,14 @@ static int read_drone(Batch *batch, Report *report)
     int found = get_long(report->drone, N_REPORTS, &report->reports);
     if (found != 0 || report->reports <= 0)
         return found < 0 ? -1 : LEAVE;
-    PyObject *airframe = PyObject_GetAttr(report->drone, names[N_AIRFRAME]);
+    PyObject *airframe = get_attr(report->drone, N_AIRFRAME);
     if (airframe == NULL)
         return -1;
     report->group = group_of(batch, airframe);
     Py_DECREF(airframe);
     if (report->group == NULL)
         return LEAVE;
-    report->slot_object = PyObject_GetAttr(report->drone, names[N_SLOT]);
+    report->slot_object = get_attr(report->drone, N_SLOT);
     if (report->slot_object == NULL)
         return -1;
     report->slot = PyLong_CheckExact(report->slot_object) ? PyLong_AsSsize_t(report->slot_object) : -1;
@@ -141,7 +164,7 @@ static int read_drone(Batch *batch, Report *report)
 /* The report's own fields: LEAVE for a sequence number or echo outside the wire's range. */
 static int read_fields(Report *report)
 {
-    PyObject *seq = PyObject_GetAttr(report->report, names[N_SEQ]);
+    PyObject *seq = get_attr(report->report, N_SEQ);
     if (seq == NULL)
         return -1;
     Py_DECREF(seq); /* the report keeps it */
@@ -154,7 +177,7 @@ static int read_fields(Report *report)
             return LEAVE;
         }
     }
-    PyObject *echo = PyObject_GetAttr(report->report, names[N_ECHO]);
+    PyObject *echo = get_attr(report->report, N_ECHO);
     if (echo == NULL)
         return -1;
     report->has_echo = echo != Py_None;
@@ -170,7 +193,7 @@ static int read_fields(Report *report)
     Py_DECREF(echo);
     if (found != 0)
         return found;
-    report->battery = PyObject_GetAttr(report->report, names[N_BATTERY]);
+    report->battery = get_attr(report->report, N_BATTERY);
     if (report->battery == NULL)
         return -1;
     Py_DECREF(report->battery);
@@ -183,7 +206,7 @@ static int battery_low(Batch *batch, Report *report)
     PyObject *battery = report->battery;
     PyObject *stored = NULL;
     if (battery == Py_None) {
-        stored = PyObject_GetAttr(report->drone, names[N_BATTERY]);
+        stored = get_attr(report->drone, N_BATTERY);
         if (stored == NULL)
             return -1;
         battery = stored;
@@ -207,13 +230,13 @@ static int lacks_changed(Batch *batch, Report *report)
     report->lacks = PyObject_CallOneArg(batch->absent, report->report);
     if (report->lacks == NULL)
         return -1;
-    PyObject *latest = PyObject_GetAttr(report->drone, names[N_LATEST]);
+    PyObject *latest = get_attr(report->drone, N_LATEST);
     if (latest == NULL)
         return -1;
     Py_DECREF(latest);
     if (latest == Py_None)
         return 0;
-    PyObject *before = PyObject_GetAttr(report->drone, names[N_LATEST_LACKS]);
+    PyObject *before = get_attr(report->drone, N_LATEST_LACKS);
     if (before == NULL)
         return -1;
     int same = PyObject_RichCompareBool(report->lacks, before, Py_EQ);

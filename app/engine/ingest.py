@@ -12,6 +12,9 @@ so that the engine's own path handles it and the order of a drone's reports is k
 only where no flight recorder or drone keys are in play (the engine's path records and opens each
 datagram itself), and only where the install built the module (``None`` from :func:`open_intake`
 otherwise: every datagram then goes through :meth:`~app.engine.core.Engine.on_datagram`).
+The records' slotted attributes are read and written at their offsets where Python would reach
+them through plain member descriptors (``app/engine/ingest.h``; the generic lookups were a third
+of a report's cost: 3.8 → 2.5 µs per report at 2000 drones in process).
 
 The tests hold both to the same state — every drone's link, sequence, round trip and last report,
 the estimator's inbox, the groups' arrays, the pending set and the counters — over streams that

@@ -10,7 +10,7 @@ static int observe(PyObject *tracker, long long seq, int *fresh)
 {
     if (add_long(tracker, N_RECEIVED, 1) < 0)
         return -1;
-    PyObject *newest = PyObject_GetAttr(tracker, names[N_NEWEST]);
+    PyObject *newest = get_attr(tracker, N_NEWEST);
     if (newest == NULL)
         return -1;
     *fresh = 1;
@@ -46,7 +46,7 @@ static int observe(PyObject *tracker, long long seq, int *fresh)
 
 static int get_double(PyObject *object, int name, double *out)
 {
-    PyObject *value = PyObject_GetAttr(object, names[name]);
+    PyObject *value = get_attr(object, name);
     if (value == NULL)
         return -1;
     *out = PyFloat_AsDouble(value);
@@ -67,7 +67,7 @@ static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s
     sample = sample > 0.0 ? sample : 0.0; /* max(0.0, sample), NaN included */
     if (set_double(rtt, N_LAST_MS, sample) < 0)
         return -1;
-    PyObject *smoothed = PyObject_GetAttr(rtt, names[N_SMOOTHED]);
+    PyObject *smoothed = get_attr(rtt, N_SMOOTHED);
     if (smoothed == NULL)
         return -1;
     if (smoothed == Py_None) {
@@ -130,7 +130,7 @@ static int round_trip_of(PyObject *rtt, const Measured *measured, double *delay_
         *jitter_ms = measured->variation_ms;
         return 0;
     }
-    PyObject *smoothed = PyObject_GetAttr(rtt, names[N_SMOOTHED]);
+    PyObject *smoothed = get_attr(rtt, N_SMOOTHED);
     if (smoothed == NULL)
         return -1;
     *delay_ms = smoothed == Py_None ? 0.0 : PyFloat_AsDouble(smoothed);
@@ -157,9 +157,9 @@ static int note_report(Report *report, PyObject *rtt, const Measured *measured)
 static int store(Batch *batch, Report *report)
 {
     PyObject *drone = report->drone;
-    if (PyObject_SetAttr(drone, names[N_LATEST], report->report) < 0
-        || PyObject_SetAttr(drone, names[N_LATEST_S], batch->now) < 0
-        || PyObject_SetAttr(drone, names[N_LATEST_LACKS], report->lacks) < 0)
+    if (set_attr(drone, N_LATEST, report->report) < 0
+        || set_attr(drone, N_LATEST_S, batch->now) < 0
+        || set_attr(drone, N_LATEST_LACKS, report->lacks) < 0)
         return -1;
     if (report->battery != Py_None) {
         double percent = PyFloat_AsDouble(report->battery);
@@ -189,12 +189,12 @@ static int store(Batch *batch, Report *report)
 int commit_report(Batch *batch, Report *report)
 {
     PyObject *drone = report->drone;
-    PyObject *link = PyObject_GetAttr(drone, names[N_LINK]);
+    PyObject *link = get_attr(drone, N_LINK);
     if (link == NULL)
         return -1;
     int fresh = 1, failed = 0;
     if (report->has_seq) {
-        PyObject *tracker = PyObject_GetAttr(drone, names[N_INBOUND_SEQ]);
+        PyObject *tracker = get_attr(drone, N_INBOUND_SEQ);
         failed = tracker == NULL || observe(tracker, report->seq, &fresh) < 0;
         Py_XDECREF(tracker);
     }
@@ -203,12 +203,12 @@ int commit_report(Batch *batch, Report *report)
         failed = add_long(link, N_STALE, 1) < 0;
     } else if (!failed) {
         batch->touched++;
-        failed = PyObject_SetAttr(drone, names[N_LAST_SEEN], batch->now) < 0 || add_long(link, N_PACKETS_IN, 1) < 0;
+        failed = set_attr(drone, N_LAST_SEEN, batch->now) < 0 || add_long(link, N_PACKETS_IN, 1) < 0;
     }
     Py_DECREF(link);
     if (failed || !fresh)
         return failed ? -1 : 0;
-    PyObject *rtt = PyObject_GetAttr(drone, names[N_RTT]);
+    PyObject *rtt = get_attr(drone, N_RTT);
     if (rtt == NULL)
         return -1;
     Measured measured = {0, 0.0, 0.0};

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
 
 from app.engine import ingest
 from app.engine.core import Engine
-from app.fleet.drone import Address, DroneRecord
+from app.fleet.drone import Address, DroneRecord, LinkCounters
 from app.settings import ServerSettings
 from protocol import Echo, MotorCommand, SensorReport, decode, encode
 
@@ -213,3 +213,49 @@ def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
     drone = engine.registry.by_address(address)
     assert drone is not None and drone.inbound_seq.newest == 3 and drone.reports == 3
     assert "engine failed on a datagram" in caplog.text
+
+
+class _WatchedCounters(LinkCounters):
+    """Link counters whose ``packets_in`` is a property: what the batch path writes reaches it."""
+
+    __slots__ = ("sets", "_count")
+
+    def __init__(self) -> None:
+        self.sets, self._count = 0, 0
+        super().__init__()  # its packets_in = 0 is one set
+
+    @property  # type: ignore[override]
+    def packets_in(self) -> int:
+        return self._count
+
+    @packets_in.setter
+    def packets_in(self, value: int) -> None:
+        self.sets += 1
+        self._count = value
+
+
+def test_the_batch_path_reads_and_writes_each_class_as_python_does() -> None:
+    """Slots are reached at their offsets for the classes that have them as plain members; a record
+    whose counters are of another class, or a class changed since, goes through its own rules."""
+    engine = Engine(ServerSettings(console=False, view=False), LastCommands())
+    usual, watched = V2_QUADS[0], V2_QUADS[1]
+    engine.on_datagrams([REGISTRATIONS[usual], REGISTRATIONS[watched]], [usual, watched], 0.0)
+    counters = _WatchedCounters()
+    cast(DroneRecord, engine.registry.by_address(watched)).link = counters
+
+    def reports(seq: int) -> list[bytes]:
+        return [encode(SensorReport(position_m=(0.0, 1.0, 0.0), seq=seq))] * 2
+
+    for seq in range(1, 6):
+        engine.on_datagrams(reports(seq), [usual, watched], 0.02 * seq)
+    SensorReport.__doc__ = SensorReport.__doc__  # a class's attribute set: its version tag changes
+    LinkCounters.stale_hint = 0  # type: ignore[attr-defined]
+    try:
+        for seq in range(6, 9):
+            engine.on_datagrams(reports(seq), [usual, watched], 0.02 * seq)
+    finally:
+        del LinkCounters.stale_hint  # type: ignore[attr-defined]
+    first = cast(DroneRecord, engine.registry.by_address(usual))
+    assert first.link.packets_in == counters.packets_in == 8 and counters.sets == 1 + 8
+    assert first.reports == 8 and first.inbound_seq.newest == 8
+    assert engine.counters.datagrams_in >= 16
