@@ -234,7 +234,7 @@ class ControlGroup:
         motors_ctrl = np.zeros((0, self.motor_count))
         if controlled.size:
             dt_s = self._dt(controlled, now_s)
-            landing = bool(self.descending.any())  # one check of the group for both landing steps
+            landing = np.count_nonzero(self.descending) > 0  # one group check for both landing steps
             if landing:
                 self._descend(controlled, dt_s, landing_speed_m_s)
             state, delay_s = self._state(controlled, now_s, compensate)
