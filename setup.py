@@ -22,6 +22,8 @@ PIDCORE = "app/control/pidcore.h"
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
 #: The checks of a batch's slots, shared by the cascade and the predictor's kernels.
 SLOTS = "app/control/slots.h"
+#: Attribute access by slot, shared by the report intake and the 3D view's pass over the records.
+SLOT_ATTR = "app/slotattr.h"
 #: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
 #: modules must round each product as numpy does, or they would not give numpy's doubles.
 NUMPY_ROUNDING = ["-ffp-contract=off"]
@@ -43,9 +45,9 @@ setup(ext_modules=[
     Extension("app.control._inbox", ["app/control/_inbox.c"], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
-    Extension("app.view._gather", ["app/view/_gather.c"], optional=True),
+    Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR], optional=True),
     Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
-              depends=["app/engine/ingest.h"], libraries=["m"], extra_compile_args=NUMPY_ROUNDING,
+              depends=["app/engine/ingest.h", SLOT_ATTR], libraries=["m"], extra_compile_args=NUMPY_ROUNDING,
               optional=True),
 ])

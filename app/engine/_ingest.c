@@ -21,35 +21,12 @@
 
 #include "ingest.h"
 
-#include <structmember.h>
-
 const char *name_text[NAMES] = {
     "mode", "reports", "airframe", "slot", "battery_pct", "_latest", "_latest_s", "_latest_lacks", "seq",
     "echo", "command_seq", "held_ms", "inbound_seq", "_newest", "_received", "_stale", "_duplicates",
     "_lost", "_recovered", "link", "stale", "packets_in", "last_seen_s", "rtt", "smoothed_ms",
     "variation_ms", "last_ms", "_alpha", "_beta"};
-PyObject *names[NAMES];
-SlotWay slot_ways[NAMES][SLOT_WAYS];
-
-const SlotWay *look_up_slot(PyTypeObject *type, int name)
-{
-    Py_ssize_t offset = 0;
-    int settable = 0;
-    if (type->tp_getattro == PyObject_GenericGetAttr) {
-        PyObject *descriptor = _PyType_Lookup(type, names[name]); /* borrowed; sets no error */
-        if (descriptor != NULL && Py_IS_TYPE(descriptor, &PyMemberDescr_Type)) {
-            PyMemberDef *member = ((PyMemberDescrObject *)descriptor)->d_member;
-            if (member->type == T_OBJECT_EX && member->offset > 0) {
-                offset = member->offset;
-                settable = !(member->flags & READONLY) && type->tp_setattro == PyObject_GenericSetAttr;
-            }
-        }
-    }
-    SlotWay *ways = slot_ways[name];
-    ways[1] = ways[0]; /* the newest first, the older second */
-    ways[0] = (SlotWay){type, type->tp_version_tag, offset, settable};
-    return &ways[0];
-}
+SlotName slot_names[NAMES];
 
 /* The arrays' buffers, kept from one call to the next while the caller passes the same arrays
  * (a kept buffer holds its array, so the same pointer is the same array): acquiring 18 of them
@@ -329,8 +306,8 @@ static struct PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_ingest", NULL, 
 PyMODINIT_FUNC PyInit__ingest(void)
 {
     for (int name = 0; name < NAMES; name++) {
-        names[name] = PyUnicode_InternFromString(name_text[name]);
-        if (names[name] == NULL)
+        slot_names[name].name = PyUnicode_InternFromString(name_text[name]);
+        if (slot_names[name].name == NULL)
             return NULL;
     }
     return PyModule_Create(&module_def);

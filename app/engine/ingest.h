@@ -7,6 +7,8 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../slotattr.h"
+
 #define SEQ_MODULUS 4294967296LL
 #define SEQ_HALF 2147483648LL
 #define NO_SEQ (-1LL)
@@ -20,7 +22,7 @@ enum {
     N_ALPHA, N_BETA, NAMES
 };
 extern const char *name_text[NAMES];
-extern PyObject *names[NAMES];
+extern SlotName slot_names[NAMES];
 
 typedef struct {
     PyObject *airframe, *newest_seq, *inbox; /* borrowed from the caller's tuple */
@@ -46,56 +48,15 @@ typedef struct {
     PyObject *battery, *seq_object; /* borrowed from the report: None or an int each */
 } Report;
 
-/* Attribute access by slot: a class's plain member (a __slots__ entry) with the generic attribute
- * rules (no __getattribute__, __getattr__ or __setattr__ of its own: not a frozen dataclass's
- * setting) is read and written at its offset, as PyObject_GetAttr and PyObject_SetAttr would reach
- * it through its member descriptor — without the lookups that cost more than the rest of a report.
- * The offsets are kept per name for the last two classes seen, with each class's version tag (a
- * change to a class or its bases changes the tag, and the next access looks again); anything else
- * goes the generic way, as does reading an unset slot (its AttributeError). */
-#define SLOT_WAYS 2
-typedef struct {
-    PyTypeObject *type;
-    unsigned int version;
-    Py_ssize_t offset; /* 0: not a plain member to read: the generic way */
-    int settable;      /* and to write (0 for a read-only member or a class's own __setattr__) */
-} SlotWay;
-extern SlotWay slot_ways[NAMES][SLOT_WAYS];
-
-/* How objects of `type` hold `name`, looked up and kept: see slot_ways. */
-const SlotWay *look_up_slot(PyTypeObject *type, int name);
-
-static inline const SlotWay *slot_of(PyObject *object, int name)
-{
-    PyTypeObject *type = Py_TYPE(object);
-    for (int way = 0; way < SLOT_WAYS; way++) {
-        const SlotWay *kept = &slot_ways[name][way];
-        if (kept->type == type && kept->version == type->tp_version_tag && kept->version != 0)
-            return kept;
-    }
-    return look_up_slot(type, name);
-}
-
-/* PyObject_GetAttr(object, names[name]). */
+/* The names' attributes are reached by slot where they can be (../slotattr.h). */
 static inline PyObject *get_attr(PyObject *object, int name)
 {
-    Py_ssize_t offset = slot_of(object, name)->offset;
-    PyObject *value = offset ? *(PyObject **)((char *)object + offset) : NULL;
-    return value != NULL ? Py_NewRef(value) : PyObject_GetAttr(object, names[name]);
+    return slot_get(object, &slot_names[name]);
 }
 
-/* PyObject_SetAttr(object, names[name], value), value not NULL. */
 static inline int set_attr(PyObject *object, int name, PyObject *value)
 {
-    const SlotWay *way = slot_of(object, name);
-    if (!way->settable)
-        return PyObject_SetAttr(object, names[name], value);
-    Py_ssize_t offset = way->offset;
-    PyObject **at = (PyObject **)((char *)object + offset);
-    PyObject *old = *at;
-    *at = Py_NewRef(value);
-    Py_XDECREF(old);
-    return 0;
+    return slot_set(object, &slot_names[name], value);
 }
 
 static inline int get_long(PyObject *object, int name, long long *out)

@@ -13,7 +13,7 @@ only where no flight recorder or drone keys are in play (the engine's path recor
 datagram itself), and only where the install built the module (``None`` from :func:`open_intake`
 otherwise: every datagram then goes through :meth:`~app.engine.core.Engine.on_datagram`).
 The records' slotted attributes are read and written at their offsets where Python would reach
-them through plain member descriptors (``app/engine/ingest.h``; the generic lookups were a third
+them through plain member descriptors (``app/slotattr.h``; the generic lookups were a third
 of a report's cost: 3.8 → 2.5 µs per report at 2000 drones in process).
 
 The tests hold both to the same state — every drone's link, sequence, round trip and last report,

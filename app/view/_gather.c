@@ -11,18 +11,21 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../slotattr.h"
+
 enum { COLUMNS = 9 };
 
-static PyObject *s_mode, *s_latest, *s_older, *s_values, *s_drone_id, *s_battery, *s_position, *s_rotation;
+/* The attributes read, each reached by slot where it can be (../slotattr.h). */
+static SlotName s_mode, s_latest, s_older, s_values, s_drone_id, s_battery, s_position, s_rotation;
 
 /* DroneRecord.reading(name): a new reference, or NULL (no exception) where there is none. */
-static PyObject *reading(PyObject *drone, PyObject *name)
+static PyObject *reading(PyObject *drone, SlotName *name)
 {
-    PyObject *latest = PyObject_GetAttr(drone, s_latest);
+    PyObject *latest = slot_get(drone, &s_latest);
     if (latest == NULL)
         return NULL;
     if (latest != Py_None) {
-        PyObject *values = PyObject_GetAttr(latest, name);
+        PyObject *values = slot_get(latest, name);
         Py_DECREF(latest);
         if (values == NULL || values != Py_None)
             return values;
@@ -30,11 +33,11 @@ static PyObject *reading(PyObject *drone, PyObject *name)
     } else {
         Py_DECREF(latest);
     }
-    PyObject *older = PyObject_GetAttr(drone, s_older);
+    PyObject *older = slot_get(drone, &s_older);
     if (older == NULL)
         return NULL;
-    PyObject *kept = PyDict_Check(older) ? PyDict_GetItemWithError(older, name) : NULL;
-    PyObject *values = kept != NULL ? PyObject_GetAttr(kept, s_values) : NULL;
+    PyObject *kept = PyDict_Check(older) ? PyDict_GetItemWithError(older, name->name) : NULL;
+    PyObject *values = kept != NULL ? slot_get(kept, &s_values) : NULL;
     Py_DECREF(older);
     return values;
 }
@@ -64,20 +67,20 @@ static int three(PyObject *values, double out[3])
 /* One drone's row into `row`; 1 if it is drawn, 0 if not, -1 on an error. */
 static int drone_row(PyObject *drone, PyObject *modes, PyObject *gone, double row[COLUMNS])
 {
-    PyObject *mode = PyObject_GetAttr(drone, s_mode);
+    PyObject *mode = slot_get(drone, &s_mode);
     if (mode == NULL)
         return -1;
     Py_DECREF(mode); /* the modes are enum members: compared by identity only */
     if (mode == gone)
         return 0;
-    PyObject *position = reading(drone, s_position);
+    PyObject *position = reading(drone, &s_position);
     if (position == NULL && PyErr_Occurred())
         return -1;
     int drawn = three(position, row + 3);
     Py_XDECREF(position);
     if (!drawn)
         return 0;
-    PyObject *rotation = reading(drone, s_rotation);
+    PyObject *rotation = reading(drone, &s_rotation);
     if (rotation == NULL && PyErr_Occurred())
         return -1;
     if (!three(rotation, row + 6))
@@ -87,7 +90,7 @@ static int drone_row(PyObject *drone, PyObject *modes, PyObject *gone, double ro
     for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(modes); k++)
         if (PyTuple_GET_ITEM(modes, k) == mode)
             row[1] = (double)k;
-    PyObject *id = PyObject_GetAttr(drone, s_drone_id), *battery = PyObject_GetAttr(drone, s_battery);
+    PyObject *id = slot_get(drone, &s_drone_id), *battery = slot_get(drone, &s_battery);
     int ok = id != NULL && battery != NULL;
     if (ok) {
         row[0] = PyLong_AsDouble(id);
@@ -138,12 +141,12 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_gather", NULL, -1, 
 
 PyMODINIT_FUNC PyInit__gather(void)
 {
-    PyObject **names[] = {&s_mode, &s_latest, &s_older, &s_values, &s_drone_id, &s_battery, &s_position,
-                          &s_rotation};
+    SlotName *names[] = {&s_mode, &s_latest, &s_older, &s_values, &s_drone_id, &s_battery, &s_position,
+                         &s_rotation};
     const char *texts[] = {"mode", "_latest", "_older", "values", "drone_id", "battery_pct", "position_m",
                            "rotation_rad"};
     for (size_t k = 0; k < sizeof(names) / sizeof(names[0]); k++)
-        if ((*names[k] = PyUnicode_InternFromString(texts[k])) == NULL)
+        if ((names[k]->name = PyUnicode_InternFromString(texts[k])) == NULL)
             return NULL;
     return PyModule_Create(&module);
 }
