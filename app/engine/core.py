@@ -19,9 +19,10 @@ from numpy.typing import NDArray
 
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
-from app.engine.group import ControlGroup, GroupTick, encode_motor_array
+from app.engine.group import ControlGroup, GroupTick
 from app.engine.ingest import open_intake
 from app.engine.models import build_groups
+from app.engine.motorcodec import encode_motor_array
 from app.engine.recording import record_tick
 from app.engine.shedding import LoadShedder
 from app.engine.snapshot import DroneSnapshot, drone_snapshot

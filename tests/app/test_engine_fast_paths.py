@@ -14,9 +14,10 @@ from app.control import predictor as predictor_module
 from app.control.estimator import FleetEstimator
 from app.control.fleet import StateBatch
 from app.control.predictor import Predictor
-from app.engine import group
+from app.engine import motorcodec
 from app.engine.core import Engine
-from app.engine.group import ControlGroup, GroupTick, encode_motor_array_numpy, encode_motor_rows
+from app.engine.group import ControlGroup, GroupTick
+from app.engine.motorcodec import encode_motor_array_numpy, encode_motor_rows
 from app.fleet import drone as drone_module
 from app.fleet.drone import Address, DroneRecord, Reading
 from app.net.impairment import Impairment, ImpairmentConfig
@@ -44,9 +45,9 @@ def _tricky_motors(rng: np.random.Generator, rows: int, count: int) -> np.ndarra
 def motor_encoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """Each batch-encoding test runs with the codec's compiled encoder and with the numpy one."""
     if request.param == "numpy":
-        monkeypatch.setattr(group, "compiled_motor_encoder", lambda: None)
+        monkeypatch.setattr(motorcodec, "compiled_motor_encoder", lambda: None)
     else:
-        assert group.compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
+        assert motorcodec.compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
     return str(request.param)
 
 
@@ -57,7 +58,7 @@ def test_the_compiled_and_numpy_encoders_write_the_same_bytes() -> None:
         seqs = rng.integers(-3, MAX_SEQ + 3, 2000)
         seqs[:4] = [-1, 0, MAX_SEQ, MAX_SEQ + 1]
         motors[:4] = 12.5
-        compiled = group.encode_motor_array(motors, seqs)
+        compiled = motorcodec.encode_motor_array(motors, seqs)
         assert compiled == encode_motor_array_numpy(motors, np.where(seqs > MAX_SEQ, -2, seqs))
         assert compiled[:4] == [b"M" + b"/".join([b"12.5"] * count) + tail
                                 for tail in (b"", b":q0", b":q4294967295")] + [None]
