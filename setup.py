@@ -4,7 +4,8 @@ the motor-command batch encoder (protocol/_motors.c), the latency predictor's re
 whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
 app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
 receiver's recvmmsg call (app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
-and the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c).
+the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c), and
+the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
@@ -47,6 +48,8 @@ setup(ext_modules=[
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
     Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR], optional=True),
     Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
+    Extension("app.engine._stepinputs", ["app/engine/_stepinputs.c"], depends=[NPMATH, SLOTS],
+              extra_compile_args=NUMPY_ROUNDING, optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
               depends=["app/engine/ingest.h", SLOT_ATTR], libraries=["m"], extra_compile_args=NUMPY_ROUNDING,
               optional=True),

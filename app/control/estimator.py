@@ -355,6 +355,12 @@ class FleetEstimator:
         current[:, 2] += np.nan_to_num(weight * roll_error)
         return current
 
+    def folded(self) -> FloatArray:
+        """The state of every slot (capacity, 34) with the inbox folded in; its first 13 columns
+        are the reading :meth:`reading` gives (position, velocity, rotation, body rates, read at)."""
+        self._fold_pending()
+        return self._m
+
     def reading(self, slots: NDArray[np.intp]) -> tuple[StateBatch, FloatArray]:
         """The estimate of each slot as of its newest report, and when that report arrived."""
         self._fold_pending()

@@ -18,6 +18,7 @@ from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
 from app.control.frames import clamp, nan_to
 from app.control.predictor import Predictor, predict_state
+from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_inputs
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import OutboundLog
@@ -32,6 +33,8 @@ LANDING_UNDERSHOOT_M = 0.5
 #: Gains are scheduled on the round trip plus this many RTT variations: jitter makes the time a
 #: command lands uncertain, which the controller must treat as more delay.
 JITTER_MARGIN = 4.0
+#: A step's dt: for a drone never controlled yet, and its bounds.
+_DT_BOUNDS = (1.0 / 50.0, MIN_DT_S, MAX_DT_S)
 
 _SLOT_ARRAYS = (
     "target_position_m", "target_yaw_rad", "target_pitch_rad", "target_roll_rad", "hold_position",
@@ -215,6 +218,9 @@ class ControlGroup:
         from the ticks in between, the control rate on average with each report answered at once."""
         self.last_share = 1.0
         if only is not None:
+            inputs = self._inputs_at_once(only, now_s, compensate)
+            if inputs is not None:
+                return self._tick_reported(inputs, now_s)
             controlled = only[self.controlled[only] & self.has_state[only]]
             idle = np.zeros(0, dtype=np.intp)
         else:
@@ -249,6 +255,27 @@ class ControlGroup:
         self.fresh[slots] = False
         return GroupTick(slots, motors, output, state, controlled, touchdowns)
 
+    def _inputs_at_once(self, only: NDArray[np.intp], now_s: float, compensate: bool) -> StepInputs | None:
+        """A report-driven step's inputs in one compiled call (:mod:`app.engine.stepinputs`) where it
+        applies — latency compensated, not shedding, no drone of the group landing (a landing step
+        moves targets first) — else None: :meth:`tick` gathers them with numpy."""
+        kernel = compiled_step_inputs()
+        if kernel is None or not compensate or self.shed or np.count_nonzero(self.descending):
+            return None
+        estimate = self.estimator.folded()
+        return gather_step_inputs(kernel, self, only, now_s, estimate, JITTER_MARGIN, _DT_BOUNDS)
+
+    def _tick_reported(self, inputs: StepInputs, now_s: float) -> GroupTick:
+        """:meth:`tick`'s report-driven step from inputs gathered at once: the same steps after them."""
+        slots = inputs.controlled
+        if not slots.size:
+            return GroupTick(slots, np.zeros((0, self.motor_count)), None, None, slots, ())
+        state = self.predictor.predict(slots, inputs.reading, inputs.age_s, inputs.rtt_s, now_s)
+        output = self.controller.compute(slots, state, inputs.targets, inputs.dt_s, delay_s=inputs.delay_s)
+        self.predictor.record(slots, now_s, output.motors_pct)
+        self.fresh[slots] = False
+        return GroupTick(slots, output.motors_pct, output, state, slots, ())
+
     def _fresh_only(self, controlled: NDArray[np.intp],
                     idle: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """The drones of ``controlled`` and ``idle`` heard from since their last command; notes
@@ -276,9 +303,10 @@ class ControlGroup:
         return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
-        dt_s = nan_to(now_s - self.last_tick_s[slots], 1.0 / 50.0)  # NaN: never controlled yet
+        never, low, high = _DT_BOUNDS
+        dt_s = nan_to(now_s - self.last_tick_s[slots], never)  # NaN: never controlled yet
         self.last_tick_s[slots] = now_s
-        return clamp(dt_s, MIN_DT_S, MAX_DT_S)
+        return clamp(dt_s, low, high)
 
     def _descend(self, slots: NDArray[np.intp], dt_s: NDArray[np.float64], speed_m_s: float) -> None:
         down = self.descending[slots]
