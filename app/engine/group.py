@@ -219,34 +219,22 @@ class ControlGroup:
         self.last_share = 1.0
         if only is not None:
             inputs = self._inputs_at_once(only, now_s, compensate)
-            if inputs is not None:
-                return self._tick_reported(inputs, now_s)
-            controlled = only[self.controlled[only] & self.has_state[only]]
+            if inputs is None:
+                controlled = only[self.controlled[only] & self.has_state[only]]
+            else:
+                controlled = inputs.controlled
             idle = np.zeros(0, dtype=np.intp)
         else:
-            controlled = np.flatnonzero(self.controlled & self.has_state)
-            idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
-            if skip_answered:
-                controlled = controlled[~(self.last_tick_s[controlled] > self._previous_tick_s)]
-            self._previous_tick_s = now_s
-            if self.shed:
-                controlled, idle = self._fresh_only(controlled, idle)
-        output = None
-        state = None
+            controlled, idle = self._due(now_s, skip_answered)
+            inputs = self._inputs_at_once(controlled, now_s, compensate) if controlled.size else None
+        output: ControlOutput | None = None
+        state: StateBatch | None = None
         touchdowns: tuple[int, ...] = ()
-        motors_ctrl = np.zeros((0, self.motor_count))
-        if controlled.size:
-            dt_s = self._dt(controlled, now_s)
-            landing = np.count_nonzero(self.descending) > 0  # one group check for both landing steps
-            if landing:
-                self._descend(controlled, dt_s, landing_speed_m_s)
-            state, delay_s = self._state(controlled, now_s, compensate)
-            targets = self._targets(controlled)
-            output = self.controller.compute(controlled, state, targets, dt_s, delay_s=delay_s)
-            motors_ctrl = output.motors_pct
-            self.predictor.record(controlled, now_s, motors_ctrl)
-            if landing:
-                touchdowns = self._touchdowns(controlled, state)
+        if controlled.size and inputs is not None:
+            output, state = self._control(inputs, now_s)
+        elif controlled.size:
+            output, state, touchdowns = self._control_numpy(controlled, now_s, landing_speed_m_s, compensate)
+        motors_ctrl = output.motors_pct if output is not None else np.zeros((0, self.motor_count))
         if idle.size:
             slots = np.concatenate([controlled, idle]).astype(np.intp)
             motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
@@ -255,26 +243,48 @@ class ControlGroup:
         self.fresh[slots] = False
         return GroupTick(slots, motors, output, state, controlled, touchdowns)
 
+    def _due(self, now_s: float, skip_answered: bool) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """A tick's drones to control and its idle ones (see :meth:`tick`)."""
+        controlled = np.flatnonzero(self.controlled & self.has_state)
+        idle = np.flatnonzero(self.idle | (self.controlled & ~self.has_state))
+        if skip_answered:
+            controlled = controlled[~(self.last_tick_s[controlled] > self._previous_tick_s)]
+        self._previous_tick_s = now_s
+        if self.shed:
+            controlled, idle = self._fresh_only(controlled, idle)
+        return controlled, idle
+
     def _inputs_at_once(self, only: NDArray[np.intp], now_s: float, compensate: bool) -> StepInputs | None:
-        """A report-driven step's inputs in one compiled call (:mod:`app.engine.stepinputs`) where it
-        applies — latency compensated, not shedding, no drone of the group landing (a landing step
-        moves targets first) — else None: :meth:`tick` gathers them with numpy."""
+        """The inputs of a step over ``only`` in one compiled call (:mod:`app.engine.stepinputs`)
+        where it applies — latency compensated, not shedding, no drone of the group landing (a
+        landing step moves targets first) — else None: :meth:`_control_numpy` gathers them."""
         kernel = compiled_step_inputs()
         if kernel is None or not compensate or self.shed or np.count_nonzero(self.descending):
             return None
         estimate = self.estimator.folded()
         return gather_step_inputs(kernel, self, only, now_s, estimate, JITTER_MARGIN, _DT_BOUNDS)
 
-    def _tick_reported(self, inputs: StepInputs, now_s: float) -> GroupTick:
-        """:meth:`tick`'s report-driven step from inputs gathered at once: the same steps after them."""
+    def _control(self, inputs: StepInputs, now_s: float) -> tuple[ControlOutput, StateBatch]:
+        """Predict, control and log the commands of the drones of ``inputs`` (gathered at once)."""
         slots = inputs.controlled
-        if not slots.size:
-            return GroupTick(slots, np.zeros((0, self.motor_count)), None, None, slots, ())
         state = self.predictor.predict(slots, inputs.reading, inputs.age_s, inputs.rtt_s, now_s)
         output = self.controller.compute(slots, state, inputs.targets, inputs.dt_s, delay_s=inputs.delay_s)
         self.predictor.record(slots, now_s, output.motors_pct)
-        self.fresh[slots] = False
-        return GroupTick(slots, output.motors_pct, output, state, slots, ())
+        return output, state
+
+    def _control_numpy(self, controlled: NDArray[np.intp], now_s: float, landing_speed_m_s: float,
+                       compensate: bool) -> tuple[ControlOutput, StateBatch, tuple[int, ...]]:
+        """:meth:`_control` gathering its inputs with numpy, landing steps included: the output, the
+        state controlled from, and the slots that touched down."""
+        dt_s = self._dt(controlled, now_s)
+        landing = np.count_nonzero(self.descending) > 0  # one group check for both landing steps
+        if landing:
+            self._descend(controlled, dt_s, landing_speed_m_s)
+        state, delay_s = self._state(controlled, now_s, compensate)
+        targets = self._targets(controlled)
+        output = self.controller.compute(controlled, state, targets, dt_s, delay_s=delay_s)
+        self.predictor.record(controlled, now_s, output.motors_pct)
+        return output, state, self._touchdowns(controlled, state) if landing else ()
 
     def _fresh_only(self, controlled: NDArray[np.intp],
                     idle: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:

@@ -5,6 +5,7 @@ either way."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import pytest
 from app.bench.engine_bench import _Fleet
 from app.engine import group as group_module
 from app.engine.group import _DT_BOUNDS, JITTER_MARGIN, ControlGroup
-from app.engine.stepinputs import compiled_step_inputs, gather_step_inputs
+from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_inputs
 
 CAPACITY = 64
 
@@ -94,19 +95,31 @@ def test_no_slot_kept_gives_empty_inputs_and_a_bad_slot_is_refused() -> None:
                            group.estimator.folded(), JITTER_MARGIN, _DT_BOUNDS)
 
 
-def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool) -> _Fleet:
+def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool, on_report: bool) -> tuple[_Fleet, int]:
+    """The fleet after 1.5 s, and how many steps gathered their inputs at once."""
+    calls = [0]
+
+    def counted(*args: Any) -> StepInputs:
+        calls[0] += 1
+        return gather_step_inputs(*args)
+
     with monkeypatch.context() as patch:
+        patch.setattr(group_module, "gather_step_inputs", counted)
         if not compiled:
             patch.setattr(group_module, "compiled_step_inputs", lambda: None)
-        fleet = _Fleet(120, 20.0, 50.0, on_report=True)
+        fleet = _Fleet(120, 20.0, 50.0, on_report=on_report)
         fleet.run(1.5)
-    return fleet
+    return fleet, calls[0]
 
 
-def test_engines_stepping_on_reports_give_the_same_commands_and_state_either_way(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    fast, slow = _run_fleet(monkeypatch, True), _run_fleet(monkeypatch, False)
-    assert fast.engine.counters.report_steps > 50
+@pytest.mark.parametrize("on_report", [True, False])
+def test_engines_give_the_same_commands_and_state_either_way(monkeypatch: pytest.MonkeyPatch,
+                                                             on_report: bool) -> None:
+    """Report-driven steps and ticks (the fill-in ticks of compute-on-report mode, or every tick)."""
+    fast, gathered = _run_fleet(monkeypatch, True, on_report)
+    slow, none = _run_fleet(monkeypatch, False, on_report)
+    steps = fast.engine.counters.report_steps + fast.engine.counters.ticks
+    assert none == 0 and steps > 70 and gathered > 0.9 * steps
     assert fast.transport.last == slow.transport.last  # every drone's newest command, byte for byte
     mine, theirs = next(iter(fast.engine.groups.values())), next(iter(slow.engine.groups.values()))
     for name in ("last_tick_s", "fresh", "delay_s", "jitter_s"):
