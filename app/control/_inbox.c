@@ -6,6 +6,8 @@
  * accel_m_s2 (three each, NaN where the report lacks the sensor), the arrival time and the
  * sequence number (NaN for none) — what inbox.report_rows_python writes. It returns the rows
  * whose report has no position_m: their position comes from GPS and barometer, in Python.
+ * fill_inbox(inbox, slots, out) does the same for the estimator's inbox itself, a dict of slot →
+ * (report, arrival_s), its keys into `slots` (no lists of the keys and entries made first).
  *
  * absent_mask(report) is a bit per sensor field the report lacks (gyro_rad_s 1, accel_m_s2 2,
  * gps 4, position_m 8, rotation_rad 16, baro_atm 32).
@@ -115,6 +117,18 @@ static int write_row(PyObject *entry, double *row)
     return absent[0];
 }
 
+/* Row `index` written (by write_row's result `missing`): its index appended to `lacking` where it
+ * has no position; 0, or -1 with an exception. */
+static int note_row(PyObject *lacking, int missing, Py_ssize_t index)
+{
+    if (missing != 1)
+        return missing < 0 ? -1 : 0;
+    PyObject *number = PyLong_FromSsize_t(index);
+    int failed = number == NULL || PyList_Append(lacking, number) < 0;
+    Py_XDECREF(number);
+    return failed ? -1 : 0;
+}
+
 static PyObject *fill_rows(PyObject *module, PyObject *args)
 {
     PyObject *entries;
@@ -130,12 +144,39 @@ static PyObject *fill_rows(PyObject *module, PyObject *args)
     lacking = PyList_New(0);
     for (Py_ssize_t index = 0; lacking != NULL && index < count; index++) {
         int missing = write_row(PyList_GET_ITEM(entries, index), (double *)out.buf + index * WIDTH);
-        PyObject *number = missing == 1 ? PyLong_FromSsize_t(index) : NULL;
-        if (missing < 0 || (missing == 1 && (number == NULL || PyList_Append(lacking, number) < 0)))
+        if (note_row(lacking, missing, index) < 0)
             Py_CLEAR(lacking);
-        Py_XDECREF(number);
     }
 done:
+    PyBuffer_Release(&out);
+    return lacking;
+}
+
+/* fill_inbox(inbox, slots, out): fill_rows for the entries of the dict `inbox` (slot → (report,
+ * arrival_s)) in its order, each key into the intp buffer `slots`; the rows lacking a position. */
+static PyObject *fill_inbox(PyObject *module, PyObject *args)
+{
+    PyObject *inbox, *key, *entry, *lacking = NULL;
+    Py_buffer slots, out;
+    if (!PyArg_ParseTuple(args, "O!w*w*", &PyDict_Type, &inbox, &slots, &out))
+        return NULL;
+    Py_ssize_t count = PyDict_GET_SIZE(inbox), position = 0, index = 0;
+    Py_ssize_t row_bytes = WIDTH * (Py_ssize_t)sizeof(double), slot_bytes = (Py_ssize_t)sizeof(Py_ssize_t);
+    if (out.len != count * row_bytes || slots.len != count * slot_bytes) {
+        PyErr_SetString(PyExc_ValueError, "fill_inbox: the buffers do not hold one row and slot per entry");
+        goto done;
+    }
+    lacking = PyList_New(0);
+    while (lacking != NULL && PyDict_Next(inbox, &position, &key, &entry)) {
+        Py_ssize_t slot = PyLong_AsSsize_t(key);
+        double *row = (double *)out.buf + index * WIDTH;
+        int missing = slot == -1 && PyErr_Occurred() ? -1 : write_row(entry, row);
+        ((Py_ssize_t *)slots.buf)[index] = slot;
+        if (note_row(lacking, missing, index++) < 0)
+            Py_CLEAR(lacking);
+    }
+done:
+    PyBuffer_Release(&slots);
     PyBuffer_Release(&out);
     return lacking;
 }
@@ -158,6 +199,7 @@ static PyObject *absent_mask(PyObject *module, PyObject *report)
 
 static PyMethodDef methods[] = {
     {"fill_rows", fill_rows, METH_VARARGS, "The inbox's (report, arrival_s) entries as rows of 14 doubles."},
+    {"fill_inbox", fill_inbox, METH_VARARGS, "The inbox dict's slots and its entries' rows of 14 doubles."},
     {"absent_mask", absent_mask, METH_O, "A bit per sensor field the report lacks."},
     {NULL, NULL, 0, NULL},
 };

@@ -44,7 +44,7 @@ from app.control.inbox import (
     IN_TIME,
     Entry,
     compiled_fold,
-    report_rows,
+    inbox_rows,
 )
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
@@ -201,8 +201,7 @@ class FleetEstimator:
         if not inbox:
             return None
         self._inbox = {}
-        slots = np.fromiter(inbox, dtype=np.intp, count=len(inbox))
-        return slots, report_rows(list(inbox.values()), self._position_of)
+        return inbox_rows(inbox, self._position_of)
 
     def _fold_pending(self) -> None:
         taken = self._take_inbox()

@@ -35,11 +35,19 @@ PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
 
 
 FillRows = Callable[[list[Entry], FloatArray], list[int]]
+FillInbox = Callable[[dict[int, Entry], NDArray[np.intp], FloatArray], list[int]]
 
 
+@functools.cache
 def _compiled() -> FillRows | None:
     module = compiled_module("app.control._inbox")
     return cast(FillRows, module.fill_rows) if module is not None else None
+
+
+@functools.cache
+def _compiled_inbox() -> FillInbox | None:
+    module = compiled_module("app.control._inbox")
+    return cast(FillInbox, module.fill_inbox) if module is not None else None
 
 
 def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
@@ -53,6 +61,21 @@ def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
         position = position_of(entries[row][0])
         rows[row, IN_POSITION] = position if position is not None else _NAN3
     return rows
+
+
+def inbox_rows(inbox: dict[int, Entry], position_of: PositionOf) -> tuple[NDArray[np.intp], FloatArray]:
+    """The slots of the estimator's ``inbox`` and one row per entry (:func:`report_rows`), in the
+    dict's order — in one C call where the install built it (no lists of keys and entries)."""
+    count = len(inbox)
+    slots, rows = np.empty(count, dtype=np.intp), np.empty((count, IN_WIDTH))
+    fill = _compiled_inbox()
+    if fill is None:
+        slots[:] = list(inbox)
+        return slots, report_rows_python(list(inbox.values()), position_of, rows)
+    for row in fill(inbox, slots, rows):
+        position = position_of(inbox[int(slots[row])][0])
+        rows[row, IN_POSITION] = position if position is not None else _NAN3
+    return slots, rows
 
 
 def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: FloatArray) -> FloatArray:

@@ -194,7 +194,7 @@ def test_the_gyro_bias_is_known_within_two_seconds_of_the_first_reports() -> Non
     assert learned == pytest.approx(bias, abs=0.004)
 
 
-def test_the_compiled_and_python_inbox_rows_agree() -> None:
+def test_the_compiled_and_python_inbox_rows_agree(monkeypatch: pytest.MonkeyPatch) -> None:
     from app.control import inbox
 
     rng = np.random.default_rng(9)
@@ -218,6 +218,18 @@ def test_the_compiled_and_python_inbox_rows_agree() -> None:
     assert lacking and np.isfinite(compiled[lacking][:, 0]).any()  # GPS gave those a position
     with pytest.raises(TypeError):
         inbox.report_rows([(entries[0][0],)], estimator._position_of)  # type: ignore[list-item]
+
+    by_slot = {int(slot): entry for slot, entry in zip(rng.permutation(1000)[:300], entries, strict=True)}
+    slots, rows = inbox.inbox_rows(by_slot, estimator._position_of)
+    assert slots.tolist() == list(by_slot)  # the dict's order
+    np.testing.assert_array_equal(rows, compiled)
+    with monkeypatch.context() as patch:
+        patch.setattr(inbox, "_compiled_inbox", lambda: None)
+        python_slots, python_rows = inbox.inbox_rows(by_slot, estimator._position_of)
+    assert python_slots.tolist() == slots.tolist()
+    np.testing.assert_array_equal(python_rows, rows)
+    with pytest.raises(TypeError):
+        inbox.inbox_rows({1: (entries[0][0],)}, estimator._position_of)  # type: ignore[dict-item]
 
 
 def _random_report(rng: np.random.Generator, seq: int | None, step: int) -> SensorReport:
