@@ -227,6 +227,7 @@ class ControlGroup:
         else:
             controlled, idle = self._due(now_s, skip_answered)
             inputs = self._inputs_at_once(controlled, now_s, compensate) if controlled.size else None
+            controlled = controlled if inputs is None else inputs.controlled  # the same slots
         output: ControlOutput | None = None
         state: StateBatch | None = None
         touchdowns: tuple[int, ...] = ()
