@@ -4,8 +4,8 @@
  * A class's plain member (a __slots__ entry) under the generic attribute rules (no
  * __getattribute__ or __getattr__ of its own; for writing, no __setattr__ either — a frozen
  * dataclass's — and not read-only) is read and written at its offset, as PyObject_GetAttr and
- * PyObject_SetAttr would reach it through its member descriptor, without the lookups that cost
- * more than the rest of a report. Each name keeps the offsets for the last two classes it was
+ * PyObject_SetAttr would reach it through its member descriptor, without their lookups (a third
+ * of the report intake's cost). Each name keeps the offsets for the last two classes it was
  * asked of, with each class's version tag: a change to a class or one of its bases changes the
  * tag, and the next access looks again. Anything else goes the generic way, as does reading an
  * unset slot (for its AttributeError). */
