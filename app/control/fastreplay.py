@@ -146,7 +146,8 @@ def compiled_forecast(model: tuple[float, ...], max_step_s: float) -> Forecast |
                  max_horizon_s: float, knee_s: float) -> StateBatch | None:
         capacity, ring = history.sent_at.shape
         rows = c_slots(history.slots)
-        out = tuple(np.empty((4, rows.size, 3)))
+        block = np.empty((4, rows.size, 3))
+        out = (block[0], block[1], block[2], block[3])  # indexing: half the cost of tuple(block)
         done = kernel(history.sent_at, history.wrench, history.heads, rows, *reading.c_arrays(),
                       c_floats(age_s), c_floats(rtt_s), history.hover, *out, ring, capacity, rows.size,
                       history.lag_warmup, history.in_order, now_s, max_horizon_s, knee_s, max_step_s, *model)
