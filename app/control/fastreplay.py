@@ -40,6 +40,13 @@ Forecast = Callable[["History", StateBatch, FloatArray, FloatArray, float, float
 Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
 
 
+def _state_outputs(n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Four C-contiguous (n, 3) arrays for a kernel's state, in one allocation (views by index:
+    half the cost of ``tuple()`` over the block)."""
+    block = np.empty((4, n, 3))
+    return block[0], block[1], block[2], block[3]
+
+
 def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | None:
     """For the nominal ``model`` (motor lag τ, 1/I yaw, 1/I pitch, 1/I roll, mass, drag per kg,
     gravity, as the predictor derives them), ``predict(reading, rates, sent_at, wrench, start,
@@ -56,7 +63,7 @@ def compiled_replay(model: tuple[float, ...], max_step_s: float) -> Replay | Non
     def predict(reading: StateBatch, rates: FloatArray, sent_at: FloatArray, wrench: FloatArray,
                 start: FloatArray, end_s: FloatArray | float) -> StateBatch:
         ages, n = sent_at.shape
-        out = tuple(np.empty((4, n, 3)))  # four C-contiguous (n, 3) outputs in one allocation
+        out = _state_outputs(n)
         ends = np.full(n, end_s) if isinstance(end_s, float) else c_floats(end_s)
         kernel(*reading.c_arrays(), c_floats(rates), c_floats(sent_at), c_floats(wrench), c_floats(start),
                ends, *out, n, ages, max_step_s, *model)
@@ -146,8 +153,7 @@ def compiled_forecast(model: tuple[float, ...], max_step_s: float) -> Forecast |
                  max_horizon_s: float, knee_s: float) -> StateBatch | None:
         capacity, ring = history.sent_at.shape
         rows = c_slots(history.slots)
-        block = np.empty((4, rows.size, 3))
-        out = (block[0], block[1], block[2], block[3])  # indexing: half the cost of tuple(block)
+        out = _state_outputs(rows.size)
         done = kernel(history.sent_at, history.wrench, history.heads, rows, *reading.c_arrays(),
                       c_floats(age_s), c_floats(rtt_s), history.hover, *out, ring, capacity, rows.size,
                       history.lag_warmup, history.in_order, now_s, max_horizon_s, knee_s, max_step_s, *model)
