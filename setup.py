@@ -3,7 +3,8 @@ the motor-command batch encoder (protocol/_motors.c), the latency predictor's re
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
 app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
-receiver's recvmmsg call (app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
+receiver's recvmmsg call (app/net/_recvmany.c), the 3D view's pass over the drone records
+(app/view/_gather.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
 the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c), and
 the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
 
@@ -21,7 +22,7 @@ NPMATH = "app/control/npmath.h"
 PIDCORE = "app/control/pidcore.h"
 #: The cascade's shared definitions and its mixer.
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
-#: The checks of a batch's slots, shared by the cascade and the predictor's kernels.
+#: The checks of a batch's slots, shared by the kernels that take slots.
 SLOTS = "app/control/slots.h"
 #: Attribute access by slot, shared by the report intake and the 3D view's pass over the records.
 SLOT_ATTR = "app/slotattr.h"
@@ -49,7 +50,7 @@ setup(ext_modules=[
     Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR], optional=True),
     Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._stepinputs", ["app/engine/_stepinputs.c"], depends=[NPMATH, SLOTS],
-              extra_compile_args=NUMPY_ROUNDING, optional=True),
+              libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
               depends=["app/engine/ingest.h", SLOT_ATTR], libraries=["m"], extra_compile_args=NUMPY_ROUNDING,
               optional=True),
