@@ -21,7 +21,8 @@
  * window() gathers that window from the predictor's command history (Predictor._window),
  * record() logs the commands just sent into it (Predictor.record), and forecast() does a whole
  * Predictor.predict — horizons, window and replay — in one call where every drone has a gyro and
- * no horizon needs the rate blend. */
+ * no horizon needs the rate blend. extrapolate() is the constant-velocity fallback of load shedding
+ * (predictor.predict_state). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -307,11 +308,61 @@ static PyObject *record(PyObject *module, PyObject *args)
     return result;
 }
 
+/* One row of predictor.predict_state: `delay` seconds (NaN and +inf as 0, never below 0) at the
+ * reading's velocity and body rates (none without a gyro: the attitude is kept); frames'
+ * body_to_euler_rates and wrap_angle, element by element. */
+static void extrapolate_row(const double *position, const double *velocity, const double *rotation,
+                            const double *rates, double delay, double *out_position, double *out_rotation)
+{
+    delay = np_maximum(np_nan_to_num(delay, 0.0, 0.0), 0.0);
+    int gyro = rows_finite3(rates);
+    double about_y = gyro ? rates[0] : 0.0, about_z = gyro ? rates[1] : 0.0, about_x = gyro ? rates[2] : 0.0;
+    double cp = np_maximum(cos(rotation[1]), 1e-3), sp = sin(rotation[1]);
+    double cr = cos(rotation[2]), sr = sin(rotation[2]);
+    double yaw_dot = (cr * about_y - sr * about_z) / cp;
+    double dots[3] = {yaw_dot, sr * about_y + cr * about_z, about_x - sp * yaw_dot};
+    for (int axis = 0; axis < 3; axis++) {
+        out_position[axis] = position[axis] + velocity[axis] * delay;
+        out_rotation[axis] = rotation[axis] + dots[axis] * delay;
+    }
+    out_rotation[0] = np_wrap_angle(out_rotation[0]);
+}
+
+/* extrapolate(position, velocity, rotation, rates, delay, out_position, out_rotation, n):
+ * predictor.predict_state, the constant-velocity prediction of load shedding, for n drones —
+ * (n, 3) arrays and delay (n,), C-contiguous float64; the velocity and rates are the reading's. */
+static PyObject *extrapolate(PyObject *module, PyObject *args)
+{
+    Py_buffer b[7];
+    Py_ssize_t n;
+    memset(b, 0, sizeof(b));
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*w*n", &b[0], &b[1], &b[2], &b[3], &b[4], &b[5], &b[6], &n))
+        return NULL;
+    Py_ssize_t cell = (Py_ssize_t)sizeof(double);
+    int fits = n >= 0;
+    for (int i = 0; fits && i < 7; i++)
+        fits = b[i].len == (i == 4 ? n : 3 * n) * cell;
+    if (fits) {
+        const double *position = b[0].buf, *velocity = b[1].buf, *rotation = b[2].buf, *rates = b[3].buf;
+        const double *delay = b[4].buf;
+        double *out_position = b[5].buf, *out_rotation = b[6].buf;
+        for (Py_ssize_t j = 0; j < n; j++)
+            extrapolate_row(position + 3 * j, velocity + 3 * j, rotation + 3 * j, rates + 3 * j, delay[j],
+                            out_position + 3 * j, out_rotation + 3 * j);
+    } else {
+        PyErr_SetString(PyExc_ValueError, "extrapolate: an array does not fit the drone count");
+    }
+    for (int i = 0; i < 7; i++)
+        PyBuffer_Release(&b[i]);
+    return fits ? Py_NewRef(Py_None) : NULL;
+}
+
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "Predict each drone's state by replaying its commands in flight."},
     {"window", window, METH_VARARGS, "Gather each drone's newest commands from the predictor's history."},
     {"record", record, METH_VARARGS, "Log the commands just sent into the predictor's history."},
     {"forecast", forecast, METH_VARARGS, "The window and replay of every drone in one call."},
+    {"extrapolate", extrapolate, METH_VARARGS, "Carry each drone's state forward at constant velocity."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -22,3 +22,7 @@ def forecast(
     inverse_inertia_pitch: float, inverse_inertia_roll: float, mass: float, drag_per_kg: float,
     gravity: float, /,
 ) -> bool: ...
+def extrapolate(
+    position: Any, velocity: Any, rotation: Any, rates: Any, delay: Any, out_position: Any, out_rotation: Any,
+    n: int, /,
+) -> None: ...

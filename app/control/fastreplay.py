@@ -11,6 +11,7 @@ logs the commands sent into it (:meth:`~app.control.predictor.Predictor.record`;
 motor by motor where numpy leaves the product to BLAS: the same to within an ulp).
 :func:`compiled_forecast` does the predictor's horizons, window and replay in one call — the same
 C, so the same doubles as the three steps — for the batches it applies to.
+:func:`compiled_extrapolate` is the constant-velocity prediction of load shedding.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ Window = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, FloatArray,
 Forecast = Callable[["History", StateBatch, FloatArray, FloatArray, float, float, float], StateBatch | None]
 #: ``record(sent_at, wrench, heads, slots, motors_pct, sent_at_s)``: see :func:`compiled_record`.
 Record = Callable[[FloatArray, FloatArray, Slots, Slots, FloatArray, float], bool]
+#: ``extrapolate(state, delay_s)``: see :func:`compiled_extrapolate`.
+Extrapolate = Callable[[StateBatch, FloatArray], StateBatch]
 
 
 def _state_outputs(n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -160,3 +163,25 @@ def compiled_forecast(model: tuple[float, ...], max_step_s: float) -> Forecast |
         return StateBatch(*out) if done else None
 
     return forecast
+
+
+@functools.cache
+def compiled_extrapolate() -> Extrapolate | None:
+    """``extrapolate(state, delay_s)``: :func:`app.control.predictor.predict_state` — constant
+    velocity and body rates for ``delay_s`` (n,) seconds — in one compiled call (numpy's takes some
+    twenty calls of a microsecond or more, which a step of a few dozen drones pays in full, while
+    load shedding). The same doubles to within libm's rounding of sin and cos. ``None`` where the
+    module was not built."""
+    module = compiled_module("app.control._replay")
+    if module is None:
+        return None
+    kernel = module.extrapolate
+
+    def extrapolate(state: StateBatch, delay_s: FloatArray) -> StateBatch:
+        position, velocity, rotation, rates = state.c_arrays()
+        rows = position.shape[0]
+        block = np.empty((2, rows, 3))
+        kernel(position, velocity, rotation, rates, c_floats(delay_s), block[0], block[1], rows)
+        return StateBatch(block[0], state.velocity_m_s, block[1], state.rates_rad_s)
+
+    return extrapolate

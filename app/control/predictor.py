@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel
 from app.control.fastreplay import (
     History,
+    compiled_extrapolate,
     compiled_forecast,
     compiled_record,
     compiled_replay,
@@ -74,6 +75,8 @@ class Predictor:
         #: The horizons, window and replay in one compiled call, or None (also with no compiled replay).
         self._forecast = None if self._compiled is None else compiled_forecast(self._replay.constants(),
                                                                                MAX_STEP_S)
+        #: :func:`predict_state` compiled, or None (also with no compiled replay): numpy.
+        self._extrapolate = None if self._compiled is None else compiled_extrapolate()
         self._compiled_record = compiled_record(self._mixer.allocation, self._mixer.max_thrust_n,
                                                 self._mixer.curve_k)
         #: Each slot's ring in one block — send times (capacity, history), wrenches (capacity,
@@ -178,6 +181,11 @@ class Predictor:
             return self._compiled(reading, rates, sent_at, wrench, start, now_s)
         before, inside = spans(sent_at, start, now_s)
         return self._replay.simulate(reading, rates, wrench, before, inside)
+
+    def extrapolate(self, state: StateBatch, delay_s: FloatArray) -> StateBatch:
+        """:func:`predict_state` (the engine's prediction while it sheds load), compiled where built."""
+        compiled = self._extrapolate
+        return predict_state(state, delay_s) if compiled is None else compiled(state, delay_s)
 
     def _carry(self, slots: NDArray[np.intp], rates: FloatArray, from_s: FloatArray,
                to_s: FloatArray) -> FloatArray:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
 from app.control.frames import clamp, nan_to
-from app.control.predictor import Predictor, predict_state
+from app.control.predictor import Predictor
 from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_inputs
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
@@ -257,18 +257,22 @@ class ControlGroup:
 
     def _inputs_at_once(self, only: NDArray[np.intp], now_s: float, compensate: bool) -> StepInputs | None:
         """The inputs of a step over ``only`` in one compiled call (:mod:`app.engine.stepinputs`)
-        where it applies — latency compensated, not shedding, no drone of the group landing (a
-        landing step moves targets first) — else None: :meth:`_control_numpy` gathers them."""
+        where it applies — latency compensated, no drone of the group landing (a landing step moves
+        targets first) — else None: :meth:`_control_numpy` gathers them."""
         kernel = compiled_step_inputs()
-        if kernel is None or not compensate or self.shed or np.count_nonzero(self.descending):
+        if kernel is None or not compensate or np.count_nonzero(self.descending):
             return None
         estimate = self.estimator.folded()
         return gather_step_inputs(kernel, self, only, now_s, estimate, JITTER_MARGIN, _DT_BOUNDS)
 
     def _control(self, inputs: StepInputs, now_s: float) -> tuple[ControlOutput, StateBatch]:
-        """Predict, control and log the commands of the drones of ``inputs`` (gathered at once)."""
+        """Predict (extrapolate, while shedding), control and log the commands of the drones of
+        ``inputs`` (gathered at once)."""
         slots = inputs.controlled
-        state = self.predictor.predict(slots, inputs.reading, inputs.age_s, inputs.rtt_s, now_s)
+        if self.shed:
+            state = self.predictor.extrapolate(inputs.reading, inputs.age_s + inputs.rtt_s)
+        else:
+            state = self.predictor.predict(slots, inputs.reading, inputs.age_s, inputs.rtt_s, now_s)
         output = self.controller.compute(slots, state, inputs.targets, inputs.dt_s, delay_s=inputs.delay_s)
         self.predictor.record(slots, now_s, output.motors_pct)
         return output, state
@@ -310,7 +314,7 @@ class ControlGroup:
         if not self.shed:
             predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
         else:
-            predicted = predict_state(reading, age_s + rtt_s)
+            predicted = self.predictor.extrapolate(reading, age_s + rtt_s)
         return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
 
     def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:

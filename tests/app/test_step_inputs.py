@@ -95,8 +95,10 @@ def test_no_slot_kept_gives_empty_inputs_and_a_bad_slot_is_refused() -> None:
                            group.estimator.folded(), JITTER_MARGIN, _DT_BOUNDS)
 
 
-def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool, on_report: bool) -> tuple[_Fleet, int]:
-    """The fleet after 1.5 s, and how many steps gathered their inputs at once."""
+def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool, on_report: bool,
+               shed: bool) -> tuple[_Fleet, int]:
+    """The fleet after 1.5 s (shedding load throughout, if ``shed``), and how many steps gathered
+    their inputs at once."""
     calls = [0]
 
     def counted(*args: Any) -> StepInputs:
@@ -108,18 +110,21 @@ def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool, on_report: bool)
         if not compiled:
             patch.setattr(group_module, "compiled_step_inputs", lambda: None)
         fleet = _Fleet(120, 20.0, 50.0, on_report=on_report)
+        fleet.engine.shedder.shedding = shed
         fleet.run(1.5)
     return fleet, calls[0]
 
 
-@pytest.mark.parametrize("on_report", [True, False])
+@pytest.mark.parametrize(("on_report", "shed"), [(True, False), (False, False), (True, True), (False, True)])
 def test_engines_give_the_same_commands_and_state_either_way(monkeypatch: pytest.MonkeyPatch,
-                                                             on_report: bool) -> None:
-    """Report-driven steps and ticks (the fill-in ticks of compute-on-report mode, or every tick)."""
-    fast, gathered = _run_fleet(monkeypatch, True, on_report)
-    slow, none = _run_fleet(monkeypatch, False, on_report)
+                                                             on_report: bool, shed: bool) -> None:
+    """Report-driven steps and ticks (the fill-in ticks of compute-on-report mode, or every tick),
+    with the full prediction and with load shedding's."""
+    fast, gathered = _run_fleet(monkeypatch, True, on_report, shed)
+    slow, none = _run_fleet(monkeypatch, False, on_report, shed)
     steps = fast.engine.counters.report_steps + fast.engine.counters.ticks
     assert none == 0 and steps > 70 and gathered > 0.9 * steps
+    assert all(group.shed == shed for group in fast.engine.groups.values())
     assert fast.transport.last == slow.transport.last  # every drone's newest command, byte for byte
     mine, theirs = next(iter(fast.engine.groups.values())), next(iter(slow.engine.groups.values()))
     for name in ("last_tick_s", "fresh", "delay_s", "jitter_s"):

@@ -44,6 +44,31 @@ def test_predict_state_carries_velocity_and_rates_forward() -> None:
     assert np.isnan(out.rates_rad_s[1]).all()
 
 
+def test_the_compiled_extrapolation_is_numpys() -> None:
+    """Load shedding's prediction in one compiled call: numpy's doubles, to libm's rounding, through
+    NaNs, infinite and negative delays, drones without a gyro and pitches near ±90°."""
+    extrapolate = fastreplay.compiled_extrapolate()
+    assert extrapolate is not None, "the install did not build app/control/_replay.c"
+    rng = np.random.default_rng(5)
+    count = 400
+    state = StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 2.0, (count, 3)),
+                       rng.uniform(-1.6, 6.5, (count, 3)), rng.normal(0.0, 2.0, (count, 3)))
+    state.rates_rad_s[::7, 1] = np.nan  # no gyro
+    state.rotation_rad[::11, 2] = np.nan
+    state.rotation_rad[::13, 1] = math.pi / 2
+    delay_s = rng.uniform(-0.1, 0.8, count)
+    delay_s[::17], delay_s[::19], delay_s[::23] = np.nan, np.inf, -np.inf
+    got, expected = extrapolate(state, delay_s), predict_state(state, delay_s)
+    for name in STATE_FIELDS:
+        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-13, atol=1e-13)
+    assert not np.allclose(got.rotation_rad[1:7], state.rotation_rad[1:7])
+    assert np.array_equal(got.rotation_rad[7], state.rotation_rad[7])  # no gyro: the attitude kept
+    assert np.array_equal(got.position_m[19], state.position_m[19])  # an infinite delay counts as none
+    assert extrapolate(StateBatch(*(np.zeros((0, 3)),) * 4), np.zeros(0)).position_m.shape == (0, 3)
+    with pytest.raises(ValueError, match="does not fit"):
+        extrapolate(state, delay_s[:-1])
+
+
 def _hover_plant() -> tuple[Plant, Mixer, float]:
     model = quad_model()
     plant = Plant(model, 1)
