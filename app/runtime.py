@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -27,6 +28,12 @@ log = logging.getLogger(__name__)
 MIN_SHARE = 0.1
 #: The share of a control period a tick's reading of the socket may take (the rest is the tick's).
 DRAIN_BUDGET = 0.5
+#: The server's clock — the engine's, the endpoint's, the control loop's, the console's and the
+#: API's. Not the event loop's own: uvloop's ``loop.time()`` counts whole milliseconds, read once per
+#: loop iteration, where a round trip over a LAN, a report's age and a control step's dt are
+#: fractions of one and the load shedder times a tick against a 20 ms period. CLOCK_MONOTONIC, the
+#: base of both loops' time, so the loop's timers and this clock agree.
+SERVER_CLOCK: Callable[[], float] = time.monotonic
 
 
 @dataclass(slots=True)
@@ -65,26 +72,26 @@ async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[],
         drone = holder[0].registry.by_address(address) if holder else None
         return drone.drone_id if drone is not None else None
 
-    endpoint = await open_endpoint(settings.udp_host, settings.udp_port, impairment, lookup)
+    clock = SERVER_CLOCK
+    endpoint = await open_endpoint(settings.udp_host, settings.udp_port, impairment, lookup, clock=clock)
     engine = Engine(settings, endpoint, recorder)
     holder.append(engine)
     endpoint.set_handler(engine.on_datagram, engine.flush_pending if settings.control_on_report else None,
                          settings.report_batch_ms / 1000.0, engine.on_datagrams, settings.step_batch)
-    runtime = Runtime(settings, engine, endpoint, impairment, recorder, loop.time, loop.time(),
-                      ControlLoopStats())
+    runtime = Runtime(settings, engine, endpoint, impairment, recorder, clock, clock(), ControlLoopStats())
     runtime.task = asyncio.create_task(control_loop(runtime), name="control-loop")
     if settings.view:
         from app.view import start_view
 
         runtime.view = start_view(runtime)
     if settings.console:
-        console = OperatorConsole(engine, loop.time, request_shutdown)
+        console = OperatorConsole(engine, clock, request_shutdown)
         start_stdin_reader(console, loop)
     return runtime
 
 
 async def control_loop(runtime: Runtime) -> None:
-    """Tick the engine at the control rate on the loop's clock, counting ticks that came late.
+    """Tick the engine at the control rate on the server's clock, counting ticks that came late.
     Before each tick the endpoint reads what waits in the socket (see :meth:`DroneEndpoint.drain`);
     the load shedder is told how late each tick came and how much of the period the reading plus a
     whole fleet's tick would use."""

@@ -170,7 +170,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         elif deliver_s <= now_s:
             self._deliver(data, address, now_s)
         else:
-            self._loop.call_at(deliver_s, self._deliver_later, data, address)
+            self._loop.call_later(deliver_s - now_s, self._deliver_later, data, address)
 
     def _received_batch(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
         """:meth:`_received` for a drained batch: with nothing impaired, the handler is called
@@ -310,7 +310,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         elif deliver_s <= now_s:
             self._sendto(datagram, address)
         else:
-            self._loop.call_at(deliver_s, self._sendto, datagram, address)
+            self._loop.call_later(deliver_s - now_s, self._sendto, datagram, address)
 
     def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
                   now_s: float) -> None:
@@ -373,13 +373,14 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
 
 async def open_endpoint(
-    host: str, port: int, impairment: Impairment, lookup: DroneLookup, batch_calls: bool = True
+    host: str, port: int, impairment: Impairment, lookup: DroneLookup, batch_calls: bool = True,
+    clock: Callable[[], float] = time.monotonic,
 ) -> DroneEndpoint:
-    """Bind the drone endpoint on the running loop (the loop's clock is the engine's clock);
-    ``batch_calls`` False keeps to one system call per datagram (``sendto``/``recvfrom``)."""
+    """Bind the drone endpoint on the running loop, timing what it receives by ``clock`` (the
+    engine's); ``batch_calls`` False keeps to one system call per datagram (``sendto``/``recvfrom``)."""
     loop = asyncio.get_running_loop()
     sock = bind_socket(host, port)
-    endpoint = DroneEndpoint(impairment, loop.time, lookup, batch_calls=batch_calls)
+    endpoint = DroneEndpoint(impairment, clock, lookup, batch_calls=batch_calls)
     endpoint.connection_made(cast(asyncio.DatagramTransport, SocketTransport(loop, sock)))
     loop.add_reader(sock.fileno(), endpoint.readable)
     return endpoint

@@ -12,6 +12,7 @@ import uvloop
 from app.cli import main
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
+from app.runtime import SERVER_CLOCK
 
 WAITING = 100
 TURNS = 50
@@ -103,3 +104,26 @@ def test_a_batch_handler_gets_each_batch_read_whole_and_in_order() -> None:
     batches, drained, one_by_one = asyncio.run(main())
     assert [data for batch in batches for data in batch] == [b"S%d" % index for index in range(WAITING)]
     assert drained == WAITING and one_by_one == 0
+
+
+def test_the_server_times_reports_finer_than_uvloops_millisecond_clock() -> None:
+    """uvloop's ``loop.time()`` counts whole milliseconds; the times the endpoint hands the engine
+    (the server's clock) do not, and they stay on the loop's own time base."""
+    async def main() -> tuple[list[float], float]:
+        endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None,
+                                       clock=SERVER_CLOCK)
+        stamps: list[float] = []
+        endpoint.set_handler(lambda data, address, now_s: stamps.append(now_s))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for index in range(6):
+                sender.sendto(b"S%d" % index, endpoint.local_address)
+                endpoint.drain(budget_s=1.0)
+        loop_now_s = asyncio.get_running_loop().time()
+        endpoint.close()
+        return stamps, loop_now_s
+
+    with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
+        stamps, loop_now_s = runner.run(main())
+    assert len(stamps) == 6
+    assert any(abs(stamp * 1000.0 - round(stamp * 1000.0)) > 1e-6 for stamp in stamps)
+    assert abs(loop_now_s - stamps[-1]) < 0.05
