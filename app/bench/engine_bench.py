@@ -56,6 +56,8 @@ class EngineCost:
     on_report: bool = False
     step_us: float = 0.0
     steps_per_s: float = 0.0
+    #: Shedding load throughout (constant-velocity prediction; only the drones heard from commanded).
+    shed: bool = False
 
 
 class _LastCommand:
@@ -147,11 +149,13 @@ class _Fleet:
 
 
 def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float,
-                   on_report: bool = False) -> EngineCost:
-    """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it."""
+                   on_report: bool = False, shed: bool = False) -> EngineCost:
+    """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it (shedding
+    load all along, if ``shed``: what an overloaded server's steps and ticks cost)."""
     from app.serve_cli import quiet_garbage_collector
 
     fleet = _Fleet(drones, sensor_hz, control_hz, on_report)
+    fleet.engine.shedder.shedding = shed  # no control loop here to end it
     quiet_garbage_collector()  # as the server sets its collector once it is up
     fleet.run(WARMUP_S)
     sent_before = fleet.engine.counters.commands_out
@@ -163,7 +167,7 @@ def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: fl
         core_pct=(report_s + tick_s + fleet.step_s) / seconds * 100.0,
         commands_per_tick=(fleet.engine.counters.commands_out - sent_before) / max(ticks, 1),
         on_report=on_report, step_us=fleet.step_s / max(fleet.steps, 1) * 1e6,
-        steps_per_s=fleet.steps / seconds,
+        steps_per_s=fleet.steps / seconds, shed=shed,
     )
 
 
@@ -174,7 +178,8 @@ def _measure_in_subprocess(args: argparse.Namespace, compiled: bool, out: Path) 
         environment[NO_COMPILED_ENV] = "1"
     command = [sys.executable, "-m", "app.bench.engine_bench", "--drones", str(args.drones), "--seconds",
                str(args.seconds), "--sensor-hz", str(args.sensor_hz), "--control-hz", str(args.control_hz),
-               "--json", str(out), *(["--control-on-report"] if args.control_on_report else [])]
+               "--json", str(out), *(["--control-on-report"] if args.control_on_report else []),
+               *(["--shed"] if args.shed else [])]
     subprocess.run(command, env=environment, check=True, timeout=600, stdout=subprocess.DEVNULL)
     return EngineCost(**json.loads(out.read_text()))
 
@@ -206,11 +211,15 @@ def add_arguments(cli: argparse.ArgumentParser) -> None:
     cli.add_argument("--control-on-report", action="store_true",
                      help=f"compute-on-report mode: each period's reports come in {BURSTS_PER_PERIOD} "
                           "bursts, each answered by a step of its own, and the ticks fill in")
+    cli.add_argument("--shed", action="store_true",
+                     help="shed load throughout, as an overloaded server does: constant-velocity prediction, "
+                          "and each tick commands only the drones heard from since their last command")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz, args.control_on_report)
+    cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz, args.control_on_report,
+                          args.shed)
     Path(args.json).write_text(json.dumps(asdict(cost)), encoding="utf-8")
     return 0
 

@@ -53,7 +53,8 @@ def lines(body: dict[str, object]) -> list[str]:
                  if run.get("on_report") else "")
         rows.append(f"{mode:>9}  {run['drones']} drones: {run['report_us']:.2f} µs per report, {steps}"
                     f"{run['tick_ms']:.2f} ms per tick, {run['core_pct']:.1f} % of a core "
-                    f"({run['sensor_hz']:g} Hz reports, {run['control_hz']:g} Hz ticks)")
+                    f"({run['sensor_hz']:g} Hz reports, {run['control_hz']:g} Hz ticks"
+                    f"{', shedding load' if run.get('shed') else ''})")
     rows.append(f"compiled paths: reports ×{body['report_ratio']:.2f}, ticks ×{body['tick_ratio']:.2f}, "
                 f"engine ×{body['core_ratio']:.2f} cheaper (best of each mode, alternated in this run)")
     return rows

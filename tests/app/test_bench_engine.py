@@ -29,6 +29,12 @@ def test_compute_on_report_is_timed_per_report_driven_step() -> None:
     assert cost.commands_per_tick == 40.0
 
 
+def test_a_shedding_engine_commands_only_the_drones_heard_from() -> None:
+    cost = measure_engine(drones=40, seconds=0.5, sensor_hz=20.0, control_hz=50.0, on_report=True, shed=True)
+    # The 16 drones a period's reports come from are answered by their steps; the ticks fill in none.
+    assert cost.shed and cost.commands_per_tick == 16.0 and cost.step_us > 0.0
+
+
 def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
     out = tmp_path / "engine.json"
     assert main(["bench", "engine", "--drones", "20", "--seconds", "0.4", "--rounds", "1",
@@ -48,10 +54,10 @@ def test_the_environment_switch_turns_every_compiled_path_off() -> None:
         "fastpid.compiled_bank_step(), fastreplay.compiled_replay((0.05,) * 7, 0.02), inbox._compiled(), "
         "inbox.compiled_fold(), fastcascade.compiled_cascade(), fastreplay.compiled_window(), "
         "fastpath.compiled_module('app.net._sendmany'), fastpath.compiled_module('app.net._recvmany'), "
-        "stepinputs.compiled_step_inputs(), "
+        "stepinputs.compiled_step_inputs(), fastreplay.compiled_extrapolate(), "
         "drone._absent_sensors() is drone.absent_sensors_python)"
     )
-    nothing = " ".join(["None"] * 11 + ["True"])
+    nothing = " ".join(["None"] * 12 + ["True"])
     for value, expected in (("1", nothing), ("0", None)):
         environment = {**os.environ, NO_COMPILED_ENV: value}
         shown = subprocess.run([sys.executable, "-c", probe], env=environment, capture_output=True, text=True,
