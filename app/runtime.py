@@ -6,7 +6,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -17,7 +16,7 @@ from app.net.impairment import Impairment
 from app.net.udp import DroneEndpoint, open_endpoint
 from app.recorder import Recorder
 from app.settings import ServerSettings
-from app.ticktime import TickPulse
+from app.ticktime import SERVER_CLOCK, TickPulse
 
 if TYPE_CHECKING:
     from app.view import FleetView
@@ -28,12 +27,6 @@ log = logging.getLogger(__name__)
 MIN_SHARE = 0.1
 #: The share of a control period a tick's reading of the socket may take (the rest is the tick's).
 DRAIN_BUDGET = 0.5
-#: The server's clock — the engine's, the endpoint's, the control loop's, the console's and the
-#: API's. Not the event loop's own: uvloop's ``loop.time()`` counts whole milliseconds, read once per
-#: loop iteration, where a round trip over a LAN, a report's age and a control step's dt are
-#: fractions of one and the load shedder times a tick against a 20 ms period. CLOCK_MONOTONIC, the
-#: base of both loops' time, so the loop's timers and this clock agree.
-SERVER_CLOCK: Callable[[], float] = time.monotonic
 
 
 @dataclass(slots=True)

@@ -32,6 +32,7 @@ from app.net.batchsend import BatchSender, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
 from app.net.sockettransport import SocketTransport, bind_socket
+from app.ticktime import SERVER_CLOCK
 
 log = logging.getLogger(__name__)
 
@@ -374,7 +375,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
 async def open_endpoint(
     host: str, port: int, impairment: Impairment, lookup: DroneLookup, batch_calls: bool = True,
-    clock: Callable[[], float] = time.monotonic,
+    clock: Callable[[], float] = SERVER_CLOCK,
 ) -> DroneEndpoint:
     """Bind the drone endpoint on the running loop, timing what it receives by ``clock`` (the
     engine's); ``batch_calls`` False keeps to one system call per datagram (``sendto``/``recvfrom``)."""

@@ -12,7 +12,7 @@ import uvloop
 from app.cli import main
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
-from app.runtime import SERVER_CLOCK
+from app.ticktime import SERVER_CLOCK
 
 WAITING = 100
 TURNS = 50
