@@ -24,6 +24,8 @@ PIDCORE = "app/control/pidcore.h"
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
 #: The checks of a batch's slots, shared by the kernels that take slots.
 SLOTS = "app/control/slots.h"
+#: A sensor report's numbers and the parser the decoder lends the other modules (a capsule).
+REPORT_NUMBERS = "protocol/reportnumbers.h"
 #: Attribute access by slot, shared by the report intake and the 3D view's pass over the records.
 SLOT_ATTR = "app/slotattr.h"
 #: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
@@ -38,7 +40,7 @@ def control_module(name: str, *headers: str) -> Extension:
 
 
 setup(ext_modules=[
-    Extension("protocol._speedups", ["protocol/_speedups.c"], optional=True),
+    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=[REPORT_NUMBERS], optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     control_module("_replay", SLOTS, "app/control/replaycore.h"),
     control_module("_fold"),

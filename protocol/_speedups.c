@@ -8,19 +8,27 @@
  *
  * Numbers follow the grammar -?DIGIT+("."DIGIT+)?; the integer fields (q, e, b) take digits only.
  * Sensor values are converted exactly as Python's float() converts them (parse_number), so the
- * values are bit-identical to the Python paths'. */
+ * values are bit-identical to the Python paths'.
+ *
+ * The parse itself (parse_report: a report's numbers, no objects) is lent to the other compiled
+ * modules through the capsule `report_parser` (reportnumbers.h); decode_report builds its
+ * SensorReport from those numbers, and report_numbers(data) shows them to the tests. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <string.h>
 #include <structmember.h>
 
-#define MAX_SENSORS 16
-#define MAX_ARITY 4
+#include "reportnumbers.h"
+
+#define MAX_SENSORS REPORT_MAX_SENSORS
+#define MAX_ARITY REPORT_MAX_ARITY
 #define MAX_TOKEN 256
+#define MAX_FIELD 32
 
 typedef struct {
     char letter;
+    char field[MAX_FIELD];       /* the SensorReport field */
     int arities_mask;            /* bit n set: n values allowed */
     int scalar;                  /* one value stored as a float, not a tuple */
     double low[MAX_ARITY], high[MAX_ARITY];
@@ -123,20 +131,23 @@ static int another_value(Cursor *c)
     return 0;
 }
 
-/* The values of one sensor field into a new float or tuple; NULL (no error set) if invalid. */
-static PyObject *sensor_values(Cursor *c, const Sensor *sensor)
+/* The values of one sensor field into `values`, their number into *count; 0 if invalid. */
+static int sensor_values(Cursor *c, const Sensor *sensor, double values[MAX_ARITY], int *count)
 {
-    double values[MAX_ARITY];
-    int count = 0;
+    *count = 0;
     do {
-        if (count == MAX_ARITY || !parse_number(c, &values[count]))
-            return NULL;
-        if (!(sensor->low[count] <= values[count] && values[count] <= sensor->high[count]))
-            return NULL;
-        count++;
+        if (*count == MAX_ARITY || !parse_number(c, &values[*count]))
+            return 0;
+        if (!(sensor->low[*count] <= values[*count] && values[*count] <= sensor->high[*count]))
+            return 0;
+        (*count)++;
     } while (another_value(c));
-    if (!(sensor->arities_mask & (1 << count)))
-        return NULL;
+    return (sensor->arities_mask & (1 << *count)) != 0;
+}
+
+/* A sensor's values as the report holds them: a float, or a tuple of floats; NULL on no memory. */
+static PyObject *values_object(const Sensor *sensor, const double values[MAX_ARITY], int count)
+{
     if (sensor->scalar)
         return PyFloat_FromDouble(values[0]);
     PyObject *tuple = PyTuple_New(count);
@@ -153,16 +164,8 @@ static PyObject *sensor_values(Cursor *c, const Sensor *sensor)
     return tuple;
 }
 
-typedef struct {
-    long long seq, echo_seq, held_ms, battery;  /* -1: absent */
-    PyObject *values[MAX_SENSORS];              /* new references, NULL: absent */
-} Parsed;
-
-static void parsed_clear(Parsed *parsed)
-{
-    for (int i = 0; i < sensor_count; i++)
-        Py_CLEAR(parsed->values[i]);
-}
+/* What parse_report reads of a report (reportnumbers.h). */
+typedef ReportNumbers Parsed;
 
 /* After a field's last value: the datagram ends there, or a ':' (passed) leads to the next. */
 static int field_ends(Cursor *c)
@@ -205,8 +208,7 @@ static int parse_sensors(Cursor *c, Parsed *parsed)
         if (next == sensor_count)
             return 0;
         c->p++;
-        parsed->values[next] = sensor_values(c, &sensors[next]);
-        if (parsed->values[next] == NULL)
+        if (!sensor_values(c, &sensors[next], parsed->values[next], &parsed->counts[next]))
             return 0;
         next++;
         if (c->p == c->end)
@@ -215,6 +217,27 @@ static int parse_sensors(Cursor *c, Parsed *parsed)
             return 0;
     }
 }
+
+/* The parser lent through the capsule (reportnumbers.h): a canonical report's numbers, or 0. */
+static int parse_report(const char *data, Py_ssize_t size, ReportNumbers *out)
+{
+    if (report_type == NULL || size < 2 || size > max_bytes || data[0] != 'S')
+        return 0;
+    Cursor cursor = {data + 1, data + size};
+    memset(out->counts, 0, sizeof(out->counts));
+    out->seq = out->echo_seq = out->held_ms = out->battery = -1;
+    return parse_meta(&cursor, out) && parse_sensors(&cursor, out);
+}
+
+static int sensor_index(const char *field)
+{
+    for (int i = 0; i < sensor_count; i++)
+        if (strcmp(sensors[i].field, field) == 0)
+            return i;
+    return -1;
+}
+
+static const ReportParser report_parser = {parse_report, sensor_index};
 
 static PyObject *make_echo(const Parsed *parsed)
 {
@@ -239,23 +262,29 @@ static PyObject *optional_int(long long value)
 }
 
 /* The frozen SensorReport of a parsed report: allocated and its slots written directly, as the
- * dataclass's own __init__ would leave them (its frozen __setattr__ is for Python code). The
- * parsed values are moved into it. */
-static PyObject *make_report(Parsed *parsed)
+ * dataclass's own __init__ would leave them (its frozen __setattr__ is for Python code). */
+static PyObject *make_report(const Parsed *parsed)
 {
     PyObject *seq = optional_int(parsed->seq), *battery = optional_int(parsed->battery);
     PyObject *echo = parsed->echo_seq >= 0 ? make_echo(parsed) : Py_NewRef(Py_None);
-    PyObject *report = seq && battery && echo ? report_type->tp_alloc(report_type, 0) : NULL;
+    PyObject *values[MAX_SENSORS] = {NULL};
+    int made = seq && battery && echo;
+    for (int i = 0; made && i < sensor_count; i++) {
+        values[i] = parsed->counts[i] ? values_object(&sensors[i], parsed->values[i], parsed->counts[i])
+                                      : Py_NewRef(Py_None);
+        made = values[i] != NULL;
+    }
+    PyObject *report = made ? report_type->tp_alloc(report_type, 0) : NULL;
     if (report == NULL) {
         Py_XDECREF(seq);
         Py_XDECREF(battery);
         Py_XDECREF(echo);
+        for (int i = 0; i < sensor_count; i++)
+            Py_XDECREF(values[i]);
         return NULL;
     }
-    for (int i = 0; i < sensor_count; i++) {
-        SLOT(report, sensor_offset[i]) = parsed->values[i] != NULL ? parsed->values[i] : Py_NewRef(Py_None);
-        parsed->values[i] = NULL;
-    }
+    for (int i = 0; i < sensor_count; i++)
+        SLOT(report, sensor_offset[i]) = values[i];
     SLOT(report, seq_offset) = seq;
     SLOT(report, battery_offset) = battery;
     SLOT(report, echo_offset) = echo;
@@ -268,20 +297,33 @@ static PyObject *decode_report(PyObject *module, PyObject *data)
         PyErr_SetString(PyExc_RuntimeError, "protocol._speedups is not configured");
         return NULL;
     }
-    if (!PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < 2 || PyBytes_GET_SIZE(data) > max_bytes
-        || PyBytes_AS_STRING(data)[0] != 'S')
+    Parsed parsed;
+    if (!PyBytes_CheckExact(data) || !parse_report(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &parsed))
         Py_RETURN_NONE;
-    Cursor cursor = {PyBytes_AS_STRING(data) + 1, PyBytes_AS_STRING(data) + PyBytes_GET_SIZE(data)};
-    Parsed parsed = {-1, -1, -1, -1, {NULL}};
-    if (!parse_meta(&cursor, &parsed) || !parse_sensors(&cursor, &parsed)) {
-        parsed_clear(&parsed);
-        if (PyErr_Occurred())  /* out of memory, not the peer's bytes */
-            return NULL;
+    return make_report(&parsed);
+}
+
+/* report_numbers(data): the parser's numbers, for the tests — None, or (seq, echo_seq, held_ms,
+ * battery, sensors) with -1 for an absent integer and per sensor a tuple of its values or None. */
+static PyObject *report_numbers(PyObject *module, PyObject *data)
+{
+    Parsed parsed;
+    if (!PyBytes_CheckExact(data) || !parse_report(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &parsed))
         Py_RETURN_NONE;
+    PyObject *sensors_out = PyTuple_New(sensor_count);
+    for (int i = 0; sensors_out != NULL && i < sensor_count; i++) {
+        Sensor as_tuple = sensors[i];
+        as_tuple.scalar = 0;
+        PyObject *item = parsed.counts[i] ? values_object(&as_tuple, parsed.values[i], parsed.counts[i])
+                                          : Py_NewRef(Py_None);
+        if (item == NULL)
+            Py_CLEAR(sensors_out);
+        else
+            PyTuple_SET_ITEM(sensors_out, i, item);
     }
-    PyObject *report = make_report(&parsed);
-    parsed_clear(&parsed);
-    return report;
+    if (sensors_out == NULL)
+        return NULL;
+    return Py_BuildValue("LLLLN", parsed.seq, parsed.echo_seq, parsed.held_ms, parsed.battery, sensors_out);
 }
 
 /* The byte offset of slot `name` of `type` (a __slots__ class), or -1 with an error set. */
@@ -305,6 +347,11 @@ static int read_sensor(PyObject *row, Sensor *sensor, Py_ssize_t *offset)
                           &bounds, &scalar))
         return -1;
     sensor->letter = letter[0];
+    if (strlen(field) >= MAX_FIELD) {
+        PyErr_SetString(PyExc_ValueError, "a sensor field name is too long");
+        return -1;
+    }
+    strcpy(sensor->field, field);
     sensor->scalar = scalar;
     sensor->arities_mask = 0;
     for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(arities); i++) {
@@ -361,6 +408,7 @@ static PyMethodDef methods[] = {
     {"decode_report", decode_report, METH_O,
      "The SensorReport of a canonical report, or None to leave it to the Python paths."},
     {"configure", configure, METH_VARARGS, "Give the sensor table, the limits and the classes."},
+    {"report_numbers", report_numbers, METH_O, "A canonical report's numbers, as the lent parser reads them."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -371,5 +419,12 @@ static struct PyModuleDef module_def = {
 
 PyMODINIT_FUNC PyInit__speedups(void)
 {
-    return PyModule_Create(&module_def);
+    PyObject *module = PyModule_Create(&module_def);
+    PyObject *capsule = module != NULL ? PyCapsule_New((void *)&report_parser, REPORT_PARSER_CAPSULE, NULL) : NULL;
+    if (capsule == NULL || PyModule_AddObject(module, "report_parser", capsule) < 0) {
+        Py_XDECREF(capsule);
+        Py_XDECREF(module);
+        return NULL;
+    }
+    return module;
 }

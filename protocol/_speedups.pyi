@@ -7,3 +7,8 @@ def configure(
     report_class: type[SensorReport],
     echo_class: type[Echo],
 ) -> None: ...
+def report_numbers(
+    data: object,
+) -> tuple[int, int, int, int, tuple[tuple[float, ...] | None, ...]] | None: ...
+
+report_parser: object

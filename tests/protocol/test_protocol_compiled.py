@@ -113,3 +113,37 @@ def test_mutated_datagrams_are_decoded_alike_or_declined(
             data = _mutate(rng, data)
         decoded += _agrees(compiled, data)
     assert decoded > 300  # about 2 % of the mutations stay valid canonical reports
+
+
+def _numbers_of(report: SensorReport) -> tuple[object, ...]:
+    """What the lent parser gives for a decoded report: -1 for an absent integer field, each
+    sensor's values as a tuple (the barometer's one number too) or None."""
+    echo = report.echo
+    sensors = tuple(None if value is None else tuple(value) if isinstance(value, tuple) else (value,)
+                    for value in (report.gyro_rad_s, report.accel_m_s2, report.baro_atm, report.gps,
+                                  report.position_m, report.rotation_rad))
+    return (-1 if report.seq is None else report.seq, -1 if echo is None else echo.command_seq,
+            -1 if echo is None else echo.held_ms, -1 if report.battery_pct is None else report.battery_pct,
+            sensors)
+
+
+def test_the_lent_parser_reads_what_the_decoder_decodes(
+    compiled: Callable[[bytes], SensorReport | None]
+) -> None:
+    """The numbers other compiled modules read a report by (the capsule's parser, shown by
+    report_numbers) are the decoded report's, to the bit, and it declines what the decoder declines."""
+    from protocol import _speedups
+
+    rng = random.Random(17)
+    seeds = _seeds()
+    parsed = 0
+    for _ in range(20_000):
+        data = _mutate(rng, rng.choice(seeds)) if rng.random() < 0.8 else rng.choice(seeds)
+        report, numbers = compiled(data), _speedups.report_numbers(data)
+        assert (report is None) == (numbers is None), data
+        if report is not None:
+            assert repr(numbers) == repr(_numbers_of(report)), data
+            parsed += 1
+    assert parsed > 500
+    assert _speedups.report_numbers("S") is None and _speedups.report_numbers(b"SB2") == (-1, -1, -1, -1, (
+        None, None, (2.0,), None, None, None))
