@@ -303,6 +303,27 @@ static PyObject *decode_report(PyObject *module, PyObject *data)
     return make_report(&parsed);
 }
 
+/* report_field(data, index): sensor `index`'s values in a canonical report, as its SensorReport
+ * holds them (a float or a tuple), or None where it lacks the sensor; a ValueError for anything
+ * that is not a canonical report (the engine keeps only those as datagrams). */
+static PyObject *report_field(PyObject *module, PyObject *args)
+{
+    Py_buffer data;
+    int index;
+    if (!PyArg_ParseTuple(args, "y*i", &data, &index))
+        return NULL;
+    Parsed parsed;
+    int parsed_ok = parse_report(data.buf, data.len, &parsed);
+    PyBuffer_Release(&data);
+    if (!parsed_ok || index < 0 || index >= sensor_count) {
+        PyErr_SetString(PyExc_ValueError, "report_field: not a canonical sensor report, or no such sensor");
+        return NULL;
+    }
+    if (!parsed.counts[index])
+        Py_RETURN_NONE;
+    return values_object(&sensors[index], parsed.values[index], parsed.counts[index]);
+}
+
 /* report_numbers(data): the parser's numbers, for the tests — None, or (seq, echo_seq, held_ms,
  * battery, sensors) with -1 for an absent integer and per sensor a tuple of its values or None. */
 static PyObject *report_numbers(PyObject *module, PyObject *data)
@@ -409,6 +430,7 @@ static PyMethodDef methods[] = {
      "The SensorReport of a canonical report, or None to leave it to the Python paths."},
     {"configure", configure, METH_VARARGS, "Give the sensor table, the limits and the classes."},
     {"report_numbers", report_numbers, METH_O, "A canonical report's numbers, as the lent parser reads them."},
+    {"report_field", report_field, METH_VARARGS, "One sensor's values in a canonical report, or None."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -286,6 +286,36 @@ def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
     return module.decode_report if module is not None else None
 
 
+@functools.cache
+def _sensor_index() -> dict[str, int]:
+    return {spec.field: index for index, spec in enumerate(SENSORS)}
+
+
+def report_field(data: bytes, name: str) -> float | tuple[float, ...] | None:
+    """Field ``name`` of the canonical report ``data`` (a datagram the compiled decoder decodes), as
+    its :class:`SensorReport` holds it — without building the report; None for a field it lacks or
+    one that is not a sensor's. Decoded in full where the module is not built."""
+    module = _speedups()
+    index = _sensor_index().get(name)
+    if module is not None and index is not None:
+        values: float | tuple[float, ...] | None = module.report_field(data, index)
+        return values
+    report = decode_report_fast(data)
+    return getattr(report, name, None) if index is not None else None
+
+
+def as_report(kept: SensorReport | bytes) -> SensorReport:
+    """A report kept as it came — its datagram, a canonical report, as the engine's compiled intake
+    keeps them — or already decoded, as a :class:`SensorReport`."""
+    if not isinstance(kept, bytes):
+        return kept
+    compiled = compiled_report_decoder()
+    report = compiled(kept) if compiled is not None else decode_report_fast(kept)
+    if report is None:
+        raise ValueError("not a canonical sensor report")
+    return report
+
+
 #: ``(motors, seqs, rows, columns, tie_margin)``: C-contiguous float64 and int64 buffers.
 MotorRowsEncoder = Callable[[Any, Any, int, int, float], list[bytes | None]]
 

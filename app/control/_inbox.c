@@ -9,6 +9,9 @@
  * fill_inbox(inbox, slots, out) does the same for the estimator's inbox itself, a dict of slot →
  * (report, arrival_s), its keys into `slots` (no lists of the keys and entries made first).
  *
+ * An entry's report may be the datagram itself (a canonical report, as the engine's compiled intake
+ * keeps them), read by the parser protocol/_speedups.c lends (reportnumbers.h).
+ *
  * absent_mask(report) is a bit per sensor field the report lacks (gyro_rad_s 1, accel_m_s2 2,
  * gps 4, position_m 8, rotation_rad 16, baro_atm 32).
  *
@@ -19,6 +22,8 @@
 #include <Python.h>
 #include <math.h>
 #include <structmember.h>
+
+#include "../../protocol/reportnumbers.h"
 
 #define WIDTH 14
 #define FIELDS 7
@@ -92,7 +97,50 @@ static int write_vector(PyObject *report, int field, double *out)
     return result;
 }
 
-/* One entry's row; 1 if its report has no position, 0 if it has one, -1 on an error. */
+/* The parser protocol/_speedups.c lends (reportnumbers.h), and the table's index of the row's four
+ * vectors, for a report the engine's intake kept as its datagram; found on first need. */
+static const ReportParser *parser;
+static int vector_index[4];
+
+static int open_parser(void)
+{
+    const ReportParser *lent = import_report_parser();
+    if (lent == NULL)
+        return -1;
+    for (int field = 0; field < 4; field++)
+        if ((vector_index[field] = lent->sensor_index(field_names[field])) < 0) {
+            PyErr_Format(PyExc_RuntimeError, "the report parser has no %s", field_names[field]);
+            return -1;
+        }
+    parser = lent;
+    return 0;
+}
+
+/* The report part of a row from a datagram (a canonical report); as write_row. */
+static int write_datagram(PyObject *data, double *row)
+{
+    ReportNumbers numbers;
+    if (parser == NULL && open_parser() < 0)
+        return -1;
+    if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
+        PyErr_SetString(PyExc_ValueError, "fill_rows: a datagram is not a canonical sensor report");
+        return -1;
+    }
+    for (int field = 0; field < 4; field++) {
+        int index = vector_index[field], present = numbers.counts[index] == 3;
+        for (int i = 0; i < 3; i++)
+            row[3 * field + i] = present ? numbers.values[index][i] : NAN;
+        if (!present && numbers.counts[index]) {
+            PyErr_Format(PyExc_ValueError, "fill_rows: %s is not three numbers", field_names[field]);
+            return -1;
+        }
+    }
+    row[13] = numbers.seq < 0 ? NAN : (double)numbers.seq;
+    return numbers.counts[vector_index[POSITION]] == 0;
+}
+
+/* One entry's row; 1 if its report has no position, 0 if it has one, -1 on an error. The report
+ * is a SensorReport or, from the engine's compiled intake, its datagram. */
 static int write_row(PyObject *entry, double *row)
 {
     if (!PyTuple_Check(entry) || PyTuple_GET_SIZE(entry) != 2) {
@@ -100,6 +148,13 @@ static int write_row(PyObject *entry, double *row)
         return -1;
     }
     PyObject *report = PyTuple_GET_ITEM(entry, 0);
+    if (PyBytes_CheckExact(report)) {
+        int missing = write_datagram(report, row);
+        if (missing < 0)
+            return -1;
+        row[12] = PyFloat_AsDouble(PyTuple_GET_ITEM(entry, 1));
+        return row[12] == -1.0 && PyErr_Occurred() ? -1 : missing;
+    }
     int absent[4];
     for (int field = 0; field < 4; field++)
         if ((absent[field] = write_vector(report, field, row + 3 * field)) < 0)

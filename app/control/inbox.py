@@ -19,13 +19,14 @@ from numpy.typing import NDArray
 
 from app.control.frames import c_floats, c_slots
 from protocol import SensorReport
-from protocol.fastpath import compiled_module
+from protocol.fastpath import as_report, compiled_module
 
 if TYPE_CHECKING:
     from app.control.estimator import EstimatorSettings
 
 FloatArray = NDArray[np.float64]
-Entry = tuple[SensorReport, float]
+#: A report — or, from the engine's compiled intake, its datagram (a canonical report) — and its arrival.
+Entry = tuple[SensorReport | bytes, float]
 #: Columns of a row: position, rotation, gyro, accel (NaN where absent), arrival, sequence number.
 IN_POSITION, IN_ROTATION, IN_GYRO, IN_ACCEL = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 IN_TIME, IN_SEQ = 12, 13
@@ -58,7 +59,7 @@ def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
     if fill is None:
         return report_rows_python(entries, position_of, rows)
     for row in fill(entries, rows):
-        position = position_of(entries[row][0])
+        position = position_of(as_report(entries[row][0]))
         rows[row, IN_POSITION] = position if position is not None else _NAN3
     return rows
 
@@ -73,14 +74,15 @@ def inbox_rows(inbox: dict[int, Entry], position_of: PositionOf) -> tuple[NDArra
         slots[:] = list(inbox)
         return slots, report_rows_python(list(inbox.values()), position_of, rows)
     for row in fill(inbox, slots, rows):
-        position = position_of(inbox[int(slots[row])][0])
+        position = position_of(as_report(inbox[int(slots[row])][0]))
         rows[row, IN_POSITION] = position if position is not None else _NAN3
     return slots, rows
 
 
 def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: FloatArray) -> FloatArray:
     """:func:`report_rows` in Python, into ``rows``."""
-    for row, (report, arrival_s) in enumerate(entries):
+    for row, (kept, arrival_s) in enumerate(entries):
+        report = as_report(kept)
         position = report.position_m if report.position_m is not None else position_of(report)
         rows[row] = (
             *(position if position is not None else _NAN3),

@@ -1,30 +1,33 @@
 /* The engine's handling of a batch of sensor reports, the common case in C (app/engine/ingest.py).
  *
- * ingest(datagrams, senders, start, now_s, by_address, groups, pending, decode, report_type, absent,
- *        low_battery_pct, lost_mode) handles datagrams[start], datagrams[start + 1], ... as
- * Engine.on_datagram would — decode, sequence check, touch, round trip from the echo, estimator
- * inbox, the group's report arrays, the drone's last report, the compute-on-report pending set — for
- * as long as each is a report that path would handle with nothing else to do: from a registered
- * drone that is not lost, has reported before, is not short of battery, and carries the sensors its
- * last report did. It stops at the first datagram that is anything else, before touching anything
- * of it, and returns (index of that datagram or len(datagrams), handled, touched, stale): the caller
- * hands that one to Engine.on_datagram and calls again after it, so every datagram is handled in
- * the order it came. `touched` counts the reports that were not stale (the engine's `_heard`),
- * `stale` those that were (stale or duplicate, counted by the engine).
+ * ingest(datagrams, senders, start, now_s, by_address, groups, pending, low_battery_pct, lost_mode)
+ * handles datagrams[start], datagrams[start + 1], ... as Engine.on_datagram would — decode,
+ * sequence check, touch, round trip from the echo, estimator inbox, the group's report arrays, the
+ * drone's last report, the compute-on-report pending set — for as long as each is a report that
+ * path would handle with nothing else to do: a canonical report from a registered drone that is
+ * not lost, has reported before, is not short of battery, and carries the sensors its last report
+ * did. It stops at the first datagram that is anything else, before touching anything of it, and
+ * returns (index of that datagram or len(datagrams), handled, touched, stale): the caller hands
+ * that one to Engine.on_datagram and calls again after it, so every datagram is handled in the
+ * order it came. `touched` counts the reports that were not stale (the engine's `_heard`), `stale`
+ * those that were (stale or duplicate, counted by the engine).
+ *
+ * A report is read by the parser protocol/_speedups.c lends (reportnumbers.h: the decoder's own
+ * grammar and conversions) and is never built as a SensorReport: the estimator's inbox and the
+ * drone's last report keep the datagram itself, which app/control/_inbox.c, DroneRecord and the 3D
+ * view read as the report it is. The mask of the sensors it lacks is the one
+ * DroneRecord.store_report keeps (app/control/_inbox.c's absent_mask).
  *
  * `groups` is a sequence of (airframe, ring_seq, ring_s, newest_seq, inbox, has_state, fresh,
  * delay_s, jitter_s) per control group: the outbound log's send-time ring (int64 and float64,
  * (capacity, ring)), the estimator's newest sequence numbers (a list) and inbox (a dict), and the
- * group's report arrays (bool, bool, float64, float64, (capacity,)). `decode` is the compiled
- * report decoder (a SensorReport of `report_type`, or None / an error for what it leaves to the
- * general decoder); `absent` gives the mask of sensors a report lacks (DroneRecord.store_report's). */
+ * group's report arrays (bool, bool, float64, float64, (capacity,)). */
 
 #include "ingest.h"
 
 const char *name_text[NAMES] = {
-    "mode", "reports", "airframe", "slot", "battery_pct", "_latest", "_latest_s", "_latest_lacks", "seq",
-    "echo", "command_seq", "held_ms", "inbound_seq", "_newest", "_received", "_stale", "_duplicates",
-    "_lost", "_recovered", "link", "stale", "packets_in", "last_seen_s", "rtt", "smoothed_ms",
+    "mode", "reports", "airframe", "slot", "battery_pct", "_latest", "_latest_s", "_latest_lacks",
+    "inbound_seq", "_newest", "_received", "_stale", "_duplicates", "_lost", "_recovered", "link", "stale", "packets_in", "last_seen_s", "rtt", "smoothed_ms",
     "variation_ms", "last_ms", "_alpha", "_beta"};
 SlotName slot_names[NAMES];
 
@@ -138,73 +141,74 @@ static int read_drone(Batch *batch, Report *report)
     return report->slot >= 0 && report->slot < report->group->capacity ? 0 : LEAVE;
 }
 
+/* The parser protocol/_speedups.c lends (reportnumbers.h), and the table's index of each sensor
+ * DroneRecord.store_report's mask tells apart, in the mask's bit order (app/control/_inbox.c's
+ * absent_mask: gyro 1, accel 2, gps 4, position 8, rotation 16, baro 32); found on first need. */
+static const ReportParser *parser;
+static int mask_index[6];
+
+static int open_parser(void)
+{
+    static const char *fields[6] = {"gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad", "baro_atm"};
+    const ReportParser *lent = import_report_parser();
+    if (lent == NULL)
+        return -1;
+    for (int bit = 0; bit < 6; bit++)
+        if ((mask_index[bit] = lent->sensor_index(fields[bit])) < 0) {
+            PyErr_Format(PyExc_RuntimeError, "the report parser has no %s", fields[bit]);
+            return -1;
+        }
+    parser = lent;
+    return 0;
+}
+
 /* The report's own fields: LEAVE for a sequence number or echo outside the wire's range. */
 static int read_fields(Report *report)
 {
-    PyObject *seq = get_attr(report->report, N_SEQ);
-    if (seq == NULL)
-        return -1;
-    Py_DECREF(seq); /* the report keeps it */
-    report->seq_object = seq;
-    report->has_seq = seq != Py_None;
-    if (report->has_seq) {
-        report->seq = PyLong_CheckExact(seq) ? PyLong_AsLongLong(seq) : -1;
-        if (report->seq < 0 || report->seq >= SEQ_MODULUS) {
-            PyErr_Clear();
-            return LEAVE;
-        }
-    }
-    PyObject *echo = get_attr(report->report, N_ECHO);
-    if (echo == NULL)
-        return -1;
-    report->has_echo = echo != Py_None;
-    int found = 0;
-    if (report->has_echo) {
-        found = get_long(echo, N_COMMAND_SEQ, &report->command_seq);
-        if (found == 0)
-            found = get_long(echo, N_HELD_MS, &report->held_ms);
-        if (found == 0 && (report->command_seq < 0 || report->command_seq >= SEQ_MODULUS
-                           || report->held_ms < 0 || report->held_ms > SEQ_MODULUS))
-            found = LEAVE;
-    }
-    Py_DECREF(echo);
-    if (found != 0)
-        return found;
-    report->battery = get_attr(report->report, N_BATTERY);
-    if (report->battery == NULL)
-        return -1;
-    Py_DECREF(report->battery);
-    return report->battery == Py_None || PyLong_CheckExact(report->battery) ? 0 : LEAVE;
+    const ReportNumbers *numbers = &report->numbers;
+    report->has_seq = numbers->seq >= 0;
+    report->seq = numbers->seq;
+    report->has_echo = numbers->echo_seq >= 0;
+    report->command_seq = numbers->echo_seq;
+    report->held_ms = numbers->held_ms;
+    report->battery = numbers->battery;
+    if (report->seq >= SEQ_MODULUS)
+        return LEAVE;
+    if (report->has_echo && (report->command_seq >= SEQ_MODULUS || report->held_ms < 0
+                             || report->held_ms > SEQ_MODULUS))
+        return LEAVE;
+    return 0;
 }
 
 /* LEAVE where the battery, after this report, would be below the threshold (the engine lands it). */
 static int battery_low(Batch *batch, Report *report)
 {
-    PyObject *battery = report->battery;
-    PyObject *stored = NULL;
-    if (battery == Py_None) {
-        stored = get_attr(report->drone, N_BATTERY);
-        if (stored == NULL)
-            return -1;
-        battery = stored;
-    }
+    if (report->battery >= 0)
+        return (double)report->battery >= batch->low_battery_pct ? 0 : LEAVE;
+    PyObject *stored = get_attr(report->drone, N_BATTERY);
+    if (stored == NULL)
+        return -1;
     int low = 0;
-    if (battery != Py_None) {
-        double percent = PyFloat_AsDouble(battery);
+    if (stored != Py_None) {
+        double percent = PyFloat_AsDouble(stored);
         if (percent == -1.0 && PyErr_Occurred()) {
             PyErr_Clear();
             low = LEAVE;
         }
         low = low || !(percent >= batch->low_battery_pct) ? LEAVE : 0;
     }
-    Py_XDECREF(stored);
+    Py_DECREF(stored);
     return low;
 }
 
 /* LEAVE where the report lacks other sensors than the drone's last (its readings are kept apart). */
-static int lacks_changed(Batch *batch, Report *report)
+static int lacks_changed(Report *report)
 {
-    report->lacks = PyObject_CallOneArg(batch->absent, report->report);
+    long mask = 0;
+    for (int bit = 0; bit < 6; bit++)
+        if (!report->numbers.counts[mask_index[bit]])
+            mask |= 1L << bit;
+    report->lacks = PyLong_FromLong(mask);
     if (report->lacks == NULL)
         return -1;
     PyObject *latest = get_attr(report->drone, N_LATEST);
@@ -233,18 +237,15 @@ static int read_report(Batch *batch, PyObject *data, PyObject *sender, Report *r
     int outcome = read_drone(batch, report);
     if (outcome != 0)
         return outcome;
-    report->report = PyObject_CallOneArg(batch->decode, data);
-    if (report->report == NULL) {
-        PyErr_Clear(); /* the general path decodes it again and says why it is malformed */
+    /* what the general path would not decode the same way (it says why it is malformed) */
+    if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &report->numbers))
         return LEAVE;
-    }
-    if ((PyObject *)Py_TYPE(report->report) != batch->report_type)
-        return LEAVE;
+    report->data = data;
     outcome = read_fields(report);
     if (outcome == 0)
         outcome = battery_low(batch, report);
     if (outcome == 0)
-        outcome = lacks_changed(batch, report);
+        outcome = lacks_changed(report);
     return outcome;
 }
 
@@ -257,7 +258,6 @@ static int handle(Batch *batch, PyObject *data, PyObject *sender)
         outcome = commit_report(batch, &report);
     if (outcome == 0)
         batch->handled++;
-    Py_XDECREF(report.report);
     Py_XDECREF(report.lacks);
     Py_XDECREF(report.slot_object);
     return outcome;
@@ -268,10 +268,11 @@ static PyObject *ingest(PyObject *module, PyObject *args)
     PyObject *datagrams, *senders, *groups;
     Py_ssize_t start;
     Batch batch = {0};
-    if (!PyArg_ParseTuple(args, "O!O!nO!O!OOOOOdO", &PyList_Type, &datagrams, &PyList_Type, &senders, &start,
+    if (!PyArg_ParseTuple(args, "O!O!nO!O!OOdO", &PyList_Type, &datagrams, &PyList_Type, &senders, &start,
                           &PyFloat_Type, &batch.now, &PyDict_Type, &batch.by_address, &groups, &batch.pending,
-                          &batch.decode, &batch.report_type, &batch.absent, &batch.low_battery_pct,
-                          &batch.lost_mode))
+                          &batch.low_battery_pct, &batch.lost_mode))
+        return NULL;
+    if (parser == NULL && open_parser() < 0)
         return NULL;
     Py_ssize_t count = PyList_GET_SIZE(datagrams);
     if (PyList_GET_SIZE(senders) != count || start < 0 || start > count) {

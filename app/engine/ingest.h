@@ -8,6 +8,7 @@
 #include <math.h>
 
 #include "../slotattr.h"
+#include "../../protocol/reportnumbers.h"
 
 #define SEQ_MODULUS 4294967296LL
 #define SEQ_HALF 2147483648LL
@@ -16,9 +17,8 @@
 #define LEAVE 1
 
 enum {
-    N_MODE, N_REPORTS, N_AIRFRAME, N_SLOT, N_BATTERY, N_LATEST, N_LATEST_S, N_LATEST_LACKS, N_SEQ, N_ECHO,
-    N_COMMAND_SEQ, N_HELD_MS, N_INBOUND_SEQ, N_NEWEST, N_RECEIVED, N_STALE_T, N_DUPLICATES_T, N_LOST,
-    N_RECOVERED, N_LINK, N_STALE, N_PACKETS_IN, N_LAST_SEEN, N_RTT, N_SMOOTHED, N_VARIATION, N_LAST_MS,
+    N_MODE, N_REPORTS, N_AIRFRAME, N_SLOT, N_BATTERY, N_LATEST, N_LATEST_S, N_LATEST_LACKS, N_INBOUND_SEQ,
+    N_NEWEST, N_RECEIVED, N_STALE_T, N_DUPLICATES_T, N_LOST, N_RECOVERED, N_LINK, N_STALE, N_PACKETS_IN, N_LAST_SEEN, N_RTT, N_SMOOTHED, N_VARIATION, N_LAST_MS,
     N_ALPHA, N_BETA, NAMES
 };
 extern const char *name_text[NAMES];
@@ -31,21 +31,22 @@ typedef struct {
 } Group;
 
 typedef struct {
-    PyObject *by_address, *pending, *decode, *report_type, *absent, *lost_mode, *now;
+    PyObject *by_address, *pending, *lost_mode, *now;
     double now_s, low_battery_pct;
     Group groups[MAX_GROUPS];
     int group_count;
     Py_ssize_t handled, touched, stale;
 } Batch;
 
-/* What a report and its drone are, read before anything is changed. */
+/* What a report and its drone are, read before anything is changed. The report is its datagram
+ * (`data`, borrowed from the batch) and the numbers the lent parser read of it. */
 typedef struct {
-    PyObject *drone, *report, *lacks, *slot_object;
+    PyObject *drone, *data, *lacks, *slot_object;
     Group *group;
     Py_ssize_t slot;
-    long long reports, seq, command_seq, held_ms;
+    long long reports, seq, command_seq, held_ms, battery; /* battery: -1 for none */
     int has_seq, has_echo;
-    PyObject *battery, *seq_object; /* borrowed from the report: None or an int each */
+    ReportNumbers numbers;
 } Report;
 
 /* The names' attributes are reached by slot where they can be (../slotattr.h). */

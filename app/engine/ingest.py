@@ -14,7 +14,10 @@ datagram itself), and only where the install built the module (``None`` from :fu
 otherwise: every datagram then goes through :meth:`~app.engine.core.Engine.on_datagram`).
 The records' slotted attributes are read and written at their offsets where Python would reach
 them through plain member descriptors (``app/slotattr.h``; the generic lookups were a third
-of a report's cost: 3.8 → 2.5 µs per report at 2000 drones in process).
+of a report's cost: 3.8 → 2.5 µs per report at 2000 drones in process). A report is read by the
+compiled decoder's own parser, to numbers, and never built as a ``SensorReport``: the estimator's
+inbox and the drone's last report keep its datagram, which they read as the report it is
+(``app/control/_inbox.c``, :class:`~app.fleet.drone.DroneRecord`, the 3D view).
 
 The tests hold both to the same state — every drone's link, sequence, round trip and last report,
 the estimator's inbox, the groups' arrays, the pending set and the counters — over streams that
@@ -26,28 +29,27 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
-from app.fleet.drone import Address, DroneRecord, absent_sensors
+from app.fleet.drone import Address, DroneRecord, absent_sensors, absent_sensors_python
 from app.fleet.modes import Mode
-from protocol import Airframe, SensorReport
+from protocol import Airframe
 from protocol.fastpath import compiled_module, compiled_report_decoder
 
 if TYPE_CHECKING:
     from app.engine.core import EngineCounters
     from app.engine.group import ControlGroup
 
-#: ``ingest(datagrams, senders, start, now_s, by_address, groups, pending, decode, report_type,
-#: absent, low_battery_pct, lost_mode)`` → (next index, handled, touched, stale): see the C file.
+#: ``ingest(datagrams, senders, start, now_s, by_address, groups, pending, low_battery_pct,
+#: lost_mode)`` → (next index, handled, touched, stale): see the C file.
 Kernel = Callable[..., tuple[int, int, int, int]]
 
 
 class ReportIntake:
     """The compiled batch path over one engine's registry, groups and pending set."""
 
-    def __init__(self, kernel: Kernel, decode: Callable[[bytes], SensorReport | None],
-                 by_address: dict[Address, DroneRecord], groups: dict[Airframe, ControlGroup],
-                 counters: EngineCounters, low_battery_pct: float) -> None:
+    def __init__(self, kernel: Kernel, by_address: dict[Address, DroneRecord],
+                 groups: dict[Airframe, ControlGroup], counters: EngineCounters,
+                 low_battery_pct: float) -> None:
         self._kernel = kernel
-        self._decode = decode
         self._by_address = by_address
         self._groups = groups
         self._counters = counters
@@ -61,8 +63,8 @@ class ReportIntake:
         ``_heard``)."""
         groups = [(airframe, *group.intake()) for airframe, group in self._groups.items() if group.occupied]
         following, handled, touched, stale = self._kernel(
-            datagrams, senders, start, float(now_s), self._by_address, groups, pending, self._decode,
-            SensorReport, absent_sensors(), self._low_battery_pct, Mode.LOST)
+            datagrams, senders, start, float(now_s), self._by_address, groups, pending, self._low_battery_pct,
+            Mode.LOST)
         counters = self._counters
         counters.datagrams_in += handled
         counters.stale += stale
@@ -72,9 +74,9 @@ class ReportIntake:
 def open_intake(by_address: dict[Address, DroneRecord], groups: dict[Airframe, ControlGroup],
                 counters: EngineCounters, low_battery_pct: float) -> ReportIntake | None:
     """A :class:`ReportIntake`, or ``None`` where the install did not build the module (or the
-    report decoder it needs) or compiled paths are off."""
+    compiled decoder whose parser it reads reports with, or the compiled mask of the sensors a
+    report lacks that the records keep) or compiled paths are off."""
     module: Any = compiled_module("app.engine._ingest")
-    decode = compiled_report_decoder()
-    if module is None or decode is None:
+    if module is None or compiled_report_decoder() is None or absent_sensors() is absent_sensors_python:
         return None
-    return ReportIntake(cast(Kernel, module.ingest), decode, by_address, groups, counters, low_battery_pct)
+    return ReportIntake(cast(Kernel, module.ingest), by_address, groups, counters, low_battery_pct)

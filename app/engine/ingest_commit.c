@@ -111,10 +111,12 @@ static int estimator_update(Batch *batch, Report *report)
             if (seq_delta(report->seq, before) <= 0)
                 return 0;
         }
-        Py_INCREF(report->seq_object);
-        PyList_SetItem(group->newest_seq, report->slot, report->seq_object); /* steals the reference */
+        PyObject *seq = PyLong_FromLongLong(report->seq);
+        if (seq == NULL)
+            return -1;
+        PyList_SetItem(group->newest_seq, report->slot, seq); /* steals the reference */
     }
-    PyObject *entry = PyTuple_Pack(2, report->report, batch->now);
+    PyObject *entry = PyTuple_Pack(2, report->data, batch->now);
     if (entry == NULL)
         return -1;
     int failed = PyDict_SetItem(group->inbox, report->slot_object, entry);
@@ -153,19 +155,17 @@ static int note_report(Report *report, PyObject *rtt, const Measured *measured)
     return 0;
 }
 
-/* DroneRecord.store_report (the report carries the sensors the last one did), then the pending set. */
+/* DroneRecord.store_report (the report carries the sensors the last one did; it is kept as its
+ * datagram), then the pending set. */
 static int store(Batch *batch, Report *report)
 {
     PyObject *drone = report->drone;
-    if (set_attr(drone, N_LATEST, report->report) < 0
+    if (set_attr(drone, N_LATEST, report->data) < 0
         || set_attr(drone, N_LATEST_S, batch->now) < 0
         || set_attr(drone, N_LATEST_LACKS, report->lacks) < 0)
         return -1;
-    if (report->battery != Py_None) {
-        double percent = PyFloat_AsDouble(report->battery);
-        if ((percent == -1.0 && PyErr_Occurred()) || set_double(drone, N_BATTERY, percent) < 0)
-            return -1;
-    }
+    if (report->battery >= 0 && set_double(drone, N_BATTERY, (double)report->battery) < 0)
+        return -1;
     if (set_long(drone, N_REPORTS, report->reports + 1) < 0)
         return -1;
     if (batch->pending == Py_None)

@@ -11,7 +11,7 @@ from typing import NamedTuple, cast
 from app.fleet.modes import Mode
 from app.fleet.outbound import OutboundLog
 from protocol import Airframe, SensorReport
-from protocol.fastpath import compiled_module
+from protocol.fastpath import as_report, compiled_module, report_field
 from protocol.link import RttEstimator, SequenceTracker
 
 Address = tuple[str, int]
@@ -49,6 +49,7 @@ _new_reading: Callable[[type[Reading], tuple[tuple[float, ...], float]], Reading
 #: The sensor fields of a report, by their reading's name (the barometer's one value is a reading
 #: of one value).
 _SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad", "baro_atm")
+_SENSOR_SET = frozenset(_SENSORS)
 _GET_SENSORS = operator.attrgetter(*_SENSORS)
 _NONES = (None,) * len(_SENSORS)
 
@@ -73,6 +74,21 @@ def absent_sensors() -> Callable[[SensorReport], object]:
     """What :meth:`DroneRecord.store_report` tells a report's missing sensors by (a value that
     compares equal for reports lacking the same ones)."""
     return _absent or _absent_sensors()
+
+
+#: A drone's newest report: the engine's compiled intake keeps it as its datagram (a canonical
+#: report, read without building it: see :func:`_field`), the Python path as the decoded report.
+Latest = SensorReport | bytes
+
+
+def _field(latest: Latest, name: str) -> tuple[float, ...] | float | None:
+    """One sensor's field of the newest report (None where it lacks the sensor, or for a name that
+    is not a sensor's)."""
+    if name not in _SENSOR_SET:
+        return None
+    if isinstance(latest, bytes):
+        return report_field(latest, name)
+    return cast(tuple[float, ...] | float | None, getattr(latest, name))
 
 
 def _numbers(name: str, values: tuple[float, ...] | float) -> tuple[float, ...]:
@@ -126,7 +142,7 @@ class DroneRecord:
     outbound: OutboundLog | None = None
     #: The newest report, when it arrived, and which of its sensors it lacks; the readings of the
     #: sensors that reports before it carried and it lacks are in ``_older`` (see :attr:`readings`).
-    _latest: SensorReport | None = field(default=None, init=False, repr=False)
+    _latest: Latest | None = field(default=None, init=False, repr=False)
     _latest_s: float = field(default=0.0, init=False, repr=False)
     _latest_lacks: object = field(default=None, init=False, repr=False)
     _older: dict[str, Reading] = field(default_factory=dict, init=False, repr=False)
@@ -152,7 +168,7 @@ class DroneRecord:
         lacks = absent_sensors()(report)
         latest = self._latest
         if latest is not None and lacks != self._latest_lacks:
-            self._older.update(_readings_of(latest, self._latest_s))
+            self._older.update(_readings_of(as_report(latest), self._latest_s))
         self._latest, self._latest_s, self._latest_lacks = report, now_s, lacks
         if report.battery_pct is not None:
             self.battery_pct = float(report.battery_pct)
@@ -163,14 +179,14 @@ class DroneRecord:
         """The last reading of every sensor, by name, with the time it arrived (a new dict)."""
         readings = dict(self._older)
         if self._latest is not None:
-            readings.update(_readings_of(self._latest, self._latest_s))
+            readings.update(_readings_of(as_report(self._latest), self._latest_s))
         return readings
 
     def reading_of(self, name: str) -> Reading | None:
         """The last reading of one sensor (a name of :attr:`readings`), or None."""
         latest = self._latest
         if latest is not None:
-            values = getattr(latest, name, None)
+            values = _field(latest, name)
             if values is not None:
                 return _reading(name, values, self._latest_s)
         return self._older.get(name)
@@ -180,7 +196,7 @@ class DroneRecord:
         of every drone's at 30 Hz)."""
         latest = self._latest
         if latest is not None:
-            values = getattr(latest, name, None)
+            values = _field(latest, name)
             if values is not None:
                 return _numbers(name, values)
         older = self._older.get(name)

@@ -5,18 +5,49 @@
  * reads — id, the index of its mode in `modes` (a tuple of the modes in colour order, matched by
  * identity), battery % (NaN for none), position (3), rotation (3; level where it has none) — and
  * returns them as the bytes of a (rows, 9) float64 array. A reading is the newest report's field,
- * else the one kept in `_older` (DroneRecord.reading). */
+ * else the one kept in `_older` (DroneRecord.reading); a newest report kept as its datagram is read
+ * by the parser protocol/_speedups.c lends (reportnumbers.h). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
 
 #include "../slotattr.h"
+#include "../../protocol/reportnumbers.h"
 
 enum { COLUMNS = 9 };
 
 /* The attributes read, each reached by slot where it can be (../slotattr.h). */
 static SlotName s_mode, s_latest, s_older, s_values, s_drone_id, s_battery, s_position, s_rotation;
+
+/* The parser protocol/_speedups.c lends (reportnumbers.h), for a newest report the engine's
+ * intake kept as its datagram; found on first need. */
+static const ReportParser *parser;
+
+/* Field `name` of a kept datagram as a tuple: a new reference, or NULL (no exception) where the
+ * report lacks it, or NULL with an exception. */
+static PyObject *datagram_field(PyObject *data, SlotName *name)
+{
+    if (parser == NULL && (parser = import_report_parser()) == NULL)
+        return NULL;
+    int index = parser->sensor_index(PyUnicode_AsUTF8(name->name));
+    ReportNumbers numbers;
+    if (index < 0 || !parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
+        PyErr_SetString(PyExc_ValueError, "rows: a kept report is not a canonical sensor report");
+        return NULL;
+    }
+    if (!numbers.counts[index])
+        return NULL;
+    PyObject *values = PyTuple_New(numbers.counts[index]);
+    for (int k = 0; values != NULL && k < numbers.counts[index]; k++) {
+        PyObject *item = PyFloat_FromDouble(numbers.values[index][k]);
+        if (item == NULL)
+            Py_CLEAR(values);
+        else
+            PyTuple_SET_ITEM(values, k, item);
+    }
+    return values;
+}
 
 /* DroneRecord.reading(name): a new reference, or NULL (no exception) where there is none. */
 static PyObject *reading(PyObject *drone, SlotName *name)
@@ -24,7 +55,12 @@ static PyObject *reading(PyObject *drone, SlotName *name)
     PyObject *latest = slot_get(drone, &s_latest);
     if (latest == NULL)
         return NULL;
-    if (latest != Py_None) {
+    if (PyBytes_CheckExact(latest)) {
+        PyObject *values = datagram_field(latest, name);
+        Py_DECREF(latest);
+        if (values != NULL || PyErr_Occurred())
+            return values;
+    } else if (latest != Py_None) {
         PyObject *values = slot_get(latest, name);
         Py_DECREF(latest);
         if (values == NULL || values != Py_None)
