@@ -40,7 +40,8 @@ def control_module(name: str, *headers: str) -> Extension:
 
 
 setup(ext_modules=[
-    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=[REPORT_NUMBERS], optional=True),
+    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=["protocol/reportgrammar.h", REPORT_NUMBERS],
+              optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     control_module("_replay", SLOTS, "app/control/replaycore.h"),
     control_module("_fold"),
