@@ -28,10 +28,17 @@ typedef struct {
     int (*sensor_index)(const char *field);
 } ReportParser;
 
-/* The parser, or NULL with an ImportError (no compiled decoder). */
-static inline const ReportParser *import_report_parser(void)
+/* The parser, with indices[k] the table's index of fields[k]; NULL with an exception where there
+ * is no compiled decoder or it has no such field. */
+static inline const ReportParser *open_report_parser(const char *const fields[], int count, int indices[])
 {
-    return (const ReportParser *)PyCapsule_Import(REPORT_PARSER_CAPSULE, 0);
+    const ReportParser *parser = (const ReportParser *)PyCapsule_Import(REPORT_PARSER_CAPSULE, 0);
+    for (int k = 0; parser != NULL && k < count; k++)
+        if ((indices[k] = parser->sensor_index(fields[k])) < 0) {
+            PyErr_Format(PyExc_RuntimeError, "the report parser has no %s", fields[k]);
+            parser = NULL;
+        }
+    return parser;
 }
 
 #endif

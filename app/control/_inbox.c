@@ -102,25 +102,11 @@ static int write_vector(PyObject *report, int field, double *out)
 static const ReportParser *parser;
 static int vector_index[4];
 
-static int open_parser(void)
-{
-    const ReportParser *lent = import_report_parser();
-    if (lent == NULL)
-        return -1;
-    for (int field = 0; field < 4; field++)
-        if ((vector_index[field] = lent->sensor_index(field_names[field])) < 0) {
-            PyErr_Format(PyExc_RuntimeError, "the report parser has no %s", field_names[field]);
-            return -1;
-        }
-    parser = lent;
-    return 0;
-}
-
 /* The report part of a row from a datagram (a canonical report); as write_row. */
 static int write_datagram(PyObject *data, double *row)
 {
     ReportNumbers numbers;
-    if (parser == NULL && open_parser() < 0)
+    if (parser == NULL && (parser = open_report_parser(field_names, 4, vector_index)) == NULL)
         return -1;
     if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
         PyErr_SetString(PyExc_ValueError, "fill_rows: a datagram is not a canonical sensor report");

@@ -147,20 +147,8 @@ static int read_drone(Batch *batch, Report *report)
 static const ReportParser *parser;
 static int mask_index[6];
 
-static int open_parser(void)
-{
-    static const char *fields[6] = {"gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad", "baro_atm"};
-    const ReportParser *lent = import_report_parser();
-    if (lent == NULL)
-        return -1;
-    for (int bit = 0; bit < 6; bit++)
-        if ((mask_index[bit] = lent->sensor_index(fields[bit])) < 0) {
-            PyErr_Format(PyExc_RuntimeError, "the report parser has no %s", fields[bit]);
-            return -1;
-        }
-    parser = lent;
-    return 0;
-}
+static const char *const mask_fields[6] = {"gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad",
+                                           "baro_atm"};
 
 /* The report's own fields: LEAVE for a sequence number or echo outside the wire's range. */
 static int read_fields(Report *report)
@@ -272,7 +260,7 @@ static PyObject *ingest(PyObject *module, PyObject *args)
                           &PyFloat_Type, &batch.now, &PyDict_Type, &batch.by_address, &groups, &batch.pending,
                           &batch.low_battery_pct, &batch.lost_mode))
         return NULL;
-    if (parser == NULL && open_parser() < 0)
+    if (parser == NULL && (parser = open_report_parser(mask_fields, 6, mask_index)) == NULL)
         return NULL;
     Py_ssize_t count = PyList_GET_SIZE(datagrams);
     if (PyList_GET_SIZE(senders) != count || start < 0 || start > count) {

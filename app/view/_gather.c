@@ -28,7 +28,7 @@ static const ReportParser *parser;
  * report lacks it, or NULL with an exception. */
 static PyObject *datagram_field(PyObject *data, SlotName *name)
 {
-    if (parser == NULL && (parser = import_report_parser()) == NULL)
+    if (parser == NULL && (parser = open_report_parser(NULL, 0, NULL)) == NULL)
         return NULL;
     int index = parser->sensor_index(PyUnicode_AsUTF8(name->name));
     ReportNumbers numbers;
