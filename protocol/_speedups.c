@@ -352,7 +352,7 @@ static PyMethodDef methods[] = {
     {"decode_report", decode_report, METH_O,
      "The SensorReport of a canonical report, or None to leave it to the Python paths."},
     {"configure", configure, METH_VARARGS, "Give the sensor table, the limits and the classes."},
-    {"report_numbers", report_numbers, METH_O, "A canonical report's numbers, as the lent parser reads them."},
+    {"report_numbers", report_numbers, METH_O, "A canonical report's numbers, as the lent parser reads."},
     {"report_field", report_field, METH_VARARGS, "One sensor's values in a canonical report, or None."},
     {NULL, NULL, 0, NULL},
 };
@@ -365,7 +365,9 @@ static struct PyModuleDef module_def = {
 PyMODINIT_FUNC PyInit__speedups(void)
 {
     PyObject *module = PyModule_Create(&module_def);
-    PyObject *capsule = module != NULL ? PyCapsule_New((void *)&report_parser, REPORT_PARSER_CAPSULE, NULL) : NULL;
+    PyObject *capsule = NULL;
+    if (module != NULL)
+        capsule = PyCapsule_New((void *)&report_parser, REPORT_PARSER_CAPSULE, NULL);
     if (capsule == NULL || PyModule_AddObject(module, "report_parser", capsule) < 0) {
         Py_XDECREF(capsule);
         Py_XDECREF(module);

@@ -27,8 +27,8 @@
 
 const char *name_text[NAMES] = {
     "mode", "reports", "airframe", "slot", "battery_pct", "_latest", "_latest_s", "_latest_lacks",
-    "inbound_seq", "_newest", "_received", "_stale", "_duplicates", "_lost", "_recovered", "link", "stale", "packets_in", "last_seen_s", "rtt", "smoothed_ms",
-    "variation_ms", "last_ms", "_alpha", "_beta"};
+    "inbound_seq", "_newest", "_received", "_stale", "_duplicates", "_lost", "_recovered", "link", "stale",
+    "packets_in", "last_seen_s", "rtt", "smoothed_ms", "variation_ms", "last_ms", "_alpha", "_beta"};
 SlotName slot_names[NAMES];
 
 /* The arrays' buffers, kept from one call to the next while the caller passes the same arrays
@@ -146,7 +146,6 @@ static int read_drone(Batch *batch, Report *report)
  * absent_mask: gyro 1, accel 2, gps 4, position 8, rotation 16, baro 32); found on first need. */
 static const ReportParser *parser;
 static int mask_index[6];
-
 static const char *const mask_fields[6] = {"gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad",
                                            "baro_atm"};
 
