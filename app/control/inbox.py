@@ -4,8 +4,8 @@
 (the engine's compiled intake keeps the report as its datagram, a canonical report, which the rows
 read as the report it is); the fold turns them all into rows of :data:`IN_WIDTH` numbers at once
 (:func:`report_rows`) — in C where the install built ``app/control/_inbox.c``, else in Python,
-the same rows — and folds the rows into the slots' state, in C where the install built ``app/control/_fold.c``
-(:func:`compiled_fold`), else with the estimator's numpy.
+the same rows — and folds the rows into the slots' state, in C where the install built
+``app/control/_fold.c`` (:func:`compiled_fold`), else with the estimator's numpy.
 """
 
 from __future__ import annotations
