@@ -295,13 +295,14 @@ def report_field(data: bytes, name: str) -> float | tuple[float, ...] | None:
     """Field ``name`` of the canonical report ``data`` (a datagram the compiled decoder decodes), as
     its :class:`SensorReport` holds it — without building the report; None for a field it lacks or
     one that is not a sensor's. Decoded in full where the module is not built."""
-    module = _speedups()
     index = _sensor_index().get(name)
-    if module is not None and index is not None:
-        values: float | tuple[float, ...] | None = module.report_field(data, index)
-        return values
-    report = decode_report_fast(data)
-    return getattr(report, name, None) if index is not None else None
+    if index is None:
+        return None
+    module = _speedups()
+    if module is None:
+        return cast(float | tuple[float, ...] | None, getattr(as_report(data), name))
+    values: float | tuple[float, ...] | None = module.report_field(data, index)
+    return values
 
 
 def as_report(kept: SensorReport | bytes) -> SensorReport:
