@@ -1,13 +1,12 @@
 /* The estimator's inbox turned into rows of numbers at once (app/control/inbox.py), and which
  * sensors a report lacks (app/fleet/drone.py).
  *
- * fill_rows(entries, out) writes, for each (report, arrival_s) of the list `entries`, one row of
- * 14 doubles into the C-contiguous float64 buffer `out`: position_m, rotation_rad, gyro_rad_s,
+ * fill_inbox(inbox, slots, out) writes, for each (report, arrival_s) of the estimator's inbox, a
+ * dict of slot → entry, in its order, the slot into the intp buffer `slots` and one row of 14
+ * doubles into the C-contiguous float64 buffer `out`: position_m, rotation_rad, gyro_rad_s,
  * accel_m_s2 (three each, NaN where the report lacks the sensor), the arrival time and the
  * sequence number (NaN for none) — what inbox.report_rows_python writes. It returns the rows
  * whose report has no position_m: their position comes from GPS and barometer, in Python.
- * fill_inbox(inbox, slots, out) does the same for the estimator's inbox itself, a dict of slot →
- * (report, arrival_s), its keys into `slots` (no lists of the keys and entries made first).
  *
  * An entry's report may be the datagram itself (a canonical report, as the engine's compiled intake
  * keeps them), read by the parser protocol/_speedups.c lends (reportnumbers.h).
@@ -90,7 +89,7 @@ static int write_vector(PyObject *report, int field, double *out)
                 result = -1;
         }
     } else {
-        PyErr_Format(PyExc_ValueError, "fill_rows: %s is not three numbers", field_names[field]);
+        PyErr_Format(PyExc_ValueError, "fill_inbox: %s is not three numbers", field_names[field]);
         result = -1;
     }
     Py_DECREF(value);
@@ -109,7 +108,7 @@ static int write_datagram(PyObject *data, double *row)
     if (parser == NULL && (parser = open_report_parser(field_names, 4, vector_index)) == NULL)
         return -1;
     if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
-        PyErr_SetString(PyExc_ValueError, "fill_rows: a datagram is not a canonical sensor report");
+        PyErr_SetString(PyExc_ValueError, "fill_inbox: a datagram is not a canonical sensor report");
         return -1;
     }
     for (int field = 0; field < 4; field++) {
@@ -117,7 +116,7 @@ static int write_datagram(PyObject *data, double *row)
         for (int i = 0; i < 3; i++)
             row[3 * field + i] = present ? numbers.values[index][i] : NAN;
         if (!present && numbers.counts[index]) {
-            PyErr_Format(PyExc_ValueError, "fill_rows: %s is not three numbers", field_names[field]);
+            PyErr_Format(PyExc_ValueError, "fill_inbox: %s is not three numbers", field_names[field]);
             return -1;
         }
     }
@@ -130,7 +129,7 @@ static int write_datagram(PyObject *data, double *row)
 static int write_row(PyObject *entry, double *row)
 {
     if (!PyTuple_Check(entry) || PyTuple_GET_SIZE(entry) != 2) {
-        PyErr_SetString(PyExc_TypeError, "fill_rows: an entry is not a (report, arrival_s) pair");
+        PyErr_SetString(PyExc_TypeError, "fill_inbox: an entry is not a (report, arrival_s) pair");
         return -1;
     }
     PyObject *report = PyTuple_GET_ITEM(entry, 0);
@@ -170,31 +169,7 @@ static int note_row(PyObject *lacking, int missing, Py_ssize_t index)
     return failed ? -1 : 0;
 }
 
-static PyObject *fill_rows(PyObject *module, PyObject *args)
-{
-    PyObject *entries;
-    Py_buffer out;
-    if (!PyArg_ParseTuple(args, "O!w*", &PyList_Type, &entries, &out))
-        return NULL;
-    Py_ssize_t count = PyList_GET_SIZE(entries);
-    PyObject *lacking = NULL;
-    if (out.len != count * WIDTH * (Py_ssize_t)sizeof(double)) {
-        PyErr_SetString(PyExc_ValueError, "fill_rows: the buffer does not hold one row per entry");
-        goto done;
-    }
-    lacking = PyList_New(0);
-    for (Py_ssize_t index = 0; lacking != NULL && index < count; index++) {
-        int missing = write_row(PyList_GET_ITEM(entries, index), (double *)out.buf + index * WIDTH);
-        if (note_row(lacking, missing, index) < 0)
-            Py_CLEAR(lacking);
-    }
-done:
-    PyBuffer_Release(&out);
-    return lacking;
-}
-
-/* fill_inbox(inbox, slots, out): fill_rows for the entries of the dict `inbox` (slot → (report,
- * arrival_s)) in its order, each key into the intp buffer `slots`; the rows lacking a position. */
+/* fill_inbox(inbox, slots, out): see the header; the rows lacking a position. */
 static PyObject *fill_inbox(PyObject *module, PyObject *args)
 {
     PyObject *inbox, *key, *entry, *lacking = NULL;
@@ -239,7 +214,6 @@ static PyObject *absent_mask(PyObject *module, PyObject *report)
 }
 
 static PyMethodDef methods[] = {
-    {"fill_rows", fill_rows, METH_VARARGS, "The inbox's (report, arrival_s) entries as rows of 14 doubles."},
     {"fill_inbox", fill_inbox, METH_VARARGS, "The inbox dict's slots and its entries' rows of 14 doubles."},
     {"absent_mask", absent_mask, METH_O, "A bit per sensor field the report lacks."},
     {NULL, NULL, 0, NULL},

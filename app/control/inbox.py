@@ -3,7 +3,7 @@
 :meth:`~app.control.estimator.FleetEstimator.update` only keeps ``(report, arrival_s)`` per slot
 (the engine's compiled intake keeps the report as its datagram, a canonical report, which the rows
 read as the report it is); the fold turns them all into rows of :data:`IN_WIDTH` numbers at once
-(:func:`report_rows`) — in C where the install built ``app/control/_inbox.c``, else in Python,
+(:func:`inbox_rows`) — in C where the install built ``app/control/_inbox.c``, else in Python,
 the same rows — and folds the rows into the slots' state, in C where the install built
 ``app/control/_fold.c`` (:func:`compiled_fold`), else with the estimator's numpy.
 """
@@ -36,14 +36,7 @@ _NAN3 = (math.nan, math.nan, math.nan)
 PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
 
 
-FillRows = Callable[[list[Entry], FloatArray], list[int]]
 FillInbox = Callable[[dict[int, Entry], NDArray[np.intp], FloatArray], list[int]]
-
-
-@functools.cache
-def _compiled() -> FillRows | None:
-    module = compiled_module("app.control._inbox")
-    return cast(FillRows, module.fill_rows) if module is not None else None
 
 
 @functools.cache
@@ -52,22 +45,10 @@ def _compiled_inbox() -> FillInbox | None:
     return cast(FillInbox, module.fill_inbox) if module is not None else None
 
 
-def report_rows(entries: list[Entry], position_of: PositionOf) -> FloatArray:
-    """One row per entry; a report without ``T`` gets its position from ``position_of`` (GPS and
-    barometer)."""
-    rows = np.empty((len(entries), IN_WIDTH))
-    fill = _compiled()
-    if fill is None:
-        return report_rows_python(entries, position_of, rows)
-    for row in fill(entries, rows):
-        position = position_of(as_report(entries[row][0]))
-        rows[row, IN_POSITION] = position if position is not None else _NAN3
-    return rows
-
-
 def inbox_rows(inbox: dict[int, Entry], position_of: PositionOf) -> tuple[NDArray[np.intp], FloatArray]:
-    """The slots of the estimator's ``inbox`` and one row per entry (:func:`report_rows`), in the
-    dict's order — in one C call where the install built it (no lists of keys and entries)."""
+    """The slots of the estimator's ``inbox`` and one row per entry, in the dict's order; a report
+    without ``T`` gets its position from ``position_of`` (GPS and barometer). In one C call where
+    the install built it (no lists of keys and entries)."""
     count = len(inbox)
     slots, rows = np.empty(count, dtype=np.intp), np.empty((count, IN_WIDTH))
     fill = _compiled_inbox()
@@ -81,7 +62,7 @@ def inbox_rows(inbox: dict[int, Entry], position_of: PositionOf) -> tuple[NDArra
 
 
 def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: FloatArray) -> FloatArray:
-    """:func:`report_rows` in Python, into ``rows``."""
+    """The rows of :func:`inbox_rows` for a list of entries, in Python, into ``rows``."""
     for row, (kept, arrival_s) in enumerate(entries):
         report = as_report(kept)
         position = report.position_m if report.position_m is not None else position_of(report)
@@ -102,7 +83,7 @@ Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, "EstimatorSettings"],
 
 @functools.cache
 def compiled_fold() -> Fold | None:
-    """``fold(state, slots, rows, settings)``: fold each row (:func:`report_rows`) into the row of
+    """``fold(state, slots, rows, settings)``: fold each row (:func:`inbox_rows`) into the row of
     ``state`` (capacity, 34) of its slot, in place — what the estimator's numpy fold computes, to
     within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
     module = compiled_module("app.control._fold")

@@ -210,19 +210,15 @@ def test_the_compiled_and_python_inbox_rows_agree(monkeypatch: pytest.MonkeyPatc
                               seq=None if rng.random() < 0.2 else int(rng.integers(0, 2**32)))
         entries.append((report, 0.05 * index))
     estimator = FleetEstimator(1)
-    assert inbox._compiled() is not None, "the install did not build app/control/_inbox.c"
-    compiled = inbox.report_rows(entries, estimator._position_of)
-    plain = inbox.report_rows_python(entries, estimator._position_of, np.empty_like(compiled))
-    np.testing.assert_array_equal(compiled, plain)
-    lacking = [row for row, (report, _) in enumerate(entries) if report.position_m is None]
-    assert lacking and np.isfinite(compiled[lacking][:, 0]).any()  # GPS gave those a position
-    with pytest.raises(TypeError):
-        inbox.report_rows([(entries[0][0],)], estimator._position_of)  # type: ignore[list-item]
-
+    assert inbox._compiled_inbox() is not None, "the install did not build app/control/_inbox.c"
+    rows_out = np.empty((len(entries), inbox.IN_WIDTH))
+    plain = inbox.report_rows_python(entries, estimator._position_of, rows_out)
     by_slot = {int(slot): entry for slot, entry in zip(rng.permutation(1000)[:300], entries, strict=True)}
     slots, rows = inbox.inbox_rows(by_slot, estimator._position_of)
     assert slots.tolist() == list(by_slot)  # the dict's order
-    np.testing.assert_array_equal(rows, compiled)
+    np.testing.assert_array_equal(rows, plain)
+    lacking = [row for row, (report, _) in enumerate(entries) if report.position_m is None]
+    assert lacking and np.isfinite(rows[lacking][:, 0]).any()  # GPS gave those a position
     with monkeypatch.context() as patch:
         patch.setattr(inbox, "_compiled_inbox", lambda: None)
         python_slots, python_rows = inbox.inbox_rows(by_slot, estimator._position_of)
