@@ -8,7 +8,7 @@
 #include <Python.h>
 
 /* 1 when every slot is within [0, cap), else 0 with a ValueError naming `who` set. */
-static int slots_in_range(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap, const char *who)
+static inline int slots_in_range(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap, const char *who)
 {
     for (Py_ssize_t row = 0; row < n; row++)
         if (slots[row] < 0 || slots[row] >= cap) {
@@ -19,7 +19,7 @@ static int slots_in_range(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap,
 }
 
 /* 1 when every slot is in range and none repeats, 0 when one repeats, -1 (exception set) else. */
-static int distinct_slots(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap, const char *who)
+static inline int distinct_slots(const Py_ssize_t *slots, Py_ssize_t n, Py_ssize_t cap, const char *who)
 {
     if (!slots_in_range(slots, n, cap, who))
         return -1;
