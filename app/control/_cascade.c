@@ -60,7 +60,7 @@ static void limit_speed(const Fleet *f, Py_ssize_t slot, double pos[3][STATES], 
     double scale = speed > allowed ? allowed / np_maximum(speed, 1e-12) : 1.0;
     double vertical = sqrt(2.0 * braking[1] * fabs(pos[Y][ERROR]));
     speed_sp[X] = pos[X][OUTPUT] * scale;
-    speed_sp[Y] = np_minimum(np_maximum(pos[Y][OUTPUT], -vertical), vertical);
+    speed_sp[Y] = bound(pos[Y][OUTPUT], -vertical, vertical);
     speed_sp[Z] = pos[Z][OUTPUT] * scale;
 }
 
@@ -199,7 +199,7 @@ static void attitude_stage(const Fleet *f, const Batch *b, const Row *r, const d
         double braking = fabs(values[ERROR]);
         braking *= 2.0 * f->attitude_braking[at];
         braking = sqrt(braking);
-        limited[axis] = np_minimum(np_maximum(values[OUTPUT], -braking), braking);
+        limited[axis] = bound(values[OUTPUT], -braking, braking);
         put_terms(b, r, ATTITUDE_LOOPS + axis, values, limited[axis]);
     }
     euler_to_body(r, limited, rate_sp);

@@ -113,7 +113,7 @@ static void fold_gyro_bias(double *b, const double *in, double now, const Settin
     for (int c = 0; c < 3; c++) {
         double bias = b[GYRO_BIAS + c];
         double learned = bias + alpha * (0.5 * (gyro[c] + previous_gyro[c]) - implied[c] - bias);
-        b[GYRO_BIAS + c] = np_minimum(np_maximum(learned, -0.2), 0.2);
+        b[GYRO_BIAS + c] = bound(learned, -0.2, 0.2);
     }
 }
 
@@ -125,8 +125,7 @@ static void complementary(const double *b, const double *in, double now, const S
     for (int c = 0; c < 3; c++)
         current[c] = np_nan_to_num(b[ROTATION + c], 0.0, DBL_MAX);
     double last_at = b[ATTITUDE_AT];
-    double dt = np_minimum(np_maximum(np_nan_to_num(now - last_at, s->max_gyro_dt_s, DBL_MAX), 0.0),
-                           s->max_gyro_dt_s);
+    double dt = bound(np_nan_to_num(now - last_at, s->max_gyro_dt_s, DBL_MAX), 0.0, s->max_gyro_dt_s);
     double body[3], rates[3];
     for (int c = 0; c < 3; c++)
         body[c] = has_gyro ? gyro[c] : 0.0;

@@ -139,7 +139,7 @@ static int horizons(const Forecast *f, const double *age, const double *rtt, con
     int some = 0;
     for (Py_ssize_t j = 0; j < f->n; j++) {
         double total = age[j] + rtt[j];
-        double horizon = isfinite(total) ? np_minimum(np_maximum(total, 0.0), f->max_horizon) : 0.0;
+        double horizon = isfinite(total) ? bound(total, 0.0, f->max_horizon) : 0.0;
         if ((f->knee >= 0.0 && horizon > f->knee) || !rows_finite3(rates + 3 * j))
             return 0;
         some = some || horizon > 0.0;
@@ -241,7 +241,7 @@ static PyObject *forecast(PyObject *module, PyObject *args)
 /* The nominal thrust curve of one motor: percent -> newtons (Mixer.pct_to_thrust, in its order). */
 static double thrust_of(double pct, double max_thrust, double curve_k)
 {
-    double command = np_minimum(np_maximum(pct / 100.0, 0.0), 1.0);
+    double command = bound(pct / 100.0, 0.0, 1.0);
     return max_thrust * (curve_k * command * command + (1.0 - curve_k) * command);
 }
 

@@ -24,6 +24,12 @@ static inline double np_mod(double a, double b)
 static inline double np_maximum(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a > b ? a : b); }
 static inline double np_minimum(double a, double b) { return isnan(a) || isnan(b) ? NAN : (a < b ? a : b); }
 
+/* np.minimum(np.maximum(value, low), high): within [low, high], a NaN on any side giving NaN. */
+static inline double bound(double value, double low, double high)
+{
+    return np_minimum(np_maximum(value, low), high);
+}
+
 /* np.nan_to_num(value, nan=nan, posinf=posinf): −inf becomes the most negative finite double. */
 static inline double np_nan_to_num(double value, double nan, double posinf)
 {

@@ -42,12 +42,6 @@ static double wrap(double delta, double period)
     return delta - 0.5 * period;
 }
 
-/* np.minimum(np.maximum(value, low), high). */
-static double bound(double value, double low, double high)
-{
-    return np_minimum(np_maximum(value, low), high);
-}
-
 #define PAR(field) (loop->par[(field)])
 
 static double measured_rate(const Loop *loop, const double *old, int filters)

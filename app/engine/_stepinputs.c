@@ -77,7 +77,7 @@ static void fill_row(const Buffers *b, const Settings *s, Py_ssize_t row, Py_ssi
         vectors[(V_TARGET * s->rows + row) * 3 + axis] = target[axis];
     }
     double dt = s->now - ((const double *)b->last_tick.buf)[slot];
-    dt = np_minimum(np_maximum(isnan(dt) ? s->default_dt : dt, s->min_dt), s->max_dt);
+    dt = bound(isnan(dt) ? s->default_dt : dt, s->min_dt, s->max_dt);
     double age = fmax(s->now - estimate[READ_AT], 0.0), rtt = ((const double *)b->delay.buf)[slot];
     double margin = s->margin * ((const double *)b->jitter.buf)[slot];
     double *column = scalars + row;
