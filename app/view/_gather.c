@@ -21,18 +21,20 @@ enum { COLUMNS = 9 };
 static SlotName s_mode, s_latest, s_older, s_values, s_drone_id, s_battery, s_position, s_rotation;
 
 /* The parser protocol/_speedups.c lends (reportnumbers.h), for a newest report the engine's
- * intake kept as its datagram; found on first need. */
+ * intake kept as its datagram, and the table's index of the two fields drawn; found on first need. */
 static const ReportParser *parser;
+static const char *const drawn_fields[2] = {"position_m", "rotation_rad"};
+static int drawn_index[2];
 
-/* Field `name` of a kept datagram as a tuple: a new reference, or NULL (no exception) where the
- * report lacks it, or NULL with an exception. */
+/* Field `name` (s_position or s_rotation) of a kept datagram as a tuple: a new reference, or NULL
+ * (no exception) where the report lacks it, or NULL with an exception. */
 static PyObject *datagram_field(PyObject *data, SlotName *name)
 {
-    if (parser == NULL && (parser = open_report_parser(NULL, 0, NULL)) == NULL)
+    if (parser == NULL && (parser = open_report_parser(drawn_fields, 2, drawn_index)) == NULL)
         return NULL;
-    int index = parser->sensor_index(PyUnicode_AsUTF8(name->name));
+    int index = drawn_index[name == &s_rotation];
     ReportNumbers numbers;
-    if (index < 0 || !parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
+    if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
         PyErr_SetString(PyExc_ValueError, "rows: a kept report is not a canonical sensor report");
         return NULL;
     }
