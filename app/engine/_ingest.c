@@ -153,16 +153,10 @@ static const char *const mask_fields[6] = {"gyro_rad_s", "accel_m_s2", "gps", "p
 static int read_fields(Report *report)
 {
     const ReportNumbers *numbers = &report->numbers;
-    report->has_seq = numbers->seq >= 0;
-    report->seq = numbers->seq;
-    report->has_echo = numbers->echo_seq >= 0;
-    report->command_seq = numbers->echo_seq;
-    report->held_ms = numbers->held_ms;
-    report->battery = numbers->battery;
-    if (report->seq >= SEQ_MODULUS)
+    if (numbers->seq >= SEQ_MODULUS)
         return LEAVE;
-    if (report->has_echo && (report->command_seq >= SEQ_MODULUS || report->held_ms < 0
-                             || report->held_ms > SEQ_MODULUS))
+    if (numbers->echo_seq >= 0 && (numbers->echo_seq >= SEQ_MODULUS || numbers->held_ms < 0
+                                   || numbers->held_ms > SEQ_MODULUS))
         return LEAVE;
     return 0;
 }
@@ -170,8 +164,8 @@ static int read_fields(Report *report)
 /* LEAVE where the battery, after this report, would be below the threshold (the engine lands it). */
 static int battery_low(Batch *batch, Report *report)
 {
-    if (report->battery >= 0)
-        return (double)report->battery >= batch->low_battery_pct ? 0 : LEAVE;
+    if (report->numbers.battery >= 0)
+        return (double)report->numbers.battery >= batch->low_battery_pct ? 0 : LEAVE;
     PyObject *stored = get_attr(report->drone, N_BATTERY);
     if (stored == NULL)
         return -1;

@@ -44,9 +44,8 @@ typedef struct {
     PyObject *drone, *data, *lacks, *slot_object;
     Group *group;
     Py_ssize_t slot;
-    long long reports, seq, command_seq, held_ms, battery; /* battery: -1 for none */
-    int has_seq, has_echo;
-    ReportNumbers numbers;
+    long long reports;
+    ReportNumbers numbers; /* -1 for an absent sequence number, echo or battery */
 } Report;
 
 /* The names' attributes are reached by slot where they can be (../slotattr.h). */

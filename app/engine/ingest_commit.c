@@ -90,28 +90,28 @@ static int measure(PyObject *rtt, double sent_s, long long held_ms, double now_s
 static int echo_round_trip(Batch *batch, Report *report, PyObject *rtt, Measured *measured)
 {
     Group *group = report->group;
-    Py_ssize_t at = report->slot * group->ring + (Py_ssize_t)(report->command_seq % group->ring);
+    Py_ssize_t at = report->slot * group->ring + (Py_ssize_t)(report->numbers.echo_seq % group->ring);
     long long *sent_seq = (long long *)group->ring_seq->buf + at;
-    if (*sent_seq != report->command_seq)
+    if (*sent_seq != report->numbers.echo_seq)
         return 0;
     *sent_seq = NO_SEQ;
-    return measure(rtt, ((double *)group->ring_s->buf)[at], report->held_ms, batch->now_s, measured);
+    return measure(rtt, ((double *)group->ring_s->buf)[at], report->numbers.held_ms, batch->now_s, measured);
 }
 
 /* FleetEstimator.update: the report into the inbox unless an older one than the slot's newest. */
 static int estimator_update(Batch *batch, Report *report)
 {
     Group *group = report->group;
-    if (report->has_seq) {
+    if (report->numbers.seq >= 0) {
         PyObject *newest = PyList_GET_ITEM(group->newest_seq, report->slot);
         if (newest != Py_None) {
             long long before = PyLong_AsLongLong(newest);
             if (before == -1 && PyErr_Occurred())
                 return -1;
-            if (seq_delta(report->seq, before) <= 0)
+            if (seq_delta(report->numbers.seq, before) <= 0)
                 return 0;
         }
-        PyObject *seq = PyLong_FromLongLong(report->seq);
+        PyObject *seq = PyLong_FromLongLong(report->numbers.seq);
         if (seq == NULL)
             return -1;
         PyList_SetItem(group->newest_seq, report->slot, seq); /* steals the reference */
@@ -164,7 +164,7 @@ static int store(Batch *batch, Report *report)
         || set_attr(drone, N_LATEST_S, batch->now) < 0
         || set_attr(drone, N_LATEST_LACKS, report->lacks) < 0)
         return -1;
-    if (report->battery >= 0 && set_double(drone, N_BATTERY, (double)report->battery) < 0)
+    if (report->numbers.battery >= 0 && set_double(drone, N_BATTERY, (double)report->numbers.battery) < 0)
         return -1;
     if (set_long(drone, N_REPORTS, report->reports + 1) < 0)
         return -1;
@@ -193,9 +193,9 @@ int commit_report(Batch *batch, Report *report)
     if (link == NULL)
         return -1;
     int fresh = 1, failed = 0;
-    if (report->has_seq) {
+    if (report->numbers.seq >= 0) {
         PyObject *tracker = get_attr(drone, N_INBOUND_SEQ);
-        failed = tracker == NULL || observe(tracker, report->seq, &fresh) < 0;
+        failed = tracker == NULL || observe(tracker, report->numbers.seq, &fresh) < 0;
         Py_XDECREF(tracker);
     }
     if (!failed && !fresh) {
@@ -212,7 +212,7 @@ int commit_report(Batch *batch, Report *report)
     if (rtt == NULL)
         return -1;
     Measured measured = {0, 0.0, 0.0};
-    failed = (report->has_echo && echo_round_trip(batch, report, rtt, &measured) < 0)
+    failed = (report->numbers.echo_seq >= 0 && echo_round_trip(batch, report, rtt, &measured) < 0)
              || estimator_update(batch, report) < 0 || note_report(report, rtt, &measured) < 0;
     Py_DECREF(rtt);
     return failed ? -1 : store(batch, report);
