@@ -55,6 +55,9 @@ def runtime_stats(runtime: Runtime, hub: FleetHub | None = None) -> dict[str, ob
         "udp": asdict(runtime.endpoint.counters),
         "recorder_dropped": runtime.recorder.dropped if runtime.recorder is not None else 0,
     }
+    sends = runtime.endpoint.batch_sends
+    if sends is not None:
+        found["sendmmsg"] = asdict(sends)
     found["auth"] = auth_stats(runtime)
     if hub is not None:
         found["websocket"] = {"clients": hub.client_count, **asdict(hub.stats)}

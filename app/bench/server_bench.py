@@ -3,8 +3,9 @@
 One run starts ``dumbdrone serve`` (or the naive baseline, :mod:`app.bench.naive`) as a subprocess
 on free loopback ports, waits for ``/api/health``, starts the load generator (:mod:`app.bench.loadgen`)
 as another process, waits until every drone registered and a warm-up passed, resets the server's
-latency window, measures for ``duration_s``, reads ``/api/stats`` and the server's CPU time from
-``/proc/<pid>/stat``, and stops every process it started, on errors and Ctrl-C too.
+latency window, measures for ``duration_s``, reading ``/api/stats`` and the server's CPU time from
+``/proc/<pid>/stat`` at its start, about every second and at its end (:mod:`app.bench.snapshots`),
+and stops every process it started, on errors and Ctrl-C too.
 
 The figures of a run (:class:`ServerRun`):
 
@@ -27,6 +28,11 @@ The figures of a run (:class:`ServerRun`):
 - ``commands_per_s``: commands the server sent per second; the table shows it per drone ("cmd
   Hz"): the control rate while every tick commands every drone (or, in compute-on-report mode, each
   report and the ticks between), about the sensor rate while shedding.
+- ``send_us``: µs per command datagram of the server's ``sendmmsg`` calls over the window (the
+  kernel floor the bench prints is the same cost measured before the runs, without a server), with
+  ``send_us_worst``, its worst second, and ``send_us_shedding`` / ``send_us_steady`` over the
+  seconds that shed ticks and those that shed none (None where there were no such seconds, and for
+  the naive baseline, which sends one at a time).
 
 A run meets the target when p99 < 2 ms, CPU < 100 % of one core, no tick was missed and none shed,
 and each drone was commanded at (95 % of) the control rate or more.
@@ -46,9 +52,11 @@ import tempfile
 import time
 import urllib.request
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
+
+from app.bench.snapshots import Snapshot, engine_count, send_costs, snapshot
 
 if TYPE_CHECKING:
     from app.bench.viewers import Viewers
@@ -59,6 +67,8 @@ Progress = Callable[[str], None]
 TARGET_P99_MS = 2.0
 TARGET_CPU_PCT = 100.0
 SETTLE_S = 0.3
+#: How often the window's snapshots are taken (the sends' cost is split by them).
+MARK_EVERY_S = 1.0
 STOP_TIMEOUT_S = 5.0
 PR_SET_PDEATHSIG = 1
 LOG_TAIL_CHARS = 1500
@@ -120,6 +130,13 @@ class ServerRun:
     viewer_frames: int = 0
     #: Compute-on-report mode: the report-driven steps a second (each answering one or more reports).
     report_steps_per_s: float = 0.0
+    #: What the server's batched sends cost while it ran, µs of its ``sendmmsg`` calls per command
+    #: datagram (None where it has none): over the window, in its worst second, and over the seconds
+    #: that shed ticks and those that shed none (each None where there were no such seconds).
+    send_us: float | None = None
+    send_us_worst: float | None = None
+    send_us_shedding: float | None = None
+    send_us_steady: float | None = None
 
     @property
     def shortfalls(self) -> tuple[str, ...]:
@@ -165,37 +182,6 @@ class ServerRun:
 class Comparison:
     server: ServerRun
     baseline: ServerRun | None
-
-
-@dataclass(frozen=True, slots=True)
-class Snapshot:
-    """The server's stats and the CPU clocks at one instant."""
-
-    stats: dict[str, Any]
-    wall_s: float
-    server_cpu_s: float
-    loadgen_cpu_s: float
-    machine_busy_s: float
-    machine_steal_s: float
-
-
-def process_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process (all its threads), from ``/proc/<pid>/stat``."""
-    text = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
-    fields = text[text.rindex(")") + 2:].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def machine_cpu_s() -> tuple[float, float]:
-    """(busy, stolen) CPU seconds of all cores since boot, from ``/proc/stat``.
-
-    Busy is user + nice + system + irq + softirq; stolen is the time a virtual machine's cores
-    were runnable but the hypervisor ran something else.
-    """
-    with open("/proc/stat", encoding="ascii") as handle:
-        values = [int(value) for value in handle.readline().split()[1:]] + [0] * 8
-    busy = values[0] + values[1] + values[2] + values[5] + values[6]
-    return busy / os.sysconf("SC_CLK_TCK"), values[7] / os.sysconf("SC_CLK_TCK")
 
 
 def free_port(kind: int) -> int:
@@ -297,15 +283,12 @@ def wait_file(
     raise BenchError(f"load generator gave no {path.name} after {timeout_s:g} s")
 
 
-def snapshot(stats: dict[str, Any], server_pid: int, loadgen_pid: int) -> Snapshot:
-    busy_s, steal_s = machine_cpu_s()
-    return Snapshot(stats, time.monotonic(), process_cpu_s(server_pid), process_cpu_s(loadgen_pid),
-                    busy_s, steal_s)
-
-
 def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snapshot,
-              loadgen: dict[str, Any], final_stats: dict[str, Any]) -> ServerRun:
-    """The run's figures from the two snapshots around the window and the load generator's result."""
+              loadgen: dict[str, Any], final_stats: dict[str, Any],
+              marks: Sequence[Snapshot] = ()) -> ServerRun:
+    """The run's figures from the two snapshots around the window and the load generator's result;
+    ``marks``, the window's snapshots about a second apart (its first and last are ``start`` and
+    ``end``), split the sends' cost by second."""
     wall_s = max(end.wall_s - start.wall_s, 1e-9)
     ticks = int(end.stats["ticks"]) - int(start.stats["ticks"])
     clock_s = max(float(end.stats["t_s"]) - float(start.stats["t_s"]), 1e-9)
@@ -331,14 +314,9 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
         loadgen_cpu_pct=100.0 * loadgen_cpu_s / wall_s, other_cpu_pct=max(100.0 * other_s / wall_s, 0.0),
         steal_pct=steal_pct, warning=_warning(loadgen, lost, steal_pct),
         viewer_frames=int(loadgen.get("viewer_frames", 0)),
-        report_steps_per_s=_engine_count(end, start, "report_steps") / wall_s,
+        report_steps_per_s=engine_count(end, start, "report_steps") / wall_s,
+        **asdict(send_costs(marks or (start, end))),
     )
-
-
-def _engine_count(end: Snapshot, start: Snapshot, name: str) -> int:
-    """How much one of the engine's counters of ``/api/stats`` grew over the window (0 for the
-    naive baseline, which has none)."""
-    return int(end.stats.get("engine", {}).get(name, 0)) - int(start.stats.get("engine", {}).get(name, 0))
 
 
 def _warning(loadgen: dict[str, Any], lost: int, steal_pct: float) -> str | None:
@@ -386,15 +364,16 @@ def run_server(config: BenchConfig, kind: ServerKind = "dumbdrone", progress: Pr
         with child_process(command, work / "server.log", env) as process:
             wait_healthy(process, base_url, work / "server.log", config.start_timeout_s)
             server = RunningServer(kind, process, base_url, work / "server.log")
-            start, end, result = _measure(config, server, udp_port, work, say)
+            marks, result = _measure(config, server, udp_port, work, say)
             time.sleep(SETTLE_S)
             final_stats = server.stats()
-    return summarize(kind, config, start, end, result, final_stats)
+    return summarize(kind, config, marks[0], marks[-1], result, final_stats, marks)
 
 
 def _measure(config: BenchConfig, server: RunningServer, udp_port: int, work: Path, say: Progress
-             ) -> tuple[Snapshot, Snapshot, dict[str, Any]]:
-    """Run the load generator; snapshot the server around the window; return the generator's result."""
+             ) -> tuple[list[Snapshot], dict[str, Any]]:
+    """Run the load generator; snapshot the server at the window's start, about every second and at
+    its end; return the snapshots and the generator's result."""
     command = loadgen_command(config, udp_port, work / "loadgen.json", work / "ready.json")
     log_path = work / "loadgen.log"
     with child_process(command, log_path) as loadgen:
@@ -407,15 +386,17 @@ def _measure(config: BenchConfig, server: RunningServer, udp_port: int, work: Pa
         time.sleep(config.warmup_s)
         pid = server.process.pid
         with _viewers(server, config.viewers) as viewers:
-            start = snapshot(server.stats("/api/stats/reset", "POST"), pid, loadgen.pid)
-            time.sleep(config.duration_s)
-            end = snapshot(server.stats(), pid, loadgen.pid)
+            marks = [snapshot(server.stats("/api/stats/reset", "POST"), pid, loadgen.pid)]
+            end_s = marks[0].wall_s + config.duration_s
+            while (left_s := end_s - time.monotonic()) > 0.0:
+                time.sleep(min(MARK_EVERY_S, left_s))
+                marks.append(snapshot(server.stats(), pid, loadgen.pid))
         loadgen.send_signal(signal.SIGUSR1)
         result = wait_file(work / "loadgen.json", loadgen, log_path, config.duration_s + 10.0)
         result["viewer_frames"] = sum(viewers.frames.values()) if viewers is not None else 0
         with contextlib.suppress(subprocess.TimeoutExpired):
             loadgen.wait(timeout=STOP_TIMEOUT_S)
-    return start, end, result
+    return marks, result
 
 
 @contextlib.contextmanager

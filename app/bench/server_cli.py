@@ -239,6 +239,7 @@ def summary_lines(body: dict[str, object]) -> list[str]:
     floor = send_floor_line(body)
     if floor is not None:
         lines.append(floor)
+    lines.extend(line for line in map(send_cost_line, _runs_of(body)) if line is not None)
     for run in _runs_of(body):
         if run.get("warning"):
             lines.append(f"warning ({run['server']}, {run['drones']} drones): {run['warning']}")
@@ -267,6 +268,20 @@ def send_floor_line(body: dict[str, object]) -> str | None:
     return (f"kernel floor: one command over loopback costs the sender {floor['us_per_datagram']:.1f} µs of "
             f"CPU ({how}, measured before the runs); every command at the control rate is then, "
             f"before any control work, {at} of a core")
+
+
+def send_cost_line(run: dict[str, object]) -> str | None:
+    """What one run's sends cost while it ran, beside the floor measured before (None without them)."""
+    mean, worst = run.get("send_us"), run.get("send_us_worst")
+    if not isinstance(mean, float) or not isinstance(worst, float):
+        return None
+    shedding, steady = run.get("send_us_shedding"), run.get("send_us_steady")
+    split = ""
+    if isinstance(shedding, float):
+        others = f", {steady:.1f} in the others" if isinstance(steady, float) else ""
+        split = f"; {shedding:.1f} in the seconds that shed ticks{others}"
+    return (f"sends while it ran ({run['server']}, {run['drones']} drones): {mean:.1f} µs a command in its "
+            f"sendmmsg calls (worst second {worst:.1f}{split})")
 
 
 def setting_bounds(name: str) -> tuple[float, float]:

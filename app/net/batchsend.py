@@ -19,7 +19,9 @@ import operator
 import socket
 import struct
 import sys
+import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -49,6 +51,16 @@ def pack_sockaddr(address: Address) -> bytes:
     return packed.ljust(SOCKADDR_BYTES, b"\0")
 
 
+@dataclass(frozen=True, slots=True)
+class SendTally:
+    """A :class:`BatchSender`'s calls so far, the datagrams the kernel took, and the seconds spent
+    in the calls that sent them."""
+
+    calls: int
+    datagrams: int
+    busy_s: float
+
+
 class BatchSender:
     """Sends lists of datagrams through one non-blocking UDP socket's file descriptor."""
 
@@ -57,10 +69,17 @@ class BatchSender:
         self._sendmmsg = sendmmsg
         self._sockaddrs: dict[Address, bytes] = {}
         self.calls = 0
+        #: The datagrams the kernel took, and the seconds spent in the calls that sent them (what
+        #: the server's sends cost while it runs, beside the kernel floor the bench measures before).
+        self.sent = 0
+        self.busy_s = 0.0
         #: The same call compiled (``app/net/_sendmany.c``: no numpy arrays built per batch), or None.
         module = compiled_module("app.net._sendmany")
         self._compiled: Callable[[int, list[bytes], bytes, int], int] | None = (
             getattr(module, "send", None) if module is not None else None)
+
+    def tally(self) -> SendTally:
+        return SendTally(self.calls, self.sent, self.busy_s)
 
     def _names(self, addresses: list[Address]) -> bytes:
         cache = self._sockaddrs
@@ -79,6 +98,13 @@ class BatchSender:
         if count == 0:
             return 0
         packed = self._names(addresses)
+        started_s = time.perf_counter()
+        done = self._send_packed(datagrams, packed, count)
+        self.busy_s += time.perf_counter() - started_s
+        self.sent += done
+        return done
+
+    def _send_packed(self, datagrams: list[bytes], packed: bytes, count: int) -> int:
         if self._compiled is not None:
             self.calls += 1
             return self._compiled(self._fileno, datagrams, packed, count)

@@ -28,7 +28,7 @@ from typing import Any, cast
 
 from app.fleet.drone import Address
 from app.net.batchrecv import BATCH, BatchReceiver, open_batch_receiver
-from app.net.batchsend import BatchSender, open_batch_sender
+from app.net.batchsend import BatchSender, SendTally, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
 from app.net.sockettransport import SocketTransport, bind_socket
@@ -360,6 +360,11 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         except OSError as exc:
             self.counters.send_errors += 1
             log.debug("send to %s failed: %s", address, exc)
+
+    @property
+    def batch_sends(self) -> SendTally | None:
+        """What the batched sends have cost so far (None where sends go one at a time)."""
+        return self._batch.tally() if self._batch is not None else None
 
     @property
     def local_address(self) -> tuple[str, int]:

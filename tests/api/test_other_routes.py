@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import io
+import socket
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -112,6 +114,21 @@ def test_health_and_stats(harness: Harness) -> None:
     assert health["status"] == "ok" and health["drones"] == 1
     stats = harness.client.get("/api/stats").json()
     assert stats["drones"] == 1 and stats["websocket"]["clients"] == 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="sendmmsg is Linux's")
+def test_stats_tell_what_the_batched_sends_cost(harness: Harness) -> None:
+    before = harness.client.get("/api/stats").json()["sendmmsg"]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as receiver:
+        receiver.bind(("127.0.0.1", 0))
+        receiver.settimeout(2.0)
+        address = receiver.getsockname()
+        endpoint = harness.runtime.endpoint
+        harness.call(endpoint.send_many, [b"M1/0/0/0", b"M2/0/0/0"], [address, address], [7, 7], 0.0)
+        assert receiver.recv(32) == b"M1/0/0/0" and receiver.recv(32) == b"M2/0/0/0"
+    after = harness.client.get("/api/stats").json()["sendmmsg"]
+    assert after["datagrams"] - before["datagrams"] >= 2 and after["calls"] > before["calls"]
+    assert after["busy_s"] > before["busy_s"] >= 0.0
 
 
 @pytest.mark.parametrize("method", ["GET", "POST", "PUT", "DELETE"])

@@ -73,6 +73,8 @@ def test_one_call_delivers_every_datagram_to_its_own_address() -> None:
             assert receiver.recv(64) == datagrams[index]
             assert receiver.recv(64) == datagrams[index + len(receivers)]
         assert batch.send([], []) == 0
+        tally = batch.tally()
+        assert tally.calls == 1 and tally.datagrams == len(datagrams) and tally.busy_s > 0.0
     for receiver in receivers:
         receiver.close()
 
@@ -142,6 +144,7 @@ def test_a_datagram_the_kernel_refuses_leaves_the_rest_to_one_send_each() -> Non
         addresses = [_address(receivers[0]), ("127.0.0.1", 0), _address(receivers[1])]
         assert batch.send([b"one", b"bad", b"two"], addresses) == 1  # port 0 cannot be sent to
         assert receivers[0].recv(8) == b"one"
+        assert batch.tally().datagrams == 1  # only what the kernel took is counted
 
     async def run() -> int:
         endpoint = await open_endpoint("127.0.0.1", 0, Impairment(), lambda address: None)

@@ -9,7 +9,7 @@ import re
 import socket
 import threading
 from collections import defaultdict
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pytest
@@ -22,12 +22,12 @@ from app.bench.server_bench import (
     BenchConfig,
     Comparison,
     ServerRun,
-    Snapshot,
     http_json,
     server_command,
     summarize,
 )
 from app.bench.server_cli import gain, summary_lines, sweep_dict
+from app.bench.snapshots import Snapshot, send_costs
 from app.cliutil import EXIT_USAGE, CliParser
 from protocol import DecodeError, Echo, SensorReport, decode
 
@@ -260,6 +260,7 @@ def test_short_bench_run_writes_sane_figures_and_leaves_no_process(tmp_path: Pat
     assert body["dropped"] == body["reports_lost"] + body["missed_ticks"] >= 0
     assert body["loadgen_hz"] > 15.0 and "baseline" not in body
     assert body["send_floor"]["us_per_datagram"] > 0.0 and set(body["send_floor"]["core_pct"]) == {"20"}
+    assert body["send_us_worst"] >= body["send_us"] > 0.0  # the server's own sends, second by second
     assert _children() == []
 
 
@@ -288,6 +289,29 @@ def _window(steal_s: float) -> ServerRun:
     loadgen = {"sent": 20_000, "registration_s": 0.5, "achieved_hz": 20.0, "max_lag_ms": 1.0}
     config = BenchConfig(drones=100, duration_s=10.0)
     return summarize("dumbdrone", config, start, end, loadgen, {"udp": {"received": 20_000}})
+
+
+def _mark(second: int, datagrams: int, busy_s: float, shed_ticks: int) -> Snapshot:
+    sends = {"calls": second, "datagrams": datagrams, "busy_s": busy_s}
+    stats = {"shed_ticks": shed_ticks, "sendmmsg": sends}
+    return Snapshot(stats, float(second), 0.0, 0.0, 0.0, 0.0)
+
+
+def test_the_sends_cost_is_split_by_second_and_by_whether_ticks_were_shed() -> None:
+    # Three seconds of 100 000 commands: 4 µs each, then 7 µs while 5 ticks are shed, then 4 again.
+    marks = [_mark(0, 0, 0.0, 0), _mark(1, 100_000, 0.4, 0), _mark(2, 200_000, 1.1, 5),
+             _mark(3, 300_000, 1.5, 5)]
+    costs = send_costs(marks)
+    assert costs.send_us == pytest.approx(5.0) and costs.send_us_worst == pytest.approx(7.0)
+    assert costs.send_us_shedding == pytest.approx(7.0) and costs.send_us_steady == pytest.approx(4.0)
+    calm = send_costs([marks[0], marks[1]])
+    assert calm.send_us_shedding is None and calm.send_us_steady == pytest.approx(4.0)
+    naive = send_costs([Snapshot({}, 0.0, 0.0, 0.0, 0.0, 0.0), Snapshot({}, 1.0, 0.0, 0.0, 0.0, 0.0)])
+    assert naive.send_us is None and naive.send_us_worst is None  # a server without batched sends
+    line = server_cli.send_cost_line({"server": "dumbdrone", "drones": 2000, **asdict(costs)})
+    assert line is not None and "5.0 µs a command" in line and "worst second 7.0" in line
+    assert "7.0 in the seconds that shed ticks, 4.0 in the others" in line
+    assert server_cli.send_cost_line({"server": "naive", "drones": 10, **asdict(naive)}) is None
 
 
 def test_a_run_the_hypervisor_robbed_says_so() -> None:
