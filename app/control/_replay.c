@@ -56,7 +56,7 @@ static PyObject *predict(PyObject *module, PyObject *args)
         fits = b[i].len == lengths[i] * cell;
     PyObject *result = NULL;
     w.inside = fits ? malloc((size_t)(ages * n + 1) * sizeof(double)) : NULL;
-    w.pieces = fits ? malloc((size_t)ages * sizeof(long long)) : NULL;
+    w.pieces = fits ? malloc((size_t)(ages * n + 1) * sizeof(long long)) : NULL;
     if (!fits) {
         PyErr_SetString(PyExc_ValueError, "predict: an array does not fit the drone and command counts");
     } else if (w.inside == NULL || w.pieces == NULL) {
@@ -113,9 +113,11 @@ static PyObject *window(PyObject *module, PyObject *args)
             ages = count > ages ? count : ages;
         }
         ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
-        for (Py_ssize_t j = 0; j < n; j++)
-            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover, ages, n,
-                   out_sent + j, out_wrench + j);
+        for (Py_ssize_t j = 0; j < n; j++) {
+            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], start[j], in_order);
+            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover,
+                   own_ages(count, lag_warmup, ages), ages, n, out_sent + j, out_wrench + j);
+        }
     }
     for (int i = 0; i < 8; i++)
         PyBuffer_Release(&b[i]);
@@ -160,7 +162,7 @@ static int forecast_all(Window *w, const Forecast *f, const double *ring_sent, c
     double *sent = malloc((size_t)(history * n + 1) * sizeof(double));
     double *wrench = malloc((size_t)(history * 4 * n + 1) * sizeof(double));
     w->inside = malloc((size_t)(history * n + 1) * sizeof(double));
-    w->pieces = malloc((size_t)history * sizeof(long long));
+    w->pieces = malloc((size_t)(history * n + 1) * sizeof(long long));
     int done = times && sent && wrench && w->inside && w->pieces ? 1 : -1;
     if (done == 1)
         done = horizons(f, age, rtt, w->rates, times, times + n);
@@ -171,8 +173,11 @@ static int forecast_all(Window *w, const Forecast *f, const double *ring_sent, c
             ages = count > ages ? count : ages;
         }
         ages = ages + 1 + f->lag_warmup < history ? ages + 1 + f->lag_warmup : history;
-        for (Py_ssize_t j = 0; j < n; j++)
-            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover, ages, n, sent + j, wrench + j);
+        for (Py_ssize_t j = 0; j < n; j++) {
+            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], times[j], f->in_order);
+            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover,
+                   own_ages(count, f->lag_warmup, ages), ages, n, sent + j, wrench + j);
+        }
         w->n = n, w->ages = ages, w->max_step = f->max_step;
         w->sent_at = sent, w->wrench = wrench, w->start = times, w->end = times + n;
         spans(w);

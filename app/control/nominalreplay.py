@@ -50,21 +50,31 @@ class NominalReplay:
         motors' lag state, ``inside`` seconds of each also move the drone."""
         flight = _Flight(reading, rates, wrench[-1])
         leads: list[bool] = (before.max(axis=1) > 0.0).tolist()
-        longest: list[float] = inside.max(axis=1).tolist()
         lead_decay = 1.0 - np.exp(-before / self.tau_s) if any(leads) else before
+        pieces = np.where(inside > 0.0, np.maximum(np.ceil(inside / MAX_STEP_S), 1.0), 0.0)
+        most: list[int] = pieces.max(axis=1).astype(int).tolist()
         for age in range(wrench.shape[0] - 1, -1, -1):
             command = wrench[age]
             if leads[age]:
                 gap = command - flight.applied
                 gap *= lead_decay[age]
                 flight.applied += gap
-            if longest[age] <= 0.0:
-                continue
-            pieces = max(1, math.ceil(longest[age] / MAX_STEP_S))
-            step = self._step(command, inside[age] / pieces)
-            for _ in range(pieces):
-                self._advance(flight, step)
+            if most[age]:
+                self._replay_span(flight, command, inside[age], pieces[age], most[age])
         return flight.result(reading)
+
+    def _replay_span(self, flight: _Flight, command: FloatArray, inside: FloatArray, pieces: FloatArray,
+                     most: int) -> None:
+        """One command's span: ``inside`` (n,) seconds of each drone in its own ``pieces`` (n,) equal
+        steps of at most :data:`MAX_STEP_S` — ``most`` steps of all drones at once, a step of no time
+        for a drone whose steps are over, which leaves it as it is (a drone's replay does not depend
+        on the other drones of the batch)."""
+        dt = inside / np.maximum(pieces, 1.0)
+        step = self._step(command, dt)
+        for piece in range(most):
+            if piece and (pieces <= piece).any():
+                step = self._step(command, np.where(pieces > piece, dt, 0.0))
+            self._advance(flight, step)
 
     def _step(self, command: FloatArray, dt: FloatArray) -> _Step:
         """What every step of one command's span shares (the step ``dt`` (n,) is the same)."""

@@ -14,12 +14,14 @@ would tilt the prediction.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel
 from app.control.fastreplay import (
+    Forecast,
     History,
     compiled_extrapolate,
     compiled_forecast,
@@ -159,12 +161,48 @@ class Predictor:
         """The state of each slot when a command sent at ``now_s`` arrives, from ``reading`` (as of a
         report that arrived ``age_s`` ago) and each drone's round-trip time ``rtt_s``."""
         if self._forecast is not None:
-            knee_s = -1.0 if self._observer is None else self._observer.settings.knee_s
-            history = History(self._sent_cells, self._wrench_cells, self._head, slots, self._hover,
-                              _LAG_WARMUP, self._in_order)
-            predicted = self._forecast(history, reading, age_s, rtt_s, now_s, self.max_horizon_s, knee_s)
-            if predicted is not None:  # else it did not apply (see compiled_forecast): step by step
+            predicted = self._forecast_some(slots, reading, age_s, rtt_s, now_s)
+            if predicted is not None:
                 return predicted
+        return self._replay_steps(slots, reading, age_s, rtt_s, now_s)
+
+    def _forecast_some(self, slots: NDArray[np.intp], reading: StateBatch, age_s: FloatArray,
+                       rtt_s: FloatArray, now_s: float) -> StateBatch | None:
+        """:meth:`predict` in one compiled call (:func:`~app.control.fastreplay.compiled_forecast`);
+        where that does not apply to every drone — a horizon past the rate blend's knee, a drone
+        without a gyro — the drones it applies to still take it and the others the steps of
+        :meth:`_replay_steps` (a drone's prediction does not depend on its batch: its own window, its
+        own steps), so one drone that fell silent does not slow the whole fleet's ticks. None where
+        it applies to none."""
+        knee_s = -1.0 if self._observer is None else self._observer.settings.knee_s
+        forecast = cast(Forecast, self._forecast)
+        history = self._history_of(slots)
+        predicted = forecast(history, reading, age_s, rtt_s, now_s, self.max_horizon_s, knee_s)
+        if predicted is not None or slots.size < 2:
+            return predicted
+        total = age_s + rtt_s
+        horizon = np.where(np.isfinite(total), clamp(total, 0.0, self.max_horizon_s), 0.0)
+        fast = rows_finite(reading.rates_rad_s) & (horizon > 0.0)
+        if knee_s >= 0.0:
+            fast &= horizon <= knee_s
+        if not fast.any() or fast.all():
+            return None
+        rows, rest = np.flatnonzero(fast), np.flatnonzero(~fast)
+        some = forecast(self._history_of(slots[rows]), _rows(reading, rows), age_s[rows], rtt_s[rows], now_s,
+                        self.max_horizon_s, knee_s)
+        if some is None:
+            return None
+        others = self._replay_steps(slots[rest], _rows(reading, rest), age_s[rest], rtt_s[rest], now_s)
+        return _merged(slots.size, (rows, some), (rest, others))
+
+    def _history_of(self, slots: NDArray[np.intp]) -> History:
+        return History(self._sent_cells, self._wrench_cells, self._head, slots, self._hover, _LAG_WARMUP,
+                       self._in_order)
+
+    def _replay_steps(self, slots: NDArray[np.intp], reading: StateBatch, age_s: FloatArray,
+                      rtt_s: FloatArray, now_s: float) -> StateBatch:
+        """:meth:`predict` step by step: the horizons, the start rates (the rate blend's on long
+        horizons), the window and the replay, each its own call."""
         total = age_s + rtt_s
         horizon = clamp(total, 0.0, self.max_horizon_s)
         if not math.isfinite(float(total.sum())):  # a NaN or ∞ among them (or a sum past the doubles)
@@ -249,7 +287,12 @@ class Predictor:
         missing = ~np.isfinite(sent_at)
         if missing.any():
             wrench.transpose(0, 2, 1)[missing] = self._hover
-        return sent_at, wrench
+        if self._in_order:  # the commands after start lead each drone's window
+            newer = sent_at > start
+            counts = np.where(newer.all(axis=0), sent_at.shape[0], newer.argmin(axis=0))
+        else:
+            counts = (self._sent_at[:, slots] > start).sum(axis=0)
+        return own_windows(sent_at, wrench, counts)
 
     def _newer_count(
         self, slots: NDArray[np.intp], rows: Index, head: NDArray[np.intp], uniform: bool, start: FloatArray
@@ -272,6 +315,37 @@ class Predictor:
 
 #: Commands replayed before the window only to settle the motors' lag state.
 _LAG_WARMUP = 3
+
+
+def _rows(state: StateBatch, rows: NDArray[np.intp]) -> StateBatch:
+    return StateBatch(state.position_m[rows], state.velocity_m_s[rows], state.rotation_rad[rows],
+                      state.rates_rad_s[rows])
+
+
+def _merged(count: int, *parts: tuple[NDArray[np.intp], StateBatch]) -> StateBatch:
+    """One batch of ``count`` rows from parts that each fill ``rows`` of it."""
+    fields = [np.empty((count, 3)) for _ in range(4)]
+    for rows, part in parts:
+        for field, values in zip(fields, (part.position_m, part.velocity_m_s, part.rotation_rad,
+                                          part.rates_rad_s), strict=True):
+            field[rows] = values
+    return StateBatch(*fields)
+
+
+def own_windows(sent_at: FloatArray, wrench: FloatArray,
+                counts: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+    """Each drone's own window in the batch's arrays (ages, n) and (ages, 4, n): the ``counts`` (n,)
+    commands it was sent after its window's start, the one in effect then and ``_LAG_WARMUP``
+    before it — the window it would have alone; the batch's older ages become copies of its oldest,
+    which replay nothing (no time inside the window, no change of the motors' lag), so a drone's
+    prediction does not depend on the longest window of its batch (as ``own_ages`` of
+    app/control/replaycore.h)."""
+    ages = sent_at.shape[0]
+    own = np.minimum(counts + 1 + _LAG_WARMUP, ages)
+    if not (own < ages).any():
+        return sent_at, wrench
+    source = np.minimum(np.arange(ages)[:, None], own - 1)
+    return np.take_along_axis(sent_at, source, axis=0), np.take_along_axis(wrench, source[:, None, :], axis=0)
 
 
 def predict_state(state: StateBatch, delay_s: FloatArray) -> StateBatch:

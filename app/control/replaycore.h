@@ -75,7 +75,7 @@ typedef struct {
     const double *position, *velocity, *rotation, *given_rates, *rates, *sent_at, *wrench, *start, *end;
     double max_step, *inside, *out[4];
     Py_ssize_t n, ages;
-    long long *pieces;
+    long long *pieces; /* (ages, n): the steps each drone's span of each command is replayed in */
 } Window;
 
 /* The end of command `age`'s span for drone j (the newest one's is the window's end). */
@@ -84,20 +84,17 @@ static double span_end(const Window *w, Py_ssize_t age, Py_ssize_t j)
     return age == 0 ? w->end[j] : np_minimum(w->sent_at[(age - 1) * w->n + j], w->end[j]);
 }
 
-/* spans()' `inside` for every (age, drone), and each age's integration steps from its longest. */
+/* spans()' `inside` for every (age, drone), and the integration steps each takes (steps_of()). */
 static void spans(Window *w)
 {
-    for (Py_ssize_t age = 0; age < w->ages; age++) {
-        double longest = -INFINITY;
+    for (Py_ssize_t age = 0; age < w->ages; age++)
         for (Py_ssize_t j = 0; j < w->n; j++) {
             double start = w->start[j], sent = w->sent_at[age * w->n + j];
             double inside = np_nan_to_num(np_maximum(span_end(w, age, j) - np_maximum(sent, start), 0.0), 0.0,
                                           DBL_MAX);
             w->inside[age * w->n + j] = inside;
-            longest = j == 0 || inside > longest || isnan(inside) ? inside : longest;
+            w->pieces[age * w->n + j] = inside > 0.0 ? (long long)fmax(1.0, ceil(inside / w->max_step)) : 0;
         }
-        w->pieces[age] = longest > 0.0 ? (long long)fmax(1.0, ceil(longest / w->max_step)) : 0;
-    }
 }
 
 /* Predictor.predict's replay and result for drone j. */
@@ -127,10 +124,11 @@ static void predict_drone(const Window *w, Py_ssize_t j, const Model *m)
                 f.applied[c] += (command[c] - f.applied[c]) * decay;
         }
         double inside = w->inside[age * n + j];
-        if (w->pieces[age] == 0 || !(inside > 0.0))
+        long long pieces = w->pieces[age * n + j];
+        if (pieces == 0)
             continue; /* a step of no time leaves a finite state as it is */
-        double dt = inside / (double)w->pieces[age];
-        for (long long piece = 0; piece < w->pieces[age]; piece++)
+        double dt = inside / (double)pieces;
+        for (long long piece = 0; piece < pieces; piece++)
             advance(&f, command, dt, m);
     }
     f.rotation[0] = np_wrap_angle(f.rotation[0]);
@@ -159,14 +157,26 @@ static Py_ssize_t newer(const double *ring_sent, Py_ssize_t history, Py_ssize_t 
     return count;
 }
 
-/* The newest `ages` entries of `slot`'s ring, newest first, into column 0 of out_sent (ages, n)
- * and out_wrench (ages, 4, n) (pointers to the drone's column); one never sent reads as hover. */
+/* The ages of one drone's window: the `count` commands it was sent after the window's start
+ * (newer()), the one in effect then and `lag_warmup` before it for the motors' lag — the window it
+ * would have alone —, at most `ages`, the batch's. Its batch's older ages would only carry the lag
+ * state further back: a drone's window does not grow with its batch's longest. */
+static Py_ssize_t own_ages(Py_ssize_t count, Py_ssize_t lag_warmup, Py_ssize_t ages)
+{
+    return count + 1 + lag_warmup < ages ? count + 1 + lag_warmup : ages;
+}
+
+/* The newest `own` entries of `slot`'s ring, newest first, into column 0 of out_sent (ages, n)
+ * and out_wrench (ages, 4, n) (pointers to the drone's column), and the ages from `own` to `ages`
+ * as copies of the oldest of them (they replay nothing: see own_ages()); one never sent reads as
+ * hover. */
 static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_t history, Py_ssize_t head,
-                   Py_ssize_t slot, const double hover[4], Py_ssize_t ages, Py_ssize_t n,
+                   Py_ssize_t slot, const double hover[4], Py_ssize_t own, Py_ssize_t ages, Py_ssize_t n,
                    double *out_sent, double *out_wrench)
 {
     for (Py_ssize_t age = 0; age < ages; age++) {
-        Py_ssize_t row = ((head - age) % history + history) % history;
+        Py_ssize_t from = age < own ? age : own - 1;
+        Py_ssize_t row = ((head - from) % history + history) % history;
         double sent = ring_sent[slot * history + row];
         out_sent[age * n] = sent;
         for (int c = 0; c < 4; c++)
