@@ -5,9 +5,9 @@
  * through the nominal model (NominalReplay.simulate: motor lag, thrust, inertia, drag, gravity)
  * from the reading, and the result with NaN wherever the reading had NaN. It goes drone by drone
  * instead of command by command, with the same operations in the same order on the same doubles —
- * the integration steps of each command are as many as the longest span of that age among all
- * drones needs — so it gives numpy's results to the last bit or so (only libm's exp, sin and cos
- * may differ from numpy's by an ulp). Every array is C-contiguous float64:
+ * each drone's span of each command in as many steps as that span needs, a drone whose steps are
+ * over left as it is — so it gives numpy's results to the last bit or so (only libm's exp, sin and
+ * cos may differ from numpy's by an ulp). Every array is C-contiguous float64:
  *
  *   position, velocity, rotation         (n, 3) the reading
  *   given_rates, rates                   (n, 3) the reading's body rates (NaN: no gyro), and
@@ -18,7 +18,8 @@
  *   out_*                                (n, 3) the predicted state, written
  *   model   (tau, 1/I_yaw, 1/I_pitch, 1/I_roll, mass, drag per kg, gravity), max_step
  *
- * window() gathers that window from the predictor's command history (Predictor._window),
+ * window() gathers that window from the predictor's command history (Predictor._window; each
+ * drone's own window, own_ages(), within the batch's),
  * record() logs the commands just sent into it (Predictor.record), and forecast() does a whole
  * Predictor.predict — horizons, window and replay — in one call where every drone has a gyro and
  * no horizon needs the rate blend. extrapolate() is the constant-velocity fallback of load shedding
