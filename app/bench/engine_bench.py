@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from app.bench.loadgen import hover_tail, report_datagram
-from app.cliutil import CliParser, positive_float, positive_int
+from app.cliutil import CliParser, non_negative_int, positive_float, positive_int
 from app.fleet.drone import Address
 from protocol import PROTOCOL_V2, Airframe, Register, encode
 from protocol.fastpath import NO_COMPILED_ENV, compiled_allowed
@@ -36,6 +36,9 @@ HELD_MS = 5
 #: With ``--control-on-report``: a control period's reports arrive in this many bursts, each
 #: answered by its own report-driven step (1 ms apart at 50 Hz).
 BURSTS_PER_PERIOD = 20
+#: With ``--lossy-drones``: one report in this many of a lossy drone reaches the engine — at 20 Hz
+#: one every 0.9 s, just inside the second after which a silent drone is declared lost.
+LOSSY_KEEP_EVERY = 18
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,6 +61,9 @@ class EngineCost:
     steps_per_s: float = 0.0
     #: Shedding load throughout (constant-velocity prediction; only the drones heard from commanded).
     shed: bool = False
+    #: Drones of the fleet on a lossy link: one report in :data:`LOSSY_KEEP_EVERY` reaches the engine,
+    #: so their readings grow up to almost a second old (past the predictor's rate-blend knee).
+    lossy_drones: int = 0
 
 
 class _LastCommand:
@@ -77,7 +83,8 @@ class _LastCommand:
 class _Fleet:
     """The engine and its drones' report streams, advanced one control period at a time."""
 
-    def __init__(self, drones: int, sensor_hz: float, control_hz: float, on_report: bool = False) -> None:
+    def __init__(self, drones: int, sensor_hz: float, control_hz: float, on_report: bool = False,
+                 lossy_drones: int = 0) -> None:
         from app.engine.core import Engine
         from app.settings import ServerSettings
 
@@ -90,6 +97,7 @@ class _Fleet:
         self.addresses: list[Address] = [("127.0.0.1", 20000 + index) for index in range(drones)]
         self.tails = [hover_tail(index) for index in range(drones)]
         self.seqs = [0] * drones
+        self.lossy_drones = lossy_drones
         self.period_s = 1.0 / control_hz
         self.per_tick = drones * sensor_hz / control_hz
         self.owed = 0.0
@@ -108,6 +116,8 @@ class _Fleet:
         for step in range(count):
             index = (self.cursor + step) % drones
             self.seqs[index] += 1
+            if index < self.lossy_drones and self.seqs[index] % LOSSY_KEEP_EVERY:
+                continue  # lost on the way: the engine sees the gap in the sequence numbers
             address = self.addresses[index]
             due.append((report_datagram(self.seqs[index], self.transport.last.get(address), self.tails[index],
                                         HELD_MS), address))
@@ -149,12 +159,15 @@ class _Fleet:
 
 
 def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float,
-                   on_report: bool = False, shed: bool = False) -> EngineCost:
+                   on_report: bool = False, shed: bool = False, lossy_drones: int = 0) -> EngineCost:
     """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it (shedding
-    load all along, if ``shed``: what an overloaded server's steps and ticks cost)."""
+    load all along, if ``shed``: what an overloaded server's steps and ticks cost; with the first
+    ``lossy_drones`` drones on a lossy link)."""
     from app.serve_cli import quiet_garbage_collector
 
-    fleet = _Fleet(drones, sensor_hz, control_hz, on_report)
+    if not 0 <= lossy_drones <= drones:
+        raise ValueError(f"lossy_drones must be within 0..{drones}, got {lossy_drones}")
+    fleet = _Fleet(drones, sensor_hz, control_hz, on_report, lossy_drones)
     fleet.engine.shedder.shedding = shed  # no control loop here to end it
     quiet_garbage_collector()  # as the server sets its collector once it is up
     fleet.run(WARMUP_S)
@@ -167,7 +180,7 @@ def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: fl
         core_pct=(report_s + tick_s + fleet.step_s) / seconds * 100.0,
         commands_per_tick=(fleet.engine.counters.commands_out - sent_before) / max(ticks, 1),
         on_report=on_report, step_us=fleet.step_s / max(fleet.steps, 1) * 1e6,
-        steps_per_s=fleet.steps / seconds, shed=shed,
+        steps_per_s=fleet.steps / seconds, shed=shed, lossy_drones=lossy_drones,
     )
 
 
@@ -179,7 +192,7 @@ def _measure_in_subprocess(args: argparse.Namespace, compiled: bool, out: Path) 
     command = [sys.executable, "-m", "app.bench.engine_bench", "--drones", str(args.drones), "--seconds",
                str(args.seconds), "--sensor-hz", str(args.sensor_hz), "--control-hz", str(args.control_hz),
                "--json", str(out), *(["--control-on-report"] if args.control_on_report else []),
-               *(["--shed"] if args.shed else [])]
+               *(["--shed"] if args.shed else []), "--lossy-drones", str(args.lossy_drones)]
     subprocess.run(command, env=environment, check=True, timeout=600, stdout=subprocess.DEVNULL)
     return EngineCost(**json.loads(out.read_text()))
 
@@ -214,12 +227,17 @@ def add_arguments(cli: argparse.ArgumentParser) -> None:
     cli.add_argument("--shed", action="store_true",
                      help="shed load throughout, as an overloaded server does: constant-velocity prediction, "
                           "and each tick commands only the drones heard from since their last command")
+    cli.add_argument("--lossy-drones", type=non_negative_int, default=0, metavar="K",
+                     help=f"K of the drones on a lossy link: one report in {LOSSY_KEEP_EVERY} arrives, so "
+                          "their readings grow almost a second old (default 0)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.lossy_drones > args.drones:
+        parser().error(f"--lossy-drones: at most the {args.drones} drones, got {args.lossy_drones}")
     cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz, args.control_on_report,
-                          args.shed)
+                          args.shed, args.lossy_drones)
     Path(args.json).write_text(json.dumps(asdict(cost)), encoding="utf-8")
     return 0
 

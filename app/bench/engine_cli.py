@@ -12,7 +12,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from app.cliutil import Subparsers, positive_int
+from app.cliutil import EXIT_USAGE, Subparsers, positive_int
 
 if TYPE_CHECKING:
     from app.bench.engine_bench import EngineCost
@@ -54,15 +54,26 @@ def lines(body: dict[str, object]) -> list[str]:
         rows.append(f"{mode:>9}  {run['drones']} drones: {run['report_us']:.2f} µs per report, {steps}"
                     f"{run['tick_ms']:.2f} ms per tick, {run['core_pct']:.1f} % of a core "
                     f"({run['sensor_hz']:g} Hz reports, {run['control_hz']:g} Hz ticks"
-                    f"{', shedding load' if run.get('shed') else ''})")
+                    f"{', shedding load' if run.get('shed') else ''}{_lossy(run)})")
     rows.append(f"compiled paths: reports ×{body['report_ratio']:.2f}, ticks ×{body['tick_ratio']:.2f}, "
                 f"engine ×{body['core_ratio']:.2f} cheaper (best of each mode, alternated in this run)")
     return rows
 
 
+def _lossy(run: dict[str, object]) -> str:
+    from app.bench.engine_bench import LOSSY_KEEP_EVERY
+
+    lossy = run.get("lossy_drones")
+    return f", {lossy} of them lossy: 1 report in {LOSSY_KEEP_EVERY} arrives" if lossy else ""
+
+
 def run_bench_engine(args: argparse.Namespace) -> int:
     from app.bench.engine_bench import run_pair
 
+    if args.lossy_drones > args.drones:
+        print(f"dumbdrone bench engine: error: --lossy-drones must be at most --drones ({args.drones}), "
+              f"got {args.lossy_drones}", file=sys.stderr)
+        return EXIT_USAGE
     with tempfile.TemporaryDirectory() as scratch:
         try:
             runs = run_pair(args, Path(scratch), args.rounds)

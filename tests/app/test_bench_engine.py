@@ -6,10 +6,14 @@ import json
 import os
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
-from app.bench.engine_bench import BURSTS_PER_PERIOD, measure_engine
+import pytest
+
+from app.bench.engine_bench import BURSTS_PER_PERIOD, _Fleet, measure_engine
 from app.cli import main
+from app.cliutil import EXIT_USAGE
 from protocol.fastpath import NO_COMPILED_ENV
 
 
@@ -33,6 +37,26 @@ def test_a_shedding_engine_commands_only_the_drones_heard_from() -> None:
     cost = measure_engine(drones=40, seconds=0.5, sensor_hz=20.0, control_hz=50.0, on_report=True, shed=True)
     # The 16 drones a period's reports come from are answered by their steps; the ticks fill in none.
     assert cost.shed and cost.commands_per_tick == 16.0 and cost.step_us > 0.0
+
+
+def test_lossy_drones_reach_the_engine_one_report_in_ten() -> None:
+    whole = measure_engine(drones=40, seconds=1.0, sensor_hz=20.0, control_hz=50.0)
+    lossy = measure_engine(drones=40, seconds=1.0, sensor_hz=20.0, control_hz=50.0, lossy_drones=10)
+    assert lossy.lossy_drones == 10 and whole.lossy_drones == 0
+    # The 10 lossy drones' reports mostly do not arrive; they are still controlled at every tick.
+    assert lossy.commands_per_tick == whole.commands_per_tick == 40.0
+    assert lossy.report_us > 0.0
+    fleet = _Fleet(40, 20.0, 50.0, lossy_drones=10)
+    heard = Counter(address for _ in range(50) for _, address in fleet._reports())  # one second's
+    assert [heard[fleet.addresses[index]] for index in (0, 9, 10, 39)] == [1, 1, 20, 20]
+    with pytest.raises(ValueError, match="lossy_drones"):
+        measure_engine(drones=4, seconds=0.1, sensor_hz=20.0, control_hz=50.0, lossy_drones=5)
+
+
+def test_more_lossy_drones_than_drones_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "engine", "--drones", "3", "--lossy-drones", "4"]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--lossy-drones" in err
 
 
 def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
