@@ -4,7 +4,8 @@ own impairment model) and the server's real engine on one virtual clock.
 Several cases fly together in one world, one drone per case, far apart, each with its own network
 impairment and its own impairment seed: the engine then controls them in one vectorised tick, which
 is what makes the whole Table 2 fast. The drones never touch; their sensor noise comes from the
-world's seed.
+world's seed; and a drone's control does not depend on the others of its tick (the predictor
+replays each drone's own window, :mod:`app.control.predictor`).
 """
 
 from __future__ import annotations
