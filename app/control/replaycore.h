@@ -84,7 +84,8 @@ static double span_end(const Window *w, Py_ssize_t age, Py_ssize_t j)
     return age == 0 ? w->end[j] : np_minimum(w->sent_at[(age - 1) * w->n + j], w->end[j]);
 }
 
-/* spans()' `inside` for every (age, drone), and the integration steps each takes (steps_of()). */
+/* spans()' `inside` for every (age, drone), and the integration steps of each: as many as that
+ * drone's span needs, none longer than max_step. */
 static void spans(Window *w)
 {
     for (Py_ssize_t age = 0; age < w->ages; age++)
