@@ -88,3 +88,17 @@ def test_800_ms_with_5_pct_loss_hovers() -> None:
         result = outcome.result
         assert result.hover_pass and not result.ground_contact
         assert result.max_drift_m < 0.5 and result.max_tilt_deg < 3.0
+
+
+def test_100_ms_with_100_ms_of_jitter_hovers() -> None:
+    """Table 2's reordering row on six drones of one world, each its own network seed: a command
+    lands up to 100 ms off when the predictor assumes, each way, and the gain schedule takes the
+    round trip's variation as more delay — with four deviations of it (TCP's rule) three of these
+    six drifted past the table's 0.5 m."""
+    cases = [NetworkCase(100.0, 0.0, 100.0)] * 6
+    outcomes = run_cases(cases, [5, 6, 7, 8, 9, 10], EvalConfig(yaw_window_s=1.0), world_seed=2)
+    for outcome in outcomes:
+        result = outcome.result
+        assert result.hover_pass and not result.ground_contact
+        assert result.max_drift_m < 0.5
+
