@@ -39,7 +39,7 @@ def test_a_shedding_engine_commands_only_the_drones_heard_from() -> None:
     assert cost.shed and cost.commands_per_tick == 16.0 and cost.step_us > 0.0
 
 
-def test_lossy_drones_reach_the_engine_one_report_in_ten() -> None:
+def test_lossy_drones_reach_the_engine_one_report_in_eighteen() -> None:
     whole = measure_engine(drones=40, seconds=1.0, sensor_hz=20.0, control_hz=50.0)
     lossy = measure_engine(drones=40, seconds=1.0, sensor_hz=20.0, control_hz=50.0, lossy_drones=10)
     assert lossy.lossy_drones == 10 and whole.lossy_drones == 0
