@@ -33,7 +33,8 @@ LANDING_UNDERSHOOT_M = 0.5
 #: Gains are scheduled on the round trip plus this many RTT variations (its mean deviation): jitter
 #: makes the time a command lands uncertain, which the controller must treat as more delay. Seven,
 #: not TCP's four: under 100 ms of latency and ±100 ms of reordering jitter each way, four let 9 of
-#: 21 evaluation drones drift past the hover limit, seven none (rows without jitter do not move).
+#: 21 evaluation drones drift past the hover limit, seven none (the rows with loss but no jitter
+#: moved by 3 cm at most: loss makes the round trip vary too).
 JITTER_MARGIN = 7.0
 #: A step's dt: for a drone never controlled yet, and its bounds.
 _DT_BOUNDS = (1.0 / 50.0, MIN_DT_S, MAX_DT_S)
