@@ -103,23 +103,20 @@ static PyObject *window(PyObject *module, PyObject *args)
     for (int i = 0; fits && i < 8; i++)
         fits = b[i].len == lengths[i];
     const Py_ssize_t *heads = b[2].buf, *slots = b[3].buf;
-    Py_ssize_t ages = 0;
+    Py_ssize_t ages = 0, *counts = NULL;
     if (!fits) {
         PyErr_SetString(PyExc_ValueError, "window: an array does not fit the history, slot and drone counts");
     } else if ((fits = slots_in_range(slots, n, capacity, "window"))) {
-        const double *ring_sent = b[0].buf, *ring_wrench = b[1].buf, *start = b[4].buf, *hover = b[5].buf;
-        double *out_sent = b[6].buf, *out_wrench = b[7].buf;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], start[j], in_order);
-            ages = count > ages ? count : ages;
-        }
-        ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], start[j], in_order);
-            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover,
-                   own_ages(count, lag_warmup, ages), ages, n, out_sent + j, out_wrench + j);
+        counts = malloc((size_t)(n + 1) * sizeof(Py_ssize_t));
+        if (counts == NULL) {
+            fits = 0;
+            PyErr_NoMemory();
+        } else {
+            ages = gather_windows(b[0].buf, b[1].buf, history, heads, slots, b[4].buf, b[5].buf, n, lag_warmup,
+                                  in_order, counts, b[6].buf, b[7].buf);
         }
     }
+    free(counts);
     for (int i = 0; i < 8; i++)
         PyBuffer_Release(&b[i]);
     return fits ? PyLong_FromSsize_t(ages) : NULL;
@@ -164,21 +161,13 @@ static int forecast_all(Window *w, const Forecast *f, const double *ring_sent, c
     double *wrench = malloc((size_t)(history * 4 * n + 1) * sizeof(double));
     w->inside = malloc((size_t)(history * n + 1) * sizeof(double));
     w->pieces = malloc((size_t)(history * n + 1) * sizeof(long long));
-    int done = times && sent && wrench && w->inside && w->pieces ? 1 : -1;
+    Py_ssize_t *counts = malloc((size_t)(n + 1) * sizeof(Py_ssize_t));
+    int done = times && sent && wrench && w->inside && w->pieces && counts ? 1 : -1;
     if (done == 1)
         done = horizons(f, age, rtt, w->rates, times, times + n);
     if (done == 1) {
-        Py_ssize_t ages = 0;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], times[j], f->in_order);
-            ages = count > ages ? count : ages;
-        }
-        ages = ages + 1 + f->lag_warmup < history ? ages + 1 + f->lag_warmup : history;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            Py_ssize_t count = newer(ring_sent, history, heads[slots[j]], slots[j], times[j], f->in_order);
-            gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover,
-                   own_ages(count, f->lag_warmup, ages), ages, n, sent + j, wrench + j);
-        }
+        Py_ssize_t ages = gather_windows(ring_sent, ring_wrench, history, heads, slots, times, hover, n,
+                                         f->lag_warmup, f->in_order, counts, sent, wrench);
         w->n = n, w->ages = ages, w->max_step = f->max_step;
         w->sent_at = sent, w->wrench = wrench, w->start = times, w->end = times + n;
         spans(w);
@@ -190,6 +179,7 @@ static int forecast_all(Window *w, const Forecast *f, const double *ring_sent, c
     free(wrench);
     free(w->inside);
     free(w->pieces);
+    free(counts);
     return done;
 }
 

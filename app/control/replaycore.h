@@ -1,6 +1,7 @@
 /* The predictor's replay and history gathers shared by the compiled entry points of
  * app/control/_replay.c: the nominal model's step (advance), the window's spans, one drone's
- * replay and result (predict_drone), and a slot's newest commands in its ring (newer, gather).
+ * replay and result (predict_drone), and a slot's newest commands in its ring (newer, gather;
+ * gather_windows for a batch).
  * Included once, by _replay.c. */
 
 #ifndef DUMBDRONE_REPLAYCORE_H
@@ -183,6 +184,27 @@ static void gather(const double *ring_sent, const double *ring_wrench, Py_ssize_
         for (int c = 0; c < 4; c++)
             out_wrench[(age * 4 + c) * n] = isfinite(sent) ? ring_wrench[(slot * history + row) * 4 + c] : hover[c];
     }
+}
+
+/* The windows of n drones into out_sent (ages, n) and out_wrench (ages, 4, n): each drone's own
+ * (own_ages()) within the batch's `ages` — the most commands any of them was sent after its
+ * `start`, plus one, plus `lag_warmup`, at most the history —, which it returns; `counts` (n,) is
+ * scratch for each drone's newer(). */
+static Py_ssize_t gather_windows(const double *ring_sent, const double *ring_wrench, Py_ssize_t history,
+                                 const Py_ssize_t *heads, const Py_ssize_t *slots, const double *start,
+                                 const double hover[4], Py_ssize_t n, Py_ssize_t lag_warmup, int in_order,
+                                 Py_ssize_t *counts, double *out_sent, double *out_wrench)
+{
+    Py_ssize_t ages = 0;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        counts[j] = newer(ring_sent, history, heads[slots[j]], slots[j], start[j], in_order);
+        ages = counts[j] > ages ? counts[j] : ages;
+    }
+    ages = ages + 1 + lag_warmup < history ? ages + 1 + lag_warmup : history;
+    for (Py_ssize_t j = 0; j < n; j++)
+        gather(ring_sent, ring_wrench, history, heads[slots[j]], slots[j], hover,
+               own_ages(counts[j], lag_warmup, ages), ages, n, out_sent + j, out_wrench + j);
+    return ages;
 }
 
 #endif
