@@ -180,8 +180,7 @@ class Predictor:
         predicted = forecast(history, reading, age_s, rtt_s, now_s, self.max_horizon_s, knee_s)
         if predicted is not None or slots.size < 2:
             return predicted
-        total = age_s + rtt_s
-        horizon = np.where(np.isfinite(total), clamp(total, 0.0, self.max_horizon_s), 0.0)
+        horizon = self._horizons(age_s + rtt_s)
         fast = rows_finite(reading.rates_rad_s) & (horizon > 0.0)
         if knee_s >= 0.0:
             fast &= horizon <= knee_s
@@ -204,9 +203,7 @@ class Predictor:
         """:meth:`predict` step by step: the horizons, the start rates (the rate blend's on long
         horizons), the window and the replay, each its own call."""
         total = age_s + rtt_s
-        horizon = clamp(total, 0.0, self.max_horizon_s)
-        if not math.isfinite(float(total.sum())):  # a NaN or ∞ among them (or a sum past the doubles)
-            horizon = np.where(np.isfinite(total), horizon, 0.0)
+        horizon = self._horizons(total)
         if not (horizon.size and horizon.max() > 0):
             return reading
         start = now_s - horizon
@@ -219,6 +216,13 @@ class Predictor:
             return self._compiled(reading, rates, sent_at, wrench, start, now_s)
         before, inside = spans(sent_at, start, now_s)
         return self._replay.simulate(reading, rates, wrench, before, inside)
+
+    def _horizons(self, total_s: FloatArray) -> FloatArray:
+        """Each replay's horizon: age + round trip within [0, max_horizon_s], 0 where not finite."""
+        horizon = clamp(total_s, 0.0, self.max_horizon_s)
+        if not math.isfinite(float(total_s.sum())):  # a NaN or ∞ among them (or a sum past the doubles)
+            horizon = np.where(np.isfinite(total_s), horizon, 0.0)
+        return horizon
 
     def extrapolate(self, state: StateBatch, delay_s: FloatArray) -> StateBatch:
         """:func:`predict_state` (the engine's prediction while it sheds load), compiled where built."""
