@@ -283,12 +283,11 @@ def wait_file(
     raise BenchError(f"load generator gave no {path.name} after {timeout_s:g} s")
 
 
-def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snapshot,
-              loadgen: dict[str, Any], final_stats: dict[str, Any],
-              marks: Sequence[Snapshot] = ()) -> ServerRun:
-    """The run's figures from the two snapshots around the window and the load generator's result;
-    ``marks``, the window's snapshots about a second apart (its first and last are ``start`` and
-    ``end``), split the sends' cost by second."""
+def summarize(kind: ServerKind, config: BenchConfig, marks: Sequence[Snapshot], loadgen: dict[str, Any],
+              final_stats: dict[str, Any]) -> ServerRun:
+    """The run's figures from the window's snapshots (its start, about every second, its end: the
+    sends' cost is split by them) and the load generator's result."""
+    start, end = marks[0], marks[-1]
     wall_s = max(end.wall_s - start.wall_s, 1e-9)
     ticks = int(end.stats["ticks"]) - int(start.stats["ticks"])
     clock_s = max(float(end.stats["t_s"]) - float(start.stats["t_s"]), 1e-9)
@@ -315,7 +314,7 @@ def summarize(kind: ServerKind, config: BenchConfig, start: Snapshot, end: Snaps
         steal_pct=steal_pct, warning=_warning(loadgen, lost, steal_pct),
         viewer_frames=int(loadgen.get("viewer_frames", 0)),
         report_steps_per_s=engine_count(end, start, "report_steps") / wall_s,
-        **asdict(send_costs(marks or (start, end))),
+        **asdict(send_costs(marks)),
     )
 
 
@@ -367,7 +366,7 @@ def run_server(config: BenchConfig, kind: ServerKind = "dumbdrone", progress: Pr
             marks, result = _measure(config, server, udp_port, work, say)
             time.sleep(SETTLE_S)
             final_stats = server.stats()
-    return summarize(kind, config, marks[0], marks[-1], result, final_stats, marks)
+    return summarize(kind, config, marks, result, final_stats)
 
 
 def _measure(config: BenchConfig, server: RunningServer, udp_port: int, work: Path, say: Progress

@@ -288,7 +288,7 @@ def _window(steal_s: float) -> ServerRun:
     end = Snapshot(later, 10.0, 5.0, 2.0, 8.0, steal_s)
     loadgen = {"sent": 20_000, "registration_s": 0.5, "achieved_hz": 20.0, "max_lag_ms": 1.0}
     config = BenchConfig(drones=100, duration_s=10.0)
-    return summarize("dumbdrone", config, start, end, loadgen, {"udp": {"received": 20_000}})
+    return summarize("dumbdrone", config, [start, end], loadgen, {"udp": {"received": 20_000}})
 
 
 def _mark(second: int, datagrams: int, busy_s: float, shed_ticks: int) -> Snapshot:
