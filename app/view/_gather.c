@@ -6,7 +6,7 @@
  * identity), battery % (NaN for none), position (3), rotation (3; level where it has none) — and
  * returns them as the bytes of a (rows, 9) float64 array. A reading is the newest report's field,
  * else the one kept in `_older` (DroneRecord.reading); a newest report kept as its datagram is read
- * by the parser protocol/_speedups.c lends (reportnumbers.h). */
+ * by the parser protocol/_speedups.c lends (reportnumbers.h), once for both fields. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -26,51 +26,9 @@ static const ReportParser *parser;
 static const char *const drawn_fields[2] = {"position_m", "rotation_rad"};
 static int drawn_index[2];
 
-/* Field `name` (s_position or s_rotation) of a kept datagram as a tuple: a new reference, or NULL
- * (no exception) where the report lacks it, or NULL with an exception. */
-static PyObject *datagram_field(PyObject *data, SlotName *name)
+/* DroneRecord._older's reading of `name`: a new reference, or NULL (no exception) where there is none. */
+static PyObject *older_reading(PyObject *drone, SlotName *name)
 {
-    if (parser == NULL && (parser = open_report_parser(drawn_fields, 2, drawn_index)) == NULL)
-        return NULL;
-    int index = drawn_index[name == &s_rotation];
-    ReportNumbers numbers;
-    if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
-        PyErr_SetString(PyExc_ValueError, "rows: a kept report is not a canonical sensor report");
-        return NULL;
-    }
-    if (!numbers.counts[index])
-        return NULL;
-    PyObject *values = PyTuple_New(numbers.counts[index]);
-    for (int k = 0; values != NULL && k < numbers.counts[index]; k++) {
-        PyObject *item = PyFloat_FromDouble(numbers.values[index][k]);
-        if (item == NULL)
-            Py_CLEAR(values);
-        else
-            PyTuple_SET_ITEM(values, k, item);
-    }
-    return values;
-}
-
-/* DroneRecord.reading(name): a new reference, or NULL (no exception) where there is none. */
-static PyObject *reading(PyObject *drone, SlotName *name)
-{
-    PyObject *latest = slot_get(drone, &s_latest);
-    if (latest == NULL)
-        return NULL;
-    if (PyBytes_CheckExact(latest)) {
-        PyObject *values = datagram_field(latest, name);
-        Py_DECREF(latest);
-        if (values != NULL || PyErr_Occurred())
-            return values;
-    } else if (latest != Py_None) {
-        PyObject *values = slot_get(latest, name);
-        Py_DECREF(latest);
-        if (values == NULL || values != Py_None)
-            return values;
-        Py_DECREF(values);
-    } else {
-        Py_DECREF(latest);
-    }
     PyObject *older = slot_get(drone, &s_older);
     if (older == NULL)
         return NULL;
@@ -78,6 +36,19 @@ static PyObject *reading(PyObject *drone, SlotName *name)
     PyObject *values = kept != NULL ? slot_get(kept, &s_values) : NULL;
     Py_DECREF(older);
     return values;
+}
+
+/* DroneRecord.reading(name) for a newest report held as an object (or none): a new reference, or
+ * NULL (no exception) where there is none. */
+static PyObject *reading(PyObject *drone, PyObject *latest, SlotName *name)
+{
+    if (latest != Py_None) {
+        PyObject *values = slot_get(latest, name);
+        if (values == NULL || values != Py_None)
+            return values;
+        Py_DECREF(values);
+    }
+    return older_reading(drone, name);
 }
 
 /* Three numbers of a reading into `out`; 0 where it is not three numbers (no exception left). */
@@ -102,6 +73,58 @@ static int three(PyObject *values, double out[3])
     return ok;
 }
 
+/* The two drawn fields into row[3..8] — position, then rotation (level where it has none) —
+ * from the newest report kept as its datagram, parsed once, or, for a field it lacks, from
+ * `_older`; 1 if the drone has a position, 0 if not, -1 on an error. */
+static int datagram_pose(PyObject *drone, PyObject *data, double row[COLUMNS])
+{
+    if (parser == NULL && (parser = open_report_parser(drawn_fields, 2, drawn_index)) == NULL)
+        return -1;
+    ReportNumbers numbers;
+    if (!parser->parse(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &numbers)) {
+        PyErr_SetString(PyExc_ValueError, "rows: a kept report is not a canonical sensor report");
+        return -1;
+    }
+    for (int field = 0; field < 2; field++) {
+        int index = drawn_index[field], ok = numbers.counts[index] == 3;
+        double *out = row + 3 + 3 * field;
+        if (numbers.counts[index]) {
+            for (int k = 0; ok && k < 3; k++)
+                out[k] = numbers.values[index][k];
+        } else {
+            PyObject *values = older_reading(drone, field ? &s_rotation : &s_position);
+            if (values == NULL && PyErr_Occurred())
+                return -1;
+            ok = three(values, out);
+            Py_XDECREF(values);
+        }
+        if (!ok && !field)
+            return 0;
+        if (!ok)
+            out[0] = out[1] = out[2] = 0.0;
+    }
+    return 1;
+}
+
+/* datagram_pose() for a newest report held as an object (or none). */
+static int object_pose(PyObject *drone, PyObject *latest, double row[COLUMNS])
+{
+    PyObject *position = reading(drone, latest, &s_position);
+    if (position == NULL && PyErr_Occurred())
+        return -1;
+    int drawn = three(position, row + 3);
+    Py_XDECREF(position);
+    if (!drawn)
+        return 0;
+    PyObject *rotation = reading(drone, latest, &s_rotation);
+    if (rotation == NULL && PyErr_Occurred())
+        return -1;
+    if (!three(rotation, row + 6))
+        row[6] = row[7] = row[8] = 0.0;
+    Py_XDECREF(rotation);
+    return 1;
+}
+
 /* One drone's row into `row`; 1 if it is drawn, 0 if not, -1 on an error. */
 static int drone_row(PyObject *drone, PyObject *modes, PyObject *gone, double row[COLUMNS])
 {
@@ -111,19 +134,13 @@ static int drone_row(PyObject *drone, PyObject *modes, PyObject *gone, double ro
     Py_DECREF(mode); /* the modes are enum members: compared by identity only */
     if (mode == gone)
         return 0;
-    PyObject *position = reading(drone, &s_position);
-    if (position == NULL && PyErr_Occurred())
+    PyObject *latest = slot_get(drone, &s_latest);
+    if (latest == NULL)
         return -1;
-    int drawn = three(position, row + 3);
-    Py_XDECREF(position);
-    if (!drawn)
-        return 0;
-    PyObject *rotation = reading(drone, &s_rotation);
-    if (rotation == NULL && PyErr_Occurred())
-        return -1;
-    if (!three(rotation, row + 6))
-        row[6] = row[7] = row[8] = 0.0;
-    Py_XDECREF(rotation);
+    int drawn = PyBytes_CheckExact(latest) ? datagram_pose(drone, latest, row) : object_pose(drone, latest, row);
+    Py_DECREF(latest);
+    if (drawn <= 0)
+        return drawn;
     row[1] = NAN;
     for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(modes); k++)
         if (PyTuple_GET_ITEM(modes, k) == mode)

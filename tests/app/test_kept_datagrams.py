@@ -94,3 +94,20 @@ def test_the_views_pass_reads_kept_datagrams_as_their_reports() -> None:
     assert np.array_equal(table, fleet_table(twins), equal_nan=True)
     flat = np.array(_flat_readings(drones)).reshape(-1, table.shape[1])
     assert np.array_equal(table, flat, equal_nan=True)
+
+
+@pytest.mark.parametrize("data", DATAGRAMS)
+def test_the_views_pass_takes_what_a_kept_datagram_lacks_from_the_older_readings(data: bytes) -> None:
+    """A datagram without ``T`` or ``R`` is drawn from the position and rotation an earlier report
+    left (and not at all with no position ever), as its decoded twin and the Python loop are."""
+    drones = list(_flown().engine.registry.drones())[:2]
+    for drone in drones:
+        drone.store_report(decode(data), 1.0)  # the readings the earlier report had are kept apart
+        drone._latest = data  # as the engine's compiled intake keeps it
+    drones[1]._older.clear()  # this one keeps no reading but its newest report's
+    table = fleet_table(drones)
+    assert np.array_equal(table, fleet_table([_decoded_twin(drone) for drone in drones]), equal_nan=True)
+    assert np.array_equal(table, np.array(_flat_readings(drones)).reshape(-1, table.shape[1]), equal_nan=True)
+    has_position = b":T" in data
+    assert table.shape[0] == (2 if has_position else 1)  # drawn from the older position, or only then
+
