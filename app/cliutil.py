@@ -1,73 +1,26 @@
-"""Pieces shared by every part of the command line (the parser class, argument types)."""
+"""Pieces shared by every part of the command line: the parser class and argument types (from
+`sim.cliargs`, which the simulator's subcommands use too) and the type of a subcommand's handler."""
 
 from __future__ import annotations
 
 import argparse
-import math
-import sys
 from collections.abc import Callable
-from typing import TYPE_CHECKING, NoReturn
 
+from sim.cliargs import (
+    EXIT_USAGE,
+    CliParser,
+    Subparsers,
+    finite_float,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
+
+#: What a subcommand runs: the parsed arguments in, the exit status out.
 Handler = Callable[[argparse.Namespace], int]
 
-EXIT_USAGE = 2
-
-
-class CliParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one clear line on stderr and exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-if TYPE_CHECKING:
-    Subparsers = argparse._SubParsersAction[CliParser]
-else:
-    Subparsers = argparse._SubParsersAction
-
-
-def not_available(name: str) -> Handler:
-    """A handler for a subcommand that a later piece of work fills: exit 2, never silence."""
-
-    def handler(args: argparse.Namespace) -> int:
-        print(f"dumbdrone {name}: not available yet", file=sys.stderr)
-        return EXIT_USAGE
-
-    return handler
-
-
-def add_stub(subparsers: Subparsers, name: str, text: str, label: str | None = None) -> None:
-    sub = subparsers.add_parser(name, help=text)
-    sub.set_defaults(handler=not_available(label or name), accepts_extra=True)
-
-
-def _number(text: str, kind: Callable[[str], float], ok: Callable[[float], bool], rule: str) -> float:
-    """Parse ``text`` as ``kind`` and check it; argparse turns the error into one line and exit 2."""
-    try:
-        value = kind(text)
-    except ValueError:
-        noun = "an integer" if kind is int else "a number"
-        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
-    if not ok(value):
-        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    return _number(text, float, lambda v: v > 0, "> 0")
-
-
-def non_negative_float(text: str) -> float:
-    return _number(text, float, lambda v: v >= 0, ">= 0")
-
-
-def finite_float(text: str) -> float:
-    return _number(text, float, math.isfinite, "finite")
-
-
-def positive_int(text: str) -> int:
-    return int(_number(text, int, lambda v: v > 0, "> 0"))
-
-
-def non_negative_int(text: str) -> int:
-    return int(_number(text, int, lambda v: v >= 0, ">= 0"))
+__all__ = [
+    "EXIT_USAGE", "CliParser", "Handler", "Subparsers", "finite_float", "non_negative_float",
+    "non_negative_int", "positive_float", "positive_int",
+]

@@ -11,7 +11,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from app.cliutil import EXIT_USAGE, Subparsers, non_negative_float, positive_float, positive_int
+from sim.cliargs import EXIT_USAGE, Subparsers, non_negative_float, positive_float, positive_int
 
 if TYPE_CHECKING:
     from sim.config import SimConfig
