@@ -19,7 +19,7 @@ from app.settings import ServerSettings
 from app.ticktime import SERVER_CLOCK, TickPulse
 
 if TYPE_CHECKING:
-    from app.view import FleetView
+    from app.view.fleetview import FleetView
 
 log = logging.getLogger(__name__)
 
@@ -74,13 +74,23 @@ async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[],
     runtime = Runtime(settings, engine, endpoint, impairment, recorder, clock, clock(), ControlLoopStats())
     runtime.task = asyncio.create_task(control_loop(runtime), name="control-loop")
     if settings.view:
-        from app.view import start_view
-
         runtime.view = start_view(runtime)
     if settings.console:
         console = OperatorConsole(engine, clock, request_shutdown)
         start_stdin_reader(console, loop)
     return runtime
+
+
+def start_view(runtime: Runtime) -> FleetView:
+    """Start the 3D view on ``settings.viser_host``/``viser_port`` (call on the event loop). viser is
+    loaded here, so a server run without the view never imports it."""
+    from app.view.fleetview import FleetView
+
+    settings = runtime.settings
+    view = FleetView(runtime.engine, runtime.clock, settings.viser_host, settings.viser_port,
+                     after_tick=runtime.after_tick.wait)
+    view.start()
+    return view
 
 
 async def control_loop(runtime: Runtime) -> None:

@@ -1,5 +1,5 @@
 """The live 3D fleet view (viser), drawn from the sensor reports the server receives."""
 
-from app.view.fleetview import FleetView, start_view, view_url
+from app.view.fleetview import FleetView, view_url
 
-__all__ = ["FleetView", "start_view", "view_url"]
+__all__ = ["FleetView", "view_url"]

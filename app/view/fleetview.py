@@ -35,7 +35,6 @@ from app.view.scene import ClientOverlay, FleetScene
 
 if TYPE_CHECKING:
     from app.engine.core import Engine
-    from app.runtime import Runtime
 
 log = logging.getLogger(__name__)
 
@@ -353,11 +352,3 @@ class FleetView:
             return
         client.panel.mark_synced(self._engine.registry.by_id(target).setpoint)
 
-
-def start_view(runtime: Runtime) -> FleetView:
-    """Start the 3D view on ``runtime.settings.viser_host``/``viser_port`` (call on the event loop)."""
-    settings = runtime.settings
-    view = FleetView(runtime.engine, runtime.clock, settings.viser_host, settings.viser_port,
-                     after_tick=runtime.after_tick.wait)
-    view.start()
-    return view
