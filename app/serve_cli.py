@@ -130,7 +130,8 @@ def quiet_garbage_collector() -> None:
     """Fewer, cheaper collections for the real-time server: what exists once it is up (modules,
     the app, the fleet's arrays) is frozen out of every collection, and the young generation is
     collected every 50 000 allocations instead of 700. Every report allocates a few short-lived
-    objects; with the defaults, collecting them cost ~6 % of the server's CPU at 1000 drones."""
+    objects that reference counting frees; with the defaults a busy server would still run a young
+    collection every few hundred of them, looking for cycles that are not there."""
     gc.collect()
     gc.freeze()
     _, middle, old = gc.get_threshold()

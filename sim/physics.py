@@ -1,7 +1,8 @@
 """The pybullet world: a floor plane and N rigid drones, stepped with the fleet's motor forces.
 
 Every pybullet call passes this world's ``physicsClientId`` (no hidden global client; the
-per-step calls pass it positionally, which halves their call overhead). One pose read per drone
+per-step calls pass every argument positionally, which spares pybullet parsing keywords on the
+calls made for every drone at every step). One pose read per drone
 per step is all the state asked of pybullet: the linear velocity is the position difference
 over the step (pybullet's semi-implicit Euler moves a body by exactly ``v·dt``, so this is its
 velocity to rounding) and the acceleration is the velocity difference; the angular velocity is
@@ -134,7 +135,7 @@ class FleetPhysics:
         cid, world, link = self._cid, pybullet.WORLD_FRAME, pybullet.LINK_FRAME
         apply_force, apply_torque = pybullet.applyExternalForce, pybullet.applyExternalTorque
         for body, pose, force, torque in zip(self.bodies, self._poses, forces, torques, strict=True):
-            apply_force(body, -1, force, pose[0], world, cid)  # positional: half the call overhead
+            apply_force(body, -1, force, pose[0], world, cid)  # positional: no keywords to parse
             apply_torque(body, -1, torque, link, cid)
         pybullet.stepSimulation(cid)
 

@@ -6,8 +6,9 @@ Python pass gathers each drone's numbers into a tuple, numpy rounds them all at 
 a hundredth of a milliradian) so that the JSON encoder writes short numbers. Values the server
 does not know yet (no report, no round trip) are ``null``.
 
-It reads the registry's records directly (read-only, on the event loop): building a
-:class:`~app.engine.snapshot.DroneSnapshot` per drone would cost several times more.
+It reads the registry's records directly (read-only, on the event loop) rather than building a
+:class:`~app.engine.snapshot.DroneSnapshot` per drone, objects that would be made only to be read
+once and dropped.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ NUMERIC_COLUMNS: tuple[tuple[str, int], ...] = (
     ("setpoint_yaw_rad", 4), ("setpoint_pitch_rad", 4), ("setpoint_roll_rad", 4),
 )
 _SCALE = np.array([10.0**decimals for _, decimals in NUMERIC_COLUMNS])
-#: Drones gathered between two yields of :func:`snapshot_frame_steps` (1–3 ms of work on these machines).
+#: Drones gathered between two yields of :func:`snapshot_frame_steps`, so the event loop (and the
+#: control ticks on it) gets a turn between the pieces of a large fleet's frame.
 FRAME_CHUNK = 200
 
 

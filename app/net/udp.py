@@ -42,9 +42,8 @@ LATENCY_SAMPLE_EVERY = 8
 DRAIN_LIMIT = 8192
 #: With an after-batch step and no batch wait (compute-on-report): the loop and a drain read this
 #: many at a time by default (``step_batch``, the server's ``--step-batch``) and run the step after
-#: each batch, so a report read early is not left waiting for the rest (fewer is more steps; more,
-#: longer waits: at 1000 drones on report, alternated runs gave a p99 of 1.0–1.4 ms with 32 and
-#: 1.9–2.0 ms with 64, which shed fewer ticks at 1250).
+#: each batch, so a report read early is not left waiting for the rest (fewer: more steps, each
+#: paying a step's fixed cost; more: fewer steps, and a batch's first report waits for its last).
 STEP_BATCH = 32
 #: A drain reads the clock once every this many datagrams (plus one), to keep to its budget.
 DRAIN_CLOCK_MASK = 31

@@ -1,7 +1,7 @@
 """The flight recorder: every sensor report, control term and motor command, per flight, in SQLite.
 
 The engine calls :class:`Recorder` on its hot path. A call only appends a small tuple to an
-in-memory buffer under a lock (a few µs, never blocking on the disk); a background writer thread
+in-memory buffer under a lock (it never waits on the disk); a background writer thread
 owns the sqlite connection, takes the whole buffer at least every ``flush_interval_s`` (sooner
 when it is half full) and writes it in one transaction, ``executemany`` over pieces of
 ``CHUNK_ROWS``. The buffer is bounded: past ``queue_max`` waiting rows an item is dropped and
