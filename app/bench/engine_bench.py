@@ -5,33 +5,33 @@ No sockets and no event loop: N drones register with a real :class:`~app.engine.
 evenly over the control periods) and are controlled at the control rate; the process's CPU clock
 times the reports' handling and the ticks apart, over simulated seconds. What the server bench adds
 on top — the kernel's sends and receives, the event loop — is left out, so this isolates the work
-the project's own code does (with the garbage collector set as the server sets it) and compares
-the compiled fast paths with the Python and numpy ones (:data:`protocol.fastpath.NO_COMPILED_ENV`)
-as a ratio measured in one run.
+the project's own code does (with the garbage collector set as the server sets it).
 
-Run as ``python -m app.bench.engine_bench --drones N --seconds S --json PATH`` (one measurement, in
-whatever mode the environment sets); :func:`run_pair` alternates both modes in subprocesses.
+Run as ``python -m app.bench.engine_bench --drones N --seconds S --json PATH`` (one measurement of
+the build it is run from); :func:`run_alternated` runs it in a fresh subprocess per measurement,
+alternating this build with another checkout (:mod:`app.bench.builds`) so that their ratio is
+measured in one run, under the same load of the machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
-import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from app.bench.builds import Build
 from app.bench.loadgen import hover_tail, report_datagram
 from app.cliutil import CliParser, non_negative_int, positive_float, positive_int
 from app.fleet.drone import Address
 from protocol import PROTOCOL_V2, Airframe, Register, encode
-from protocol.fastpath import NO_COMPILED_ENV, compiled_allowed
 
 WARMUP_S = 1.0
+#: The most one measurement's subprocess may take.
+MEASURE_TIMEOUT_S = 600.0
 HELD_MS = 5
 #: With ``--control-on-report``: a control period's reports arrive in this many bursts, each
 #: answered by its own report-driven step (1 ms apart at 50 Hz).
@@ -48,7 +48,6 @@ class EngineCost:
     drones: int
     sensor_hz: float
     control_hz: float
-    compiled: bool
     report_us: float
     tick_ms: float
     core_pct: float
@@ -64,6 +63,8 @@ class EngineCost:
     #: Drones of the fleet on a lossy link: one report in :data:`LOSSY_KEEP_EVERY` reaches the engine,
     #: so their readings grow up to almost a second old (past the predictor's rate-blend knee).
     lossy_drones: int = 0
+    #: The build measured (its commit, :mod:`app.bench.builds`), set by the process that ran it.
+    build: str = ""
 
 
 class _LastCommand:
@@ -175,7 +176,7 @@ def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: fl
     fleet.step_s, fleet.steps = 0.0, 0
     report_s, reports, tick_s, ticks = fleet.run(seconds)
     return EngineCost(
-        drones=drones, sensor_hz=sensor_hz, control_hz=control_hz, compiled=compiled_allowed(),
+        drones=drones, sensor_hz=sensor_hz, control_hz=control_hz,
         report_us=report_s / max(reports, 1) * 1e6, tick_ms=tick_s / max(ticks, 1) * 1e3,
         core_pct=(report_s + tick_s + fleet.step_s) / seconds * 100.0,
         commands_per_tick=(fleet.engine.counters.commands_out - sent_before) / max(ticks, 1),
@@ -184,26 +185,38 @@ def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: fl
     )
 
 
-def _measure_in_subprocess(args: argparse.Namespace, compiled: bool, out: Path) -> EngineCost:
-    environment = dict(os.environ)
-    environment.pop(NO_COMPILED_ENV, None)
-    if not compiled:
-        environment[NO_COMPILED_ENV] = "1"
-    command = [sys.executable, "-m", "app.bench.engine_bench", "--drones", str(args.drones), "--seconds",
-               str(args.seconds), "--sensor-hz", str(args.sensor_hz), "--control-hz", str(args.control_hz),
-               "--json", str(out), *(["--control-on-report"] if args.control_on_report else []),
-               *(["--shed"] if args.shed else []), "--lossy-drones", str(args.lossy_drones)]
-    subprocess.run(command, env=environment, check=True, timeout=600, stdout=subprocess.DEVNULL)
-    return EngineCost(**json.loads(out.read_text()))
+def measurement_arguments(args: argparse.Namespace, out: Path) -> list[str]:
+    """The arguments of one measurement of ``args``, written to ``out`` (every build takes them)."""
+    return ["--drones", str(args.drones), "--seconds", str(args.seconds), "--sensor-hz", str(args.sensor_hz),
+            "--control-hz", str(args.control_hz), "--json", str(out),
+            *(["--control-on-report"] if args.control_on_report else []), *(["--shed"] if args.shed else []),
+            "--lossy-drones", str(args.lossy_drones)]
 
 
-def run_pair(args: argparse.Namespace, scratch: Path, rounds: int = 2) -> list[EngineCost]:
-    """Both modes, alternated ``rounds`` times, each in a fresh process; every measurement."""
-    runs = []
+def cost_from_json(text: str, build: str) -> EngineCost:
+    """A measurement as a build wrote it (an older build's fields this one lacks are left out)."""
+    known = {field.name for field in fields(EngineCost)}
+    body = {key: value for key, value in json.loads(text).items() if key in known}
+    return EngineCost(**{**body, "build": build})
+
+
+def measure_build(args: argparse.Namespace, build: Build, out: Path) -> EngineCost:
+    """One measurement of ``build``, in a fresh process of its own."""
+    command = build.python("app.bench.engine_bench", *measurement_arguments(args, out))
+    subprocess.run(command, env=build.environment(), cwd=build.root, check=True, timeout=MEASURE_TIMEOUT_S,
+                   stdout=subprocess.DEVNULL)
+    return cost_from_json(out.read_text(encoding="utf-8"), build.label)
+
+
+def run_alternated(args: argparse.Namespace, builds: Sequence[Build], scratch: Path, rounds: int = 2
+                   ) -> list[list[EngineCost]]:
+    """Every build once a round, in turn, ``rounds`` times, each in a fresh process: each build's
+    measurements, in the order of ``builds``."""
+    runs: list[list[EngineCost]] = [[] for _ in builds]
     for round_index in range(rounds):
-        for compiled in (True, False):
-            out = scratch / f"engine-{round_index}-{compiled}.json"
-            runs.append(_measure_in_subprocess(args, compiled, out))
+        for build_index, build in enumerate(builds):
+            out = scratch / f"engine-{round_index}-{build_index}.json"
+            runs[build_index].append(measure_build(args, build, out))
     return runs
 
 
