@@ -204,13 +204,13 @@ def _die_with_parent() -> None:
 
 
 @contextlib.contextmanager
-def child_process(command: Sequence[str], log_path: Path, env: dict[str, str] | None = None
-                  ) -> Iterator[subprocess.Popen[bytes]]:
+def child_process(command: Sequence[str], log_path: Path, env: dict[str, str] | None = None,
+                  cwd: Path | None = None) -> Iterator[subprocess.Popen[bytes]]:
     """A subprocess that is stopped (SIGTERM, then SIGKILL) whatever happens in the ``with`` body."""
     with open(log_path, "wb") as log_file:
         process = subprocess.Popen(
             list(command), stdin=subprocess.DEVNULL, stdout=log_file, stderr=subprocess.STDOUT,
-            env={**os.environ, **(env or {})},
+            env={**os.environ, **(env or {})}, cwd=cwd,
             preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
         try:
