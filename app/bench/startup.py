@@ -77,6 +77,7 @@ class ProbeDrone:
         self.sock.setblocking(False)
         self.accepted = False
         self.seq = 0
+        self.sent_s = 0.0
         self.next_send_s = 0.0
 
     def close(self) -> None:
@@ -94,6 +95,7 @@ class ProbeDrone:
         else:
             datagram = encode(Register(PROTOCOL_V2, Airframe.QUAD, 4))
             self.next_send_s = now_s + REGISTER_RETRY_S
+        self.sent_s = now_s
         with contextlib.suppress(ConnectionRefusedError):
             self.sock.send(datagram)
 
@@ -106,7 +108,7 @@ class ProbeDrone:
             except BlockingIOError:
                 return None
             except ConnectionRefusedError:  # nothing listened: the datagram sent was lost
-                self.next_send_s = min(self.next_send_s, time.monotonic() + PORT_CLOSED_RETRY_S)
+                self.next_send_s = min(self.next_send_s, self.sent_s + PORT_CLOSED_RETRY_S)
                 return None
             message = _decoded(datagram)
             if isinstance(message, Reject):
