@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from app import commands
-from app.bench import report_cli, startup_cli
+from app.bench import control_cli, report_cli, startup_cli
 from app.cliutil import CliParser, Handler
 from sim import cli as sim_cli
 
@@ -21,6 +21,7 @@ def build_parser() -> CliParser:
     bench_targets = bench.add_subparsers(dest="target", required=True, parser_class=CliParser)
     commands.register(subparsers, bench_targets)
     sim_cli.register(subparsers, bench_targets)
+    control_cli.register(bench_targets)
     startup_cli.register(bench_targets)
     report_cli.register(bench_targets)
     return parser
