@@ -56,7 +56,7 @@ def _row(run: dict[str, Any], rounds: int) -> str:
     health = run["health_s"]
     answered = f"{health:.2f} s" if health is not None else "no answer"
     what = "first start (numba cache empty)" if run["cache"] == "cold" else "warm start (numba cache filled)"
-    return (f"{what:>32}: {run['first_command_s']:.2f} s to the first motor command (OK after "
+    return (f"{what}: {run['first_command_s']:.2f} s to the first motor command (OK after "
             f"{run['accepted_s']:.2f} s, /api/health {answered}; best of {rounds})")
 
 
