@@ -26,26 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.fleet import StateBatch
-from app.control.frames import (
-    TWO_PI,
-    body_to_euler_rates,
-    clamp,
-    euler_rates_to_body,
-    rows_finite,
-    slot_index,
-    wrap_angle,
-)
-from app.control.inbox import (
-    IN_ACCEL,
-    IN_GYRO,
-    IN_POSITION,
-    IN_ROTATION,
-    IN_SEQ,
-    IN_TIME,
-    Entry,
-    compiled_fold,
-    inbox_rows,
-)
+from app.control.fold import carry_forward, fold_reports
+from app.control.inbox import Entry, inbox_rows
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
 
@@ -105,8 +87,6 @@ def gps_to_world(origin: GeoOrigin, latitude_deg: float, longitude_deg: float) -
     ) * north_per_deg
 
 
-_SEQ_MODULUS = float(2**32)
-_HALF_SEQ = 0.5 * _SEQ_MODULUS
 # Columns of the per-slot state matrix: what :meth:`FleetEstimator.reading` gathers comes first.
 _POSITION, _VELOCITY, _ROTATION, _RATES, _READ_AT = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12
 _READING = slice(0, 13)
@@ -115,8 +95,6 @@ _GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
 _LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ, _BIAS_SAMPLES = 28, 29, 30, 31, 32, 33
 _YAW = _ROTATION.start
 _WIDTH = 34
-#: The gyro bias's first mean counts this many samples of no bias before the first one.
-_BIAS_PRIOR = 2.0
 
 
 class FleetEstimator:
@@ -204,155 +182,14 @@ class FleetEstimator:
         return inbox_rows(inbox, self._position_of)
 
     def _fold_pending(self) -> None:
+        """Fold the inbox's reports into their slots' rows (:func:`app.control.fold.fold_reports`)."""
         taken = self._take_inbox()
         if taken is None:
             return
-        compiled = compiled_fold()
-        if compiled is not None:
-            compiled(self._m, taken[0], taken[1], self.settings)
-            return
-        rows = slot_index(taken[0])
-        inbound = taken[1]
-        block = self._m[rows]
-        now = inbound[:, IN_TIME]
-        self._fold_position(block, inbound, now)
-        self._fold_gyro_bias(block, inbound, now)
-        self._fold_attitude(block, inbound, now)
-        gyro = inbound[:, IN_GYRO]
-        block[:, _GYRO_RAW] = gyro
-        np.subtract(gyro, block[:, _GYRO_BIAS], out=block[:, _RATES])
-        block[:, _READ_AT] = now
-        if not isinstance(rows, slice):
-            self._m[rows] = block
-
-    def _fold_position(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
-        """Per axis (GPS and barometer may update different axes): take the new value, and where it
-        moved far enough in time from that axis' anchor reading, low-pass its difference."""
-        settings = self.settings
-        new, old = inbound[:, IN_POSITION], block[:, _POSITION]
-        has = np.isfinite(new)
-        anchor_at = block[:, _ANCHOR_AT]
-        has_anchor = np.isfinite(anchor_at)
-        elapsed = self._elapsed_s(block, inbound, now)
-        fresh = has & has_anchor & (new != old) & (elapsed >= settings.min_velocity_dt_s)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            raw = (new - block[:, _ANCHOR]) / elapsed
-            alpha = np.where(
-                elapsed > settings.max_velocity_dt_s, 1.0, elapsed / (elapsed + settings.velocity_tau_s)
-            )
-        velocity = block[:, _VELOCITY]
-        np.copyto(velocity, velocity + alpha * (raw - velocity), where=fresh)
-        anchored = fresh | (has & ~has_anchor)
-        np.copyto(block[:, _ANCHOR], new, where=anchored)
-        np.copyto(anchor_at, now[:, None], where=anchored)
-        np.copyto(block[:, _ANCHOR_SEQ], inbound[:, IN_SEQ, None], where=anchored)
-        np.copyto(old, new, where=has)
-
-    @staticmethod
-    def _elapsed_s(block: FloatArray, inbound: FloatArray, now: FloatArray) -> FloatArray:
-        """(n, 3) time since each axis' anchor reading: sequence steps × the report period where
-        both readings carry a sequence number, else the arrival gap. The period is learned slowly
-        from arrivals (their jitter averages out), starting from the configured one."""
-        seq = inbound[:, IN_SEQ]
-        period = block[:, _PERIOD]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            last_steps = np.mod(seq - block[:, _LAST_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
-            sample = (now - block[:, _LAST_AT]) / last_steps
-            plausible = (
-                (last_steps > 0) & (last_steps < 20) & (sample > 0.2 * period) & (sample < 5.0 * period)
-            )
-        np.copyto(period, period + 0.02 * (sample - period), where=plausible)
-        block[:, _LAST_SEQ], block[:, _LAST_AT] = seq, now
-        steps = np.mod(seq[:, None] - block[:, _ANCHOR_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
-        use_seq = np.isfinite(steps) & (steps > 0)
-        return np.where(use_seq, steps * period[:, None], now[:, None] - block[:, _ANCHOR_AT])
-
-    def _fold_gyro_bias(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
-        """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
-        minus the body rate the change of ``R`` between two reports implies (tau ``gyro_bias_tau_s``),
-        and, while it has taken fewer samples than that average spans, their mean (after two samples
-        of no bias, so that one noisy first difference is not taken whole): a mean of attitude changes
-        is the whole change over the whole time (its noise falls as 1/time, not as 1/√time), so the
-        bias is known within a couple of seconds of the first reports — before a take-off, where a
-        rate error would tilt a drone on a long link for a whole round trip."""
-        settings = self.settings
-        rotation, previous = inbound[:, IN_ROTATION], block[:, _ROTATION]
-        gyro, previous_gyro = inbound[:, IN_GYRO], block[:, _GYRO_RAW]
-        steps = np.mod(inbound[:, IN_SEQ] - block[:, _ATTITUDE_SEQ] + _HALF_SEQ, _SEQ_MODULUS) - _HALF_SEQ
-        with np.errstate(invalid="ignore"):
-            elapsed = np.where(
-                np.isfinite(steps) & (steps > 0), steps * block[:, _PERIOD], now - block[:, _ATTITUDE_AT]
-            )
-            usable = (
-                rows_finite(rotation)
-                & rows_finite(previous)
-                & rows_finite(gyro)
-                & rows_finite(previous_gyro)
-                & (elapsed > 1e-3)
-                & (elapsed <= settings.max_gyro_dt_s)
-            )
-        if not usable.any():
-            return
-        delta = rotation - previous
-        delta[:, 0] = np.mod(delta[:, 0] + math.pi, TWO_PI) - math.pi
-        safe = np.where(usable, elapsed, 1.0)[:, None]
-        implied = euler_rates_to_body(previous + 0.5 * delta, delta / safe)
-        bias, samples = block[:, _GYRO_BIAS], block[:, _BIAS_SAMPLES]
-        first_mean = 1.0 / (samples + _BIAS_PRIOR + 1.0)
-        alpha = np.maximum(safe / (safe + settings.gyro_bias_tau_s), first_mean[:, None])
-        learned = clamp(bias + alpha * (0.5 * (gyro + previous_gyro) - implied - bias), -0.2, 0.2)
-        np.copyto(bias, learned, where=usable[:, None])
-        np.add(samples, 1.0, out=samples, where=usable)
-
-    def _fold_attitude(self, block: FloatArray, inbound: FloatArray, now: FloatArray) -> None:
-        measured = inbound[:, IN_ROTATION]
-        has_rotation = rows_finite(measured)
-        if has_rotation.all():
-            block[:, _ROTATION] = measured
-            block[:, _YAW] = wrap_angle(measured[:, 0])
-            block[:, _ATTITUDE_AT], block[:, _ATTITUDE_SEQ] = now, inbound[:, IN_SEQ]
-            return
-        gyro, accel = inbound[:, IN_GYRO], inbound[:, IN_ACCEL]
-        has_gyro, has_accel = rows_finite(gyro), rows_finite(accel)
-        rotation = measured.copy()
-        lacking = np.flatnonzero(~has_rotation)
-        rotation[lacking] = self._complementary(
-            block[lacking], now[lacking], gyro[lacking], accel[lacking], has_gyro[lacking], has_accel[lacking]
-        )
-        rotation[:, 0] = wrap_angle(rotation[:, 0])
-        touched = has_rotation | has_gyro | has_accel
-        np.copyto(block[:, _ROTATION], rotation, where=touched[:, None])
-        np.copyto(block[:, _ATTITUDE_AT], now, where=touched)
-        np.copyto(block[:, _ATTITUDE_SEQ], inbound[:, IN_SEQ], where=touched)
-
-    def _complementary(
-        self,
-        block: FloatArray,
-        now: FloatArray,
-        gyro: FloatArray,
-        accel: FloatArray,
-        has_gyro: NDArray[np.bool_],
-        has_accel: NDArray[np.bool_],
-    ) -> FloatArray:
-        """Gyro integrated since the last attitude, pitch/roll pulled toward the accelerometer's
-        gravity direction while it reads about 1 g (tau ``attitude_tau_s``)."""
-        settings = self.settings
-        current = np.nan_to_num(block[:, _ROTATION], nan=0.0)
-        last_at = block[:, _ATTITUDE_AT]
-        dt = np.clip(np.nan_to_num(now - last_at, nan=settings.max_gyro_dt_s), 0.0, settings.max_gyro_dt_s)
-        integrate = has_gyro & np.isfinite(last_at)
-        rates = body_to_euler_rates(current, np.where(has_gyro[:, None], gyro, 0.0))
-        current = current + np.where(integrate[:, None], rates * dt[:, None], 0.0)
-        ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
-        g = settings.gravity_m_s2
-        norm = np.sqrt(ax * ax + ay * ay + az * az)
-        trusted = has_accel & (norm > 0.7 * g) & (norm < 1.3 * g)
-        weight = np.where(trusted, dt / (dt + settings.attitude_tau_s), 0.0)
-        pitch_error = np.arctan2(ax, np.hypot(ay, az)) - current[:, 1]
-        roll_error = np.mod(np.arctan2(-az, ay) - current[:, 2] + math.pi, TWO_PI) - math.pi
-        current[:, 1] += np.nan_to_num(weight * pitch_error)
-        current[:, 2] += np.nan_to_num(weight * roll_error)
-        return current
+        slots, rows = taken
+        s = self.settings
+        fold_reports(self._m, slots, rows, s.velocity_tau_s, s.min_velocity_dt_s, s.max_velocity_dt_s,
+                     s.attitude_tau_s, s.max_gyro_dt_s, s.gyro_bias_tau_s, s.gravity_m_s2)
 
     def folded(self) -> FloatArray:
         """The state of every slot (capacity, 34) with the inbox folded in; its first 13 columns
@@ -371,14 +208,12 @@ class FleetEstimator:
         """The estimate at ``now_s``: the newest one carried forward at constant velocity and body
         rate (for at most ``max_velocity_dt_s``). For latency compensation give :meth:`reading`
         to a :class:`~app.control.predictor.Predictor` instead."""
-        batch, read_at = self.reading(slots)
-        age = np.clip(np.nan_to_num(now_s - read_at, nan=0.0), 0.0, self.settings.max_velocity_dt_s)[:, None]
-        position = batch.position_m + batch.velocity_m_s * age
-        has_gyro = rows_finite(batch.rates_rad_s)
-        rates = np.where(has_gyro[:, None], batch.rates_rad_s, 0.0)
-        rotation = batch.rotation_rad + body_to_euler_rates(batch.rotation_rad, rates) * age
-        rotation[:, 0] = wrap_angle(rotation[:, 0])
-        return StateBatch(position, batch.velocity_m_s, rotation, batch.rates_rad_s)
+        self._fold_pending()
+        carried = np.empty((len(slots), 12))
+        carry_forward(self._m, np.ascontiguousarray(slots, dtype=np.intp), float(now_s),
+                      self.settings.max_velocity_dt_s, carried)
+        return StateBatch(carried[:, _POSITION], carried[:, _VELOCITY], carried[:, _ROTATION],
+                          carried[:, _RATES])
 
     def age_s(self, slots: NDArray[np.intp], now_s: float) -> FloatArray:
         """Seconds since each slot's newest report arrived (inf for a slot never heard from)."""

@@ -4,8 +4,7 @@
 (the engine's compiled intake keeps the report as its datagram, a canonical report, which the rows
 read as the report it is); the fold turns them all into rows of :data:`IN_WIDTH` numbers at once
 (:func:`inbox_rows`) — in C where the install built ``app/control/_inbox.c``, else in Python,
-the same rows — and folds the rows into the slots' state, in C where the install built
-``app/control/_fold.c`` (:func:`compiled_fold`), else with the estimator's numpy.
+the same rows — which :func:`app.control.fold.fold_reports` folds into the slots' state.
 """
 
 from __future__ import annotations
@@ -13,17 +12,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import c_floats, c_slots
 from protocol import SensorReport
 from protocol.fastpath import as_report, compiled_module
-
-if TYPE_CHECKING:
-    from app.control.estimator import EstimatorSettings
 
 FloatArray = NDArray[np.float64]
 #: A report — or, from the engine's compiled intake, its datagram (a canonical report) — and its arrival.
@@ -75,28 +70,3 @@ def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: Floa
             math.nan if report.seq is None else report.seq,
         )
     return rows
-
-
-#: ``fold(state, slots, rows, settings)``: see :func:`compiled_fold`.
-Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, "EstimatorSettings"], None]
-
-
-@functools.cache
-def compiled_fold() -> Fold | None:
-    """``fold(state, slots, rows, settings)``: fold each row (:func:`inbox_rows`) into the row of
-    ``state`` (capacity, 34) of its slot, in place — what the estimator's numpy fold computes, to
-    within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
-    module = compiled_module("app.control._fold")
-    if module is None:
-        return None
-    kernel = module.fold
-
-    def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray,
-             settings: EstimatorSettings) -> None:
-        kernel(state, c_slots(slots),
-               c_floats(rows), state.shape[0], slots.size,
-               settings.velocity_tau_s, settings.min_velocity_dt_s, settings.max_velocity_dt_s,
-               settings.attitude_tau_s, settings.max_gyro_dt_s, settings.gyro_bias_tau_s,
-               settings.gravity_m_s2)
-
-    return fold

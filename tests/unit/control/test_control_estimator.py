@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import fold_reference
 import numpy as np
 import pytest
 
@@ -244,35 +245,54 @@ def _random_report(rng: np.random.Generator, seq: int | None, step: int) -> Sens
                         seq=seq)
 
 
-def test_the_compiled_and_numpy_folds_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    from app.control import estimator as estimator_module
-    from app.control import inbox
-
-    assert inbox.compiled_fold() is not None, "the install did not build app/control/_fold.c"
+def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Random reports (sensors present or not, numbers wrapping, lost and repeated ones, a reset)
+    folded by the kernel and by the numpy oracle leave the same state, and state() carries it
+    forward as the oracle does."""
     rng = np.random.default_rng(21)
     count = 12
-    compiled, plain = FleetEstimator(count), FleetEstimator(count)
+    folded, plain = FleetEstimator(count), FleetEstimator(count)
+    reference_rows = []
+    monkeypatch.setattr(plain, "_take_inbox", _taking_into(plain, reference_rows))
     seqs = [int(rng.integers(2**32 - 40, 2**32)) for _ in range(count)]  # some wrap around
     now = 0.0
+    slots = np.arange(count, dtype=np.intp)
     for step in range(120):
         now += float(rng.choice([0.05, 0.049, 0.2, 0.001, 0.6]))
         for slot in np.flatnonzero(rng.random(count) < 0.7).tolist():
             seqs[slot] = (seqs[slot] + int(rng.choice([1, 1, 1, 2, 5]))) % 2**32
             report = _random_report(rng, None if slot == 0 else seqs[slot], step)
-            for estimator in (compiled, plain):
+            for estimator in (folded, plain):
                 estimator.update(slot, now, report)
         if step == 60:
-            for estimator in (compiled, plain):
+            for estimator in (folded, plain):
                 estimator.reset(3)
-        slots = np.arange(count, dtype=np.intp)
-        compiled.reading(slots)
-        with monkeypatch.context() as patch:
-            patch.setattr(estimator_module, "compiled_fold", lambda: None)
-            plain.reading(slots)
-        np.testing.assert_allclose(compiled._m, plain._m, rtol=1e-12, atol=1e-12)
-    moved = compiled._m[:, 3:6]
+        folded.reading(slots)
+        plain.reading(slots)
+        for taken in reference_rows:
+            fold_reference.fold(plain._m, *taken, plain.settings)
+        reference_rows.clear()
+        np.testing.assert_allclose(folded._m, plain._m, rtol=1e-9, atol=1e-12)
+        carried = folded.state(slots, now + 0.03)
+        expected = fold_reference.carried(plain._m, slots, now + 0.03, plain.settings.max_velocity_dt_s)
+        got = np.hstack([carried.position_m, carried.velocity_m_s, carried.rotation_rad, carried.rates_rad_s])
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    moved = folded._m[:, 3:6]
     assert np.isfinite(moved).all() and np.abs(moved).max() > 0.1  # velocities were estimated
-    assert (compiled._m[:, 25:28] != 0).any()  # and some gyro bias learned
+    assert (folded._m[:, 25:28] != 0).any()  # and some gyro bias learned
+    assert np.isnan(folded._m[:, 6:9]).sum() < folded._m[:, 6:9].size  # and attitudes
+
+
+def _taking_into(estimator: FleetEstimator, taken: list) -> object:
+    """``estimator._take_inbox`` that hands its rows to ``taken`` and none to the kernel."""
+    take = estimator._take_inbox
+
+    def take_aside() -> None:
+        rows = take()
+        if rows is not None:
+            taken.append(rows)
+
+    return take_aside
 
 
 def test_a_reports_absent_sensors_are_one_bit_each() -> None:
