@@ -3,7 +3,6 @@ the motor-command batch encoder (protocol/_motors.c), the latency predictor's re
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's inbox rows (app/control/_inbox.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
 receiver's recvmmsg call (app/net/_recvmany.c), the 3D view's pass over the drone records
-(app/view/_gather.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
 the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c), and
 the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
 
@@ -49,7 +48,6 @@ setup(ext_modules=[
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
     Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR, REPORT_NUMBERS], optional=True),
-    Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._stepinputs", ["app/engine/_stepinputs.c"], depends=[NPMATH, SLOTS],
               libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],

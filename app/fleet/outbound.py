@@ -1,22 +1,19 @@
 """What the server sent to each slot of a group: command sequence numbers, counts, last motors, send times.
 
-Kept in arrays so that a tick's bookkeeping for every command is a handful of numpy writes rather
-than a Python loop over the drones. The send times of the last :data:`RING` commands of each slot
-are what a report's echo (``e<seq>/<held>``) is matched against to measure the round trip.
-Numbering and logging a batch of commands is compiled (``app/fleet/_outbound.c``) where the install
-built it — the same writes, without numpy's cost per call that a step of a few drones pays.
+Kept in arrays so that a tick's bookkeeping for every command is one kernel call
+(:func:`number_commands`, :func:`log_commands`) rather than a Python loop over the drones. The send
+times of the last :data:`RING` commands of each slot are what a report's echo (``e<seq>/<held>``)
+is matched against to measure the round trip.
 """
 
 from __future__ import annotations
 
-from types import ModuleType
 from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import c_slots
-from protocol.fastpath import compiled_module
+from app.jit import kernel
 from protocol.link import SEQ_MODULUS
 
 #: Send times kept per slot (a power of two; an echo older than this many commands is not measured).
@@ -37,7 +34,6 @@ class OutboundLog:
         self._ring_seq = np.full((0, RING), NO_SEQ, dtype=np.int64)
         self._ring_s = np.zeros((0, RING))
         self._ring_views = self._views()
-        self._compiled: ModuleType | None = compiled_module("app.fleet._outbound")
         self.grow(capacity)
 
     @property
@@ -72,31 +68,17 @@ class OutboundLog:
     def next_seqs(self, slots: NDArray[np.intp]) -> NDArray[np.int64]:
         """The sequence number the next command of each slot carries (:data:`NO_SEQ` for none);
         as ``protocol.link.seq_next``: wrapping from 2³² − 1 to 0."""
-        if self._compiled is not None:
-            seqs = np.empty(slots.shape[0], dtype=np.int64)
-            self._compiled.next_seqs(self.sequenced, self.command_seq, c_slots(slots), seqs, SEQ_MODULUS,
-                                     NO_SEQ)
-            return seqs
-        following = (self.command_seq[slots] + 1) % SEQ_MODULUS
-        return np.where(self.sequenced[slots], following, NO_SEQ)
+        seqs = np.empty(len(slots), dtype=np.int64)
+        number_commands(self.sequenced, self.command_seq, _slots(slots), seqs)
+        return seqs
 
     def record(self, slots: NDArray[np.intp], seqs: NDArray[np.int64], motors_pct: NDArray[np.float64],
                now_s: float) -> None:
-        """Commands with ``seqs`` (from :meth:`next_seqs`) and ``motors_pct`` were sent to ``slots``."""
-        if self._compiled is not None and slots.size and self._compiled.record(
-                self.commands_out, self.motors_pct, self.command_seq, self._ring_seq, self._ring_s,
-                c_slots(slots), np.ascontiguousarray(seqs, dtype=np.int64),
-                np.ascontiguousarray(motors_pct, dtype=np.float64), now_s, NO_SEQ):
-            return
-        self.commands_out[slots] += 1
-        self.motors_pct[slots] = motors_pct
-        sequenced = seqs != NO_SEQ
-        if sequenced.any():
-            rows, numbers = slots[sequenced], seqs[sequenced]
-            self.command_seq[rows] = numbers
-            where = numbers % RING
-            self._ring_seq[rows, where] = numbers
-            self._ring_s[rows, where] = now_s
+        """Commands with ``seqs`` (from :meth:`next_seqs`) and ``motors_pct`` were sent to ``slots``
+        (one row a command)."""
+        log_commands(self.commands_out, self.motors_pct, self.command_seq, self._ring_seq, self._ring_s,
+                     _slots(slots), np.ascontiguousarray(seqs, dtype=np.int64),
+                     np.ascontiguousarray(motors_pct, dtype=np.float64), float(now_s))
 
     def ring(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """The send-time ring :meth:`take_sent_s` reads, (capacity, :data:`RING`) sequence numbers
@@ -118,3 +100,37 @@ class OutboundLog:
         if not self.commands_out[slot]:
             return ()
         return tuple(self.motors_pct[slot].tolist())
+
+
+def _slots(slots: NDArray[np.intp]) -> NDArray[np.intp]:
+    return np.ascontiguousarray(slots, dtype=np.intp)
+
+
+@kernel
+def number_commands(sequenced: NDArray[np.bool_], command_seq: NDArray[np.int64], slots: NDArray[np.intp],
+                    seqs: NDArray[np.int64]) -> None:
+    """Into ``seqs``: the number of each slot's next command, its last one + 1 modulo 2³², or
+    :data:`NO_SEQ` where the slot's drone is not sequenced."""
+    for row in range(slots.shape[0]):
+        slot = slots[row]
+        seqs[row] = (command_seq[slot] + 1) % SEQ_MODULUS if sequenced[slot] else NO_SEQ
+
+
+@kernel
+def log_commands(commands_out: NDArray[np.int64], motors_pct: NDArray[np.float64],
+                 command_seq: NDArray[np.int64], ring_seq: NDArray[np.int64], ring_s: NDArray[np.float64],
+                 slots: NDArray[np.intp], seqs: NDArray[np.int64], sent_motors_pct: NDArray[np.float64],
+                 now_s: float) -> None:
+    """Per row: one more command out of its slot, its motors the slot's last, and where it has a
+    number, that number the slot's last and, with ``now_s``, kept in the ring at number mod ring size."""
+    ring = ring_seq.shape[1]
+    for row in range(slots.shape[0]):
+        slot, seq = slots[row], seqs[row]
+        commands_out[slot] += 1
+        motors_pct[slot, :] = sent_motors_pct[row, :]
+        if seq == NO_SEQ:
+            continue
+        where = seq % ring
+        command_seq[slot] = seq
+        ring_seq[slot, where] = seq
+        ring_s[slot, where] = now_s

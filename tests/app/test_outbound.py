@@ -52,39 +52,50 @@ def test_a_send_time_is_taken_once_and_only_while_in_the_ring() -> None:
     assert log.take_sent_s(0, newest - 1) is None and log.commands_out[0] == 0
 
 
-def _log_pair(capacity: int) -> tuple[OutboundLog, OutboundLog]:
-    compiled, plain = OutboundLog(4, capacity), OutboundLog(4, capacity)
-    if compiled._compiled is None:
-        pytest.skip("app.fleet._outbound was not built")
-    plain._compiled = None
-    return compiled, plain
+class PlainLog:
+    """What an outbound log's arrays hold, kept by a Python loop over the commands (the oracle)."""
+
+    def __init__(self, log: OutboundLog) -> None:
+        self.arrays = [array.copy() for array in _log_arrays(log)]
+
+    def next_seqs(self, slots: np.ndarray) -> list[int]:
+        sequenced, command_seq = self.arrays[0], self.arrays[1]
+        return [seq_next(int(command_seq[slot])) if sequenced[slot] else NO_SEQ for slot in slots]
+
+    def record(self, slots: np.ndarray, seqs: list[int], motors: np.ndarray, now_s: float) -> None:
+        _, command_seq, commands_out, motors_pct, ring_seq, ring_s = self.arrays
+        for row, slot in enumerate(slots):
+            commands_out[slot] += 1
+            motors_pct[slot] = motors[row]
+            if seqs[row] != NO_SEQ:
+                command_seq[slot] = ring_seq[slot, seqs[row] % RING] = seqs[row]
+                ring_s[slot, seqs[row] % RING] = now_s
 
 
 def _log_arrays(log: OutboundLog) -> list[np.ndarray]:
     return [log.sequenced, log.command_seq, log.commands_out, log.motors_pct, *log.ring()]
 
 
-def test_the_compiled_log_numbers_and_logs_as_numpy_does() -> None:
-    """Random batches of slots — v1 and v2 drones, numbers about to wrap, a slot named twice (the
-    compiled record then leaves it to numpy) — leave both logs with the same arrays and numbers."""
+def test_the_log_numbers_and_logs_each_command_as_a_loop_over_them_does() -> None:
+    """Random batches of slots — v1 and v2 drones, numbers about to wrap, a slot named twice (two
+    commands) — leave the log's arrays as a plain loop over the commands leaves them."""
     rng = np.random.default_rng(7)
-    compiled, plain = _log_pair(capacity=12)
+    log = OutboundLog(4, capacity=12)
     for slot in range(12):
-        start = MAX_SEQ - int(rng.integers(0, 3)) if slot % 3 == 0 else 0
-        for log in (compiled, plain):
-            log.attach(slot, sequenced=slot % 4 != 0)
-            log.command_seq[slot] = start
+        log.attach(slot, sequenced=slot % 4 != 0)
+        log.command_seq[slot] = MAX_SEQ - int(rng.integers(0, 3)) if slot % 3 == 0 else 0
+    plain = PlainLog(log)
     for step in range(400):
         slots = rng.choice(12, size=int(rng.integers(1, 9)), replace=bool(rng.random() < 0.2)).astype(np.intp)
         motors = rng.uniform(0.0, 100.0, (slots.size, 4))
-        seqs = compiled.next_seqs(slots)
-        np.testing.assert_array_equal(seqs, plain.next_seqs(slots))
-        for log in (compiled, plain):
-            log.record(slots, seqs, motors, now_s=0.01 * step)
-        for mine, theirs in zip(_log_arrays(compiled), _log_arrays(plain), strict=True):
+        seqs = log.next_seqs(slots)
+        assert seqs.tolist() == plain.next_seqs(slots)
+        log.record(slots, seqs, motors, now_s=0.01 * step)
+        plain.record(slots, seqs.tolist(), motors, now_s=0.01 * step)
+        for mine, theirs in zip(_log_arrays(log), plain.arrays, strict=True):
             np.testing.assert_array_equal(mine, theirs)
-    assert compiled.command_seq[3] < 400  # slot 3 started within 2 of 2³² − 1 and wrapped
-    assert compiled.take_sent_s(3, int(compiled.command_seq[3])) is not None
+    assert log.command_seq[3] < 400  # slot 3 started within 2 of 2³² − 1 and wrapped
+    assert log.take_sent_s(3, int(log.command_seq[3])) is not None
 
 
 @dataclass
