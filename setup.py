@@ -48,8 +48,6 @@ setup(ext_modules=[
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
     Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR, REPORT_NUMBERS], optional=True),
-    Extension("app.engine._stepinputs", ["app/engine/_stepinputs.c"], depends=[NPMATH, SLOTS],
-              libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
               depends=["app/engine/ingest.h", SLOT_ATTR, REPORT_NUMBERS], libraries=["m"],
               extra_compile_args=NUMPY_ROUNDING,

@@ -209,11 +209,10 @@ class FleetEstimator:
         rate (for at most ``max_velocity_dt_s``). For latency compensation give :meth:`reading`
         to a :class:`~app.control.predictor.Predictor` instead."""
         self._fold_pending()
-        carried = np.empty((len(slots), 12))
+        carried = np.empty((4, len(slots), 3))
         carry_forward(self._m, np.ascontiguousarray(slots, dtype=np.intp), float(now_s),
                       self.settings.max_velocity_dt_s, carried)
-        return StateBatch(carried[:, _POSITION], carried[:, _VELOCITY], carried[:, _ROTATION],
-                          carried[:, _RATES])
+        return StateBatch(carried[0], carried[1], carried[2], carried[3])
 
     def age_s(self, slots: NDArray[np.intp], now_s: float) -> FloatArray:
         """Seconds since each slot's newest report arrived (inf for a slot never heard from)."""

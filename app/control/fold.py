@@ -217,23 +217,29 @@ def fold_reports(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray, v
 
 
 @kernel
+def carry_reading(source: FloatArray, now_s: float, max_age_s: float, position_m: FloatArray,
+                  velocity_m_s: FloatArray, rotation_rad: FloatArray, rates_rad_s: FloatArray) -> None:
+    """One slot's reading (its state row ``source``) carried to ``now_s`` at constant velocity and
+    body rate (none where the rates are not all finite), for at most ``max_age_s`` (not at all
+    where it was never read), into the four 3-vectors."""
+    age = now_s - source[READ_AT]
+    age = min(max(0.0 if math.isnan(age) else _or_zero(age), 0.0), max_age_s)
+    for axis in range(3):
+        position_m[axis] = source[POSITION + axis] + source[VELOCITY + axis] * age
+        velocity_m_s[axis] = source[VELOCITY + axis]
+        rates_rad_s[axis] = source[RATES + axis]
+    yaw, pitch, roll = source[ROTATION], source[ROTATION + 1], source[ROTATION + 2]
+    turning = _finite3(source, RATES)
+    yaw_dot, pitch_dot, roll_dot = body_to_euler_rates(
+        yaw, pitch, roll, source[RATES] if turning else 0.0, source[RATES + 1] if turning else 0.0,
+        source[RATES + 2] if turning else 0.0)
+    rotation_rad[0] = wrapped_rad(yaw + yaw_dot * age)
+    rotation_rad[1], rotation_rad[2] = pitch + pitch_dot * age, roll + roll_dot * age
+
+
+@kernel
 def carry_forward(state: FloatArray, slots: NDArray[np.intp], now_s: float, max_age_s: float,
                   out: FloatArray) -> None:
-    """The reading of each slot carried to ``now_s`` at constant velocity and body rate (none
-    where the rates are not all finite), for at most ``max_age_s`` (not at all where it was never
-    read), into ``out`` (n, 12: position, velocity, rotation, body rates)."""
+    """:func:`carry_reading` of each slot into ``out`` (4, n, 3: position, velocity, rotation, rates)."""
     for i in range(slots.shape[0]):
-        source, target = state[slots[i]], out[i]
-        age = now_s - source[READ_AT]
-        age = min(max(0.0 if math.isnan(age) else _or_zero(age), 0.0), max_age_s)
-        for axis in range(3):
-            target[POSITION + axis] = source[POSITION + axis] + source[VELOCITY + axis] * age
-            target[VELOCITY + axis] = source[VELOCITY + axis]
-            target[RATES + axis] = source[RATES + axis]
-        yaw, pitch, roll = source[ROTATION], source[ROTATION + 1], source[ROTATION + 2]
-        turning = _finite3(source, RATES)
-        yaw_dot, pitch_dot, roll_dot = body_to_euler_rates(
-            yaw, pitch, roll, source[RATES] if turning else 0.0, source[RATES + 1] if turning else 0.0,
-            source[RATES + 2] if turning else 0.0)
-        target[ROTATION] = wrapped_rad(yaw + yaw_dot * age)
-        target[ROTATION + 1], target[ROTATION + 2] = pitch + pitch_dot * age, roll + roll_dot * age
+        carry_reading(state[slots[i]], now_s, max_age_s, out[0, i], out[1, i], out[2, i], out[3, i])

@@ -1,11 +1,13 @@
 """One airframe's share of the fleet: its drones' slots, targets, estimator and controller.
 
-Everything per tick is vectorised over the group's slots with numpy; Python loops run only over
-the drones whose mode changes (touchdown) and over the datagrams to send.
+A step's inputs are gathered for all its drones in one kernel call (:mod:`app.engine.stepinputs`),
+its prediction and control are the stages' batch calls; Python loops run only over the drones
+whose mode changes (touchdown) and over the datagrams to send.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 from dataclasses import dataclass
@@ -15,10 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.estimator import FleetEstimator
-from app.control.fleet import ControlOutput, FleetController, StateBatch, TargetBatch
-from app.control.frames import clamp, nan_to
+from app.control.fleet import ControlOutput, FleetController, StateBatch
 from app.control.predictor import Predictor
-from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_inputs
+from app.engine.stepinputs import SlotArrays, StepInputs, StepRules, gather_step_inputs
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import OutboundLog
@@ -36,8 +37,8 @@ LANDING_UNDERSHOOT_M = 0.5
 #: 21 evaluation drones drift past the hover limit, seven none (the rows with loss but no jitter
 #: moved by 3 cm at most: loss makes the round trip vary too).
 JITTER_MARGIN = 7.0
-#: A step's dt: for a drone never controlled yet, and its bounds.
-_DT_BOUNDS = (1.0 / 50.0, MIN_DT_S, MAX_DT_S)
+#: A step's dt for a drone never controlled yet.
+DEFAULT_DT_S = 1.0 / 50.0
 
 _SLOT_ARRAYS = (
     "target_position_m", "target_yaw_rad", "target_pitch_rad", "target_roll_rad", "hold_position",
@@ -220,24 +221,19 @@ class ControlGroup:
         previous tick — by their reports — so that a drone hears a command on each report and
         from the ticks in between, the control rate on average with each report answered at once."""
         self.last_share = 1.0
-        if only is not None:
-            inputs = self._inputs_at_once(only, now_s, compensate)
-            if inputs is None:
-                controlled = only[self.controlled[only] & self.has_state[only]]
-            else:
-                controlled = inputs.controlled
-            idle = np.zeros(0, dtype=np.intp)
+        if only is None:
+            due, idle = self._due(now_s, skip_answered)
         else:
-            controlled, idle = self._due(now_s, skip_answered)
-            inputs = self._inputs_at_once(controlled, now_s, compensate) if controlled.size else None
-            controlled = controlled if inputs is None else inputs.controlled  # the same slots
+            due, idle = only, np.zeros(0, dtype=np.intp)
+        inputs = gather_step_inputs(due, now_s, compensate, landing_speed_m_s, self._slot_arrays(),
+                                    self.estimator.folded(), self._rules)
+        controlled = inputs.controlled
         output: ControlOutput | None = None
         state: StateBatch | None = None
         touchdowns: tuple[int, ...] = ()
-        if controlled.size and inputs is not None:
+        if controlled.size:
             output, state = self._control(inputs, now_s)
-        elif controlled.size:
-            output, state, touchdowns = self._control_numpy(controlled, now_s, landing_speed_m_s, compensate)
+            touchdowns = self._touchdowns(controlled, state) if inputs.landing else ()
         motors_ctrl = output.motors_pct if output is not None else np.zeros((0, self.motor_count))
         if idle.size:
             slots = np.concatenate([controlled, idle]).astype(np.intp)
@@ -258,41 +254,30 @@ class ControlGroup:
             controlled, idle = self._fresh_only(controlled, idle)
         return controlled, idle
 
-    def _inputs_at_once(self, only: NDArray[np.intp], now_s: float, compensate: bool) -> StepInputs | None:
-        """The inputs of a step over ``only`` in one compiled call (:mod:`app.engine.stepinputs`)
-        where it applies — latency compensated, no drone of the group landing (a landing step moves
-        targets first) — else None: :meth:`_control_numpy` gathers them."""
-        kernel = compiled_step_inputs()
-        if kernel is None or not compensate or np.count_nonzero(self.descending):
-            return None
-        estimate = self.estimator.folded()
-        return gather_step_inputs(kernel, self, only, now_s, estimate, JITTER_MARGIN, _DT_BOUNDS)
+    @functools.cached_property
+    def _rules(self) -> StepRules:
+        return StepRules(JITTER_MARGIN, DEFAULT_DT_S, MIN_DT_S, MAX_DT_S, LANDING_UNDERSHOOT_M,
+                         self.estimator.settings.max_velocity_dt_s)
+
+    def _slot_arrays(self) -> SlotArrays:
+        """The arrays a step gathers its inputs from (renewed as the group grows)."""
+        return SlotArrays(self.controlled, self.has_state, self.descending, self.last_tick_s, self.ground_m,
+                          self.delay_s, self.jitter_s, self.target_position_m, self.target_yaw_rad,
+                          self.target_pitch_rad, self.target_roll_rad, self.hold_position)
 
     def _control(self, inputs: StepInputs, now_s: float) -> tuple[ControlOutput, StateBatch]:
-        """Predict (extrapolate, while shedding), control and log the commands of the drones of
-        ``inputs`` (gathered at once)."""
+        """Predict (extrapolate, while shedding; neither without compensation: the reading is then
+        carried to now), control and log the commands of the drones of ``inputs``."""
         slots = inputs.controlled
-        if self.shed:
+        if inputs.delay_s is None:
+            state = inputs.reading
+        elif self.shed:
             state = self.predictor.extrapolate(inputs.reading, inputs.age_s + inputs.rtt_s)
         else:
             state = self.predictor.predict(slots, inputs.reading, inputs.age_s, inputs.rtt_s, now_s)
         output = self.controller.compute(slots, state, inputs.targets, inputs.dt_s, delay_s=inputs.delay_s)
         self.predictor.record(slots, now_s, output.motors_pct)
         return output, state
-
-    def _control_numpy(self, controlled: NDArray[np.intp], now_s: float, landing_speed_m_s: float,
-                       compensate: bool) -> tuple[ControlOutput, StateBatch, tuple[int, ...]]:
-        """:meth:`_control` gathering its inputs with numpy, landing steps included: the output, the
-        state controlled from, and the slots that touched down."""
-        dt_s = self._dt(controlled, now_s)
-        landing = np.count_nonzero(self.descending) > 0  # one group check for both landing steps
-        if landing:
-            self._descend(controlled, dt_s, landing_speed_m_s)
-        state, delay_s = self._state(controlled, now_s, compensate)
-        targets = self._targets(controlled)
-        output = self.controller.compute(controlled, state, targets, dt_s, delay_s=delay_s)
-        self.predictor.record(controlled, now_s, output.motors_pct)
-        return output, state, self._touchdowns(controlled, state) if landing else ()
 
     def _fresh_only(self, controlled: NDArray[np.intp],
                     idle: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -302,47 +287,6 @@ class ControlGroup:
         controlled, idle = controlled[self.fresh[controlled]], idle[self.fresh[idle]]
         self.last_share = (controlled.size + idle.size) / due if due else 1.0
         return controlled, idle
-
-    def _state(
-        self, slots: NDArray[np.intp], now_s: float, compensate: bool
-    ) -> tuple[StateBatch, NDArray[np.float64] | None]:
-        """The state to control from: the newest estimate carried to now, or — with latency
-        compensation — predicted to when the command lands, replaying the commands in flight
-        (extrapolated at constant velocity instead while the engine sheds load, :attr:`shed`)."""
-        if not compensate:
-            return self.estimator.state(slots, now_s), None
-        reading, read_at_s = self.estimator.reading(slots)
-        age_s = np.fmax(now_s - read_at_s, 0.0)  # NaN (never read) as 0
-        rtt_s = self.delay_s[slots]
-        if not self.shed:
-            predicted = self.predictor.predict(slots, reading, age_s, rtt_s, now_s)
-        else:
-            predicted = self.predictor.extrapolate(reading, age_s + rtt_s)
-        return predicted, age_s + rtt_s + JITTER_MARGIN * self.jitter_s[slots]
-
-    def _dt(self, slots: NDArray[np.intp], now_s: float) -> NDArray[np.float64]:
-        never, low, high = _DT_BOUNDS
-        dt_s = nan_to(now_s - self.last_tick_s[slots], never)  # NaN: never controlled yet
-        self.last_tick_s[slots] = now_s
-        return clamp(dt_s, low, high)
-
-    def _descend(self, slots: NDArray[np.intp], dt_s: NDArray[np.float64], speed_m_s: float) -> None:
-        down = self.descending[slots]
-        if not down.any():
-            return
-        rows = slots[down]
-        floor = self.ground_m[rows] - LANDING_UNDERSHOOT_M
-        lowered = self.target_position_m[rows, 1] - speed_m_s * dt_s[down]
-        self.target_position_m[rows, 1] = np.maximum(floor, lowered)
-
-    def _targets(self, slots: NDArray[np.intp]) -> TargetBatch:
-        return TargetBatch(
-            position_m=self.target_position_m[slots],
-            yaw_rad=self.target_yaw_rad[slots],
-            pitch_rad=self.target_pitch_rad[slots],
-            roll_rad=self.target_roll_rad[slots],
-            hold_position=self.hold_position[slots],
-        )
 
     def _touchdowns(self, slots: NDArray[np.intp], state: StateBatch) -> tuple[int, ...]:
         down = self.descending[slots]

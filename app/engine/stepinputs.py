@@ -1,74 +1,144 @@
-"""A report-driven step's inputs in one compiled call (``app/engine/_stepinputs.c``).
+"""A control step's inputs, gathered for all its drones in one kernel call.
 
-A step of compute-on-report mode answers a few dozen drones many times a second, and before its
-prediction and control it made a dozen numpy calls of a microsecond or more each — keeping the
-drones controlled with a state, their dt (and their last tick), their estimate's reading, its age,
-their round trip and the gain schedule's delay, their targets — plus a copy of each of the
-reading's four parts for the compiled prediction: some 45 µs a step of 40 drones, most of what a
-step costs besides its kernels. :func:`gather_step_inputs` does it all in one call, into arrays
-the compiled prediction and cascade take as they are; the same doubles as that numpy (the tests
-compare the two, and whole engines run both ways). ``None`` where the install did not build the
-module or compiled paths are off: the group then runs its numpy.
+Before its prediction and control, a step (a tick of the whole group, or a report-driven step of a
+few drones) needs, per drone it controls: its dt (and its last tick set to now), its landing
+descent (the target lowered at the landing speed, not below the ground less an undershoot), the
+estimate's reading carried to now (or, with latency compensation, as read, with its age, the
+round trip and the gain schedule's delay), and its targets. :func:`gather_step_inputs` does all of
+it in one pass over the group's arrays (:class:`SlotArrays`) and the estimator's folded state,
+into arrays the prediction and the cascade take as they are.
 """
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
+import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, cast
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.control.fleet import StateBatch, TargetBatch
-from protocol.fastpath import compiled_module
-
-if TYPE_CHECKING:
-    from app.engine.group import ControlGroup
+from app.control.fold import READ_AT, carry_reading
+from app.jit import kernel
 
 FloatArray = NDArray[np.float64]
-Kernel = Callable[..., int]
-_VECTORS, _SCALARS = 5, 7
+BoolArray = NDArray[np.bool_]
+# Rows of the gathered vectors and scalars.
+_POSITION, _VELOCITY, _ROTATION, _RATES, _TARGET, _VECTORS = 0, 1, 2, 3, 4, 5
+_DT, _AGE, _RTT, _DELAY, _YAW, _PITCH, _ROLL, _SCALARS = 0, 1, 2, 3, 4, 5, 6, 7
+
+
+class SlotArrays(NamedTuple):
+    """The group's per-slot arrays a step reads; it writes ``last_tick_s`` and, for drones
+    landing, the altitude of ``target_position_m``."""
+
+    controlled: BoolArray
+    has_state: BoolArray
+    descending: BoolArray
+    last_tick_s: FloatArray
+    ground_m: FloatArray
+    delay_s: FloatArray
+    jitter_s: FloatArray
+    target_position_m: FloatArray
+    target_yaw_rad: FloatArray
+    target_pitch_rad: FloatArray
+    target_roll_rad: FloatArray
+    hold_position: BoolArray
+
+
+@dataclass(frozen=True, slots=True)
+class StepRules:
+    """How a step's inputs follow from the arrays (the group's constants)."""
+
+    #: The gain schedule's delay is age + round trip + this many round-trip variations.
+    jitter_margin: float
+    #: The dt of a drone never controlled yet, and the bounds of every dt.
+    default_dt_s: float
+    min_dt_s: float
+    max_dt_s: float
+    #: A landing target goes no lower than the ground less this.
+    landing_undershoot_m: float
+    #: Without compensation, a reading is carried forward for at most this long.
+    max_carry_s: float
 
 
 @dataclass(frozen=True, slots=True)
 class StepInputs:
-    """What a report-driven step controls from: per kept slot (in ``only``'s order)."""
+    """What a step controls from: per kept slot (in the order given)."""
 
     controlled: NDArray[np.intp]
     dt_s: FloatArray
+    #: The reading as read (with compensation), else carried to now.
     reading: StateBatch
     age_s: FloatArray
     rtt_s: FloatArray
-    #: The gain schedule's delay: age + round trip + ``JITTER_MARGIN`` round-trip variations.
-    delay_s: FloatArray
+    #: The gain schedule's delay (None without compensation).
+    delay_s: FloatArray | None
     targets: TargetBatch
+    #: Whether a kept drone is landing (its touchdown is then to be checked).
+    landing: bool
 
 
-@functools.cache
-def compiled_step_inputs() -> Kernel | None:
-    module = compiled_module("app.engine._stepinputs")
-    return cast(Kernel, module.gather) if module is not None else None
-
-
-def gather_step_inputs(kernel: Kernel, group: ControlGroup, only: NDArray[np.intp], now_s: float,
-                       estimate: FloatArray, margin: float, dt_bounds: tuple[float, float, float],
-                       ) -> StepInputs:
+def gather_step_inputs(only: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float,
+                       arrays: SlotArrays, estimate: FloatArray, rules: StepRules) -> StepInputs:
     """The inputs of a step over ``only``'s slots that are controlled and have a state, with each
-    kept slot's last tick set to ``now_s``: from the group's arrays and ``estimate``, the
-    estimator's folded state (its first 13 columns the reading); ``dt_bounds`` is (the dt of a
-    slot never controlled, the least dt, the most)."""
+    kept slot's last tick set to ``now_s``; ``estimate`` is the estimator's folded state (its first
+    13 columns the reading)."""
     slots = np.ascontiguousarray(only, dtype=np.intp)
     rows = slots.size
     vectors, scalars = np.empty((_VECTORS, rows, 3)), np.empty((_SCALARS, rows))
     hold, kept = np.empty(rows, dtype=np.bool_), np.empty(rows, dtype=np.intp)
-    count = kernel(slots, float(now_s), group.controlled, group.has_state, group.last_tick_s, estimate,
-                   estimate.shape[1], group.delay_s, group.jitter_s, group.target_position_m,
-                   group.target_yaw_rad, group.target_pitch_rad, group.target_roll_rad, group.hold_position,
-                   vectors, scalars, hold, kept, margin, *dt_bounds)
+    count, landing = _gather(slots, float(now_s), compensate, float(landing_speed_m_s), *arrays, estimate,
+                             vectors, scalars, hold, kept, rules.jitter_margin, rules.default_dt_s,
+                             rules.min_dt_s, rules.max_dt_s, rules.landing_undershoot_m, rules.max_carry_s)
     if count < rows:
         vectors, scalars, hold, kept = vectors[:, :count], scalars[:, :count], hold[:count], kept[:count]
     dt, age, rtt, delay, yaw, pitch, roll = scalars
-    return StepInputs(kept, dt, StateBatch(vectors[0], vectors[1], vectors[2], vectors[3]), age, rtt, delay,
-                      TargetBatch(vectors[4], yaw, pitch, roll, hold))
+    return StepInputs(kept, dt, StateBatch(vectors[0], vectors[1], vectors[2], vectors[3]), age, rtt,
+                      delay if compensate else None, TargetBatch(vectors[4], yaw, pitch, roll, hold),
+                      landing > 0)
+
+
+@kernel
+def _gather(only: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float,
+            controlled: BoolArray, has_state: BoolArray, descending: BoolArray, last_tick_s: FloatArray,
+            ground_m: FloatArray, delay_s: FloatArray, jitter_s: FloatArray, target_position_m: FloatArray,
+            target_yaw_rad: FloatArray, target_pitch_rad: FloatArray, target_roll_rad: FloatArray,
+            hold_position: BoolArray, estimate: FloatArray, vectors: FloatArray, scalars: FloatArray,
+            hold: BoolArray, kept: NDArray[np.intp], jitter_margin: float, default_dt_s: float,
+            min_dt_s: float, max_dt_s: float, undershoot_m: float, max_carry_s: float) -> tuple[int, int]:
+    """:func:`gather_step_inputs`' pass: (how many slots kept, how many of them landing). Every dt is
+    read before any last tick is written (a slot named twice gets one dt)."""
+    count = landing = 0
+    for slot in only:
+        if slot < 0 or slot >= controlled.shape[0]:
+            raise ValueError("gather_step_inputs: a slot is out of range")
+        if not (controlled[slot] and has_state[slot]):
+            continue
+        gap_s = now_s - last_tick_s[slot]
+        dt = min(max(default_dt_s if math.isnan(gap_s) else gap_s, min_dt_s), max_dt_s)
+        if descending[slot]:
+            landing += 1
+            lowered = target_position_m[slot, 1] - landing_speed_m_s * dt
+            target_position_m[slot, 1] = max(ground_m[slot] - undershoot_m, lowered)
+        source = estimate[slot]
+        if compensate:
+            for vector in range(4):
+                for axis in range(3):
+                    vectors[vector, count, axis] = source[3 * vector + axis]
+        else:
+            carry_reading(source, now_s, max_carry_s, vectors[_POSITION, count], vectors[_VELOCITY, count],
+                          vectors[_ROTATION, count], vectors[_RATES, count])
+        vectors[_TARGET, count, :] = target_position_m[slot, :]
+        age = now_s - source[READ_AT]
+        age = 0.0 if math.isnan(age) else max(age, 0.0)
+        scalars[_DT, count], scalars[_AGE, count], scalars[_RTT, count] = dt, age, delay_s[slot]
+        scalars[_DELAY, count] = (age + delay_s[slot]) + jitter_margin * jitter_s[slot]
+        scalars[_YAW, count], scalars[_PITCH, count] = target_yaw_rad[slot], target_pitch_rad[slot]
+        scalars[_ROLL, count] = target_roll_rad[slot]
+        hold[count], kept[count] = hold_position[slot], slot
+        count += 1
+    for row in range(count):
+        last_tick_s[kept[row]] = now_s
+    return count, landing

@@ -1,19 +1,24 @@
-"""A report-driven step's inputs gathered in one compiled call (app/engine/_stepinputs.c) are the
-numpy path's, to the bit; and whole engines stepping on reports give the same commands and state
-either way."""
+"""A step's inputs gathered in one kernel call (app/engine/stepinputs.py) are what numpy's
+expressions of them give: compensated or not, drones landing or not."""
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import pytest
 
 from app.bench.engine_bench import _Fleet
-from app.engine import group as group_module
-from app.engine.group import _DT_BOUNDS, JITTER_MARGIN, ControlGroup
-from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_inputs
+from app.control.frames import body_to_euler_rates, rows_finite, wrap_angle
+from app.engine.group import (
+    DEFAULT_DT_S,
+    JITTER_MARGIN,
+    LANDING_UNDERSHOOT_M,
+    MAX_DT_S,
+    MIN_DT_S,
+    ControlGroup,
+)
+from app.engine.stepinputs import StepInputs, gather_step_inputs
 
 CAPACITY = 64
 
@@ -42,95 +47,77 @@ def _scramble(group: ControlGroup, rng: np.random.Generator) -> np.ndarray:
     return estimate
 
 
-def _numpy_inputs(group: ControlGroup, only: np.ndarray, now_s: float,
-                  estimate: np.ndarray) -> list[np.ndarray]:
-    """What ControlGroup.tick's numpy computes for the same step (its own expressions)."""
+def _numpy_inputs(group: ControlGroup, only: np.ndarray, now_s: float, estimate: np.ndarray,
+                  compensate: bool, speed_m_s: float) -> list[np.ndarray]:
+    """The oracle: the same step's inputs by numpy expressions, from copies of the arrays."""
+    target = group.target_position_m.copy()
+    last_tick = group.last_tick_s.copy()
     kept = only[group.controlled[only] & group.has_state[only]]
-    dt = group._dt(kept, now_s)
+    dt = np.clip(np.where(np.isnan(now_s - last_tick[kept]), DEFAULT_DT_S, now_s - last_tick[kept]),
+                 MIN_DT_S, MAX_DT_S)
+    last_tick[kept] = now_s
+    down = kept[group.descending[kept]]
+    lowered = target[down, 1] - speed_m_s * dt[group.descending[kept]]
+    target[down, 1] = np.maximum(group.ground_m[down] - LANDING_UNDERSHOOT_M, lowered)
     block = estimate[kept, 0:13]
     age = np.fmax(now_s - block[:, 12], 0.0)
     rtt = group.delay_s[kept]
     delay = age + rtt + JITTER_MARGIN * group.jitter_s[kept]
-    targets = group._targets(kept)
-    return [kept, dt, block[:, 0:3], block[:, 3:6], block[:, 6:9], block[:, 9:12], age, rtt, delay,
-            targets.position_m, targets.yaw_rad, targets.pitch_rad, targets.roll_rad, targets.hold_position,
-            group.last_tick_s.copy()]
+    reading = [block[:, 0:3], block[:, 3:6], block[:, 6:9], block[:, 9:12]]
+    if not compensate:
+        reading = _carried(block, now_s, group.estimator.settings.max_velocity_dt_s)
+    return [kept, dt, *reading, age, rtt, delay, target[kept], group.target_yaw_rad[kept],
+            group.target_pitch_rad[kept], group.target_roll_rad[kept], group.hold_position[kept], last_tick,
+            target]
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_compiled_inputs_are_numpys_to_the_bit(seed: int) -> None:
-    kernel = compiled_step_inputs()
-    assert kernel is not None, "the install did not build app/engine/_stepinputs.c"
+def _carried(block: np.ndarray, now_s: float, max_age_s: float) -> list[np.ndarray]:
+    age = np.clip(np.nan_to_num(now_s - block[:, 12], nan=0.0), 0.0, max_age_s)[:, None]
+    rates = np.where(rows_finite(block[:, 9:12])[:, None], block[:, 9:12], 0.0)
+    rotation = block[:, 6:9] + body_to_euler_rates(block[:, 6:9], rates) * age
+    rotation[:, 0] = wrap_angle(rotation[:, 0])
+    return [block[:, 0:3] + block[:, 3:6] * age, block[:, 3:6], rotation, block[:, 9:12]]
+
+
+def _gather(group: ControlGroup, only: np.ndarray, now_s: float, estimate: np.ndarray, compensate: bool,
+            speed_m_s: float = 0.5) -> StepInputs:
+    arrays = group._slot_arrays()
+    return gather_step_inputs(only, now_s, compensate, speed_m_s, arrays, estimate, group._rules)
+
+
+@pytest.mark.parametrize("compensate", [True, False])
+@pytest.mark.parametrize("seed", range(4))
+def test_the_gathered_inputs_are_the_numpy_readings(seed: int, compensate: bool) -> None:
+    """Random arrays (NaN times, drones landing or not) give numpy's inputs: as read with
+    compensation, carried to now without; the landing ones' targets lowered, not below the floor."""
     group, rng = _group(), np.random.default_rng(seed)
     estimate = _scramble(group, rng)
+    group.descending[:] = rng.random(CAPACITY) < 0.3
+    group.ground_m[:] = rng.choice([0.0, 2.0, 10.0], CAPACITY)
     only = rng.permutation(CAPACITY)[: rng.integers(20, CAPACITY)].astype(np.intp)
-    saved = group.last_tick_s.copy()
-    expected = _numpy_inputs(group, only, 10.0, estimate)
-    group.last_tick_s[:] = saved
-    got = gather_step_inputs(kernel, group, only, 10.0, estimate, JITTER_MARGIN, _DT_BOUNDS)
+    expected = _numpy_inputs(group, only, 10.0, estimate, compensate, 0.5)
+    got = _gather(group, only, 10.0, estimate, compensate)
     reading, targets = got.reading, got.targets
     arrays = [got.controlled, got.dt_s, reading.position_m, reading.velocity_m_s, reading.rotation_rad,
-              reading.rates_rad_s, got.age_s, got.rtt_s, got.delay_s, targets.position_m, targets.yaw_rad,
-              targets.pitch_rad, targets.roll_rad, targets.hold_position, group.last_tick_s]
+              reading.rates_rad_s, got.age_s, got.rtt_s, got.delay_s if compensate else expected[8],
+              targets.position_m, targets.yaw_rad, targets.pitch_rad, targets.roll_rad, targets.hold_position,
+              group.last_tick_s, group.target_position_m]
     assert 0 < got.controlled.size < only.size  # some slots left out, some kept
+    assert got.landing == bool(group.descending[got.controlled].any())
+    assert (got.delay_s is None) == (not compensate)
     for mine, theirs in zip(arrays, expected, strict=True):
         assert mine.dtype == theirs.dtype and mine.shape == theirs.shape
-        assert np.array_equal(mine, theirs, equal_nan=True)
-        assert mine.flags.c_contiguous
+        np.testing.assert_allclose(mine, theirs, rtol=1e-9, atol=1e-12)
+    assert reading.position_m.flags.c_contiguous and targets.position_m.flags.c_contiguous
     assert targets.motors_on is None
 
 
 def test_no_slot_kept_gives_empty_inputs_and_a_bad_slot_is_refused() -> None:
-    kernel = compiled_step_inputs()
-    assert kernel is not None
     group = _group()
     group.controlled[:] = False
     before = group.last_tick_s.copy()
-    got = gather_step_inputs(kernel, group, np.arange(4, dtype=np.intp), 5.0, group.estimator.folded(),
-                             JITTER_MARGIN, _DT_BOUNDS)
-    assert got.controlled.size == 0 and got.reading.position_m.shape == (0, 3)
+    got = _gather(group, np.arange(4, dtype=np.intp), 5.0, group.estimator.folded(), True)
+    assert got.controlled.size == 0 and got.reading.position_m.shape == (0, 3) and not got.landing
     assert np.array_equal(group.last_tick_s, before, equal_nan=True)
     with pytest.raises(ValueError, match="out of range"):
-        gather_step_inputs(kernel, group, np.array([CAPACITY * 100], dtype=np.intp), 5.0,
-                           group.estimator.folded(), JITTER_MARGIN, _DT_BOUNDS)
-
-
-def _run_fleet(monkeypatch: pytest.MonkeyPatch, compiled: bool, on_report: bool,
-               shed: bool) -> tuple[_Fleet, int]:
-    """The fleet after 1.5 s (shedding load throughout, if ``shed``), and how many steps gathered
-    their inputs at once."""
-    calls = [0]
-
-    def counted(*args: Any) -> StepInputs:
-        calls[0] += 1
-        return gather_step_inputs(*args)
-
-    with monkeypatch.context() as patch:
-        patch.setattr(group_module, "gather_step_inputs", counted)
-        if not compiled:
-            patch.setattr(group_module, "compiled_step_inputs", lambda: None)
-        fleet = _Fleet(120, 20.0, 50.0, on_report=on_report)
-        fleet.engine.shedder.shedding = shed
-        fleet.run(1.5)
-    return fleet, calls[0]
-
-
-@pytest.mark.parametrize(("on_report", "shed"), [(True, False), (False, False), (True, True), (False, True)])
-def test_engines_give_the_same_commands_and_state_either_way(monkeypatch: pytest.MonkeyPatch,
-                                                             on_report: bool, shed: bool) -> None:
-    """Report-driven steps and ticks (the fill-in ticks of compute-on-report mode, or every tick),
-    with the full prediction and with load shedding's."""
-    fast, gathered = _run_fleet(monkeypatch, True, on_report, shed)
-    slow, none = _run_fleet(monkeypatch, False, on_report, shed)
-    steps = fast.engine.counters.report_steps + fast.engine.counters.ticks
-    assert none == 0 and steps > 70 and gathered > 0.9 * steps
-    assert all(group.shed == shed for group in fast.engine.groups.values())
-    assert fast.transport.last == slow.transport.last  # every drone's newest command, byte for byte
-    mine, theirs = next(iter(fast.engine.groups.values())), next(iter(slow.engine.groups.values()))
-    for name in ("last_tick_s", "fresh", "delay_s", "jitter_s"):
-        assert np.array_equal(getattr(mine, name), getattr(theirs, name), equal_nan=True)
-    assert np.array_equal(mine.estimator.folded(), theirs.estimator.folded(), equal_nan=True)
-    assert np.array_equal(mine.predictor._wrench_cells, theirs.predictor._wrench_cells, equal_nan=True)
-    for ours, other in ((mine.controller.rate.bank, theirs.controller.rate.bank),
-                        (mine.controller.attitude.bank, theirs.controller.attitude.bank)):
-        assert np.array_equal(ours._state_cells, other._state_cells, equal_nan=True)
+        _gather(group, np.array([CAPACITY * 100], dtype=np.intp), 5.0, group.estimator.folded(), True)
