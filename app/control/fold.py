@@ -204,6 +204,8 @@ def fold_reports(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray, v
                  max_gyro_dt_s: float, gyro_bias_tau_s: float, gravity_m_s2: float) -> None:
     """Fold ``rows[i]`` (an inbox row) into ``state[slots[i]]``, in place, for every ``i``."""
     for i in range(slots.shape[0]):
+        if slots[i] < 0 or slots[i] >= state.shape[0]:
+            raise ValueError("fold_reports: a slot is out of range")
         slot_state, row = state[slots[i]], rows[i]
         now_s = row[_IN_TIME]
         _fold_position(slot_state, row, now_s, min_velocity_dt_s, max_velocity_dt_s, velocity_tau_s)

@@ -113,6 +113,8 @@ def number_commands(sequenced: NDArray[np.bool_], command_seq: NDArray[np.int64]
     :data:`NO_SEQ` where the slot's drone is not sequenced."""
     for row in range(slots.shape[0]):
         slot = slots[row]
+        if slot < 0 or slot >= command_seq.shape[0]:
+            raise ValueError("next_seqs: a slot is out of range")
         seqs[row] = (command_seq[slot] + 1) % SEQ_MODULUS if sequenced[slot] else NO_SEQ
 
 
@@ -126,6 +128,8 @@ def log_commands(commands_out: NDArray[np.int64], motors_pct: NDArray[np.float64
     ring = ring_seq.shape[1]
     for row in range(slots.shape[0]):
         slot, seq = slots[row], seqs[row]
+        if slot < 0 or slot >= commands_out.shape[0]:
+            raise ValueError("record: a slot is out of range")
         commands_out[slot] += 1
         motors_pct[slot, :] = sent_motors_pct[row, :]
         if seq == NO_SEQ:
