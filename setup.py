@@ -1,15 +1,15 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
-whole cascade (app/control/_cascade.c), the estimator's inbox rows (app/control/_inbox.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
-receiver's recvmmsg call (app/net/_recvmany.c), the 3D view's pass over the drone records
-the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c), and
-the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
+whole cascade (app/control/_cascade.c), the estimator's inbox rows (app/control/_inbox.c), the 3D
+view's pass over the drone records (app/view/_gather.c), the engine's handling of a batch of sensor
+reports (app/engine/_ingest.c with ingest_commit.c), and the sendmmsg/recvmmsg shim (app/net/_mmsg.c).
 
-``optional``: where no C compiler is found the install goes on without them, and the pure-Python
-and numpy paths give the same results, slower — the same bytes for the codec's two, the same
-doubles for the PID update and the inbox, the same state to within libm's rounding for the replay
-and the cascade (the rest of the metadata is in pyproject.toml).
+The shim is required (the install fails without a C compiler). The others are ``optional``: where
+no C compiler is found the install goes on without them, and the pure-Python and numpy paths give
+the same results, slower — the same bytes for the codec's two, the same doubles for the PID update
+and the inbox, the same state to within libm's rounding for the replay and the cascade (the rest
+of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
@@ -45,8 +45,7 @@ setup(ext_modules=[
     control_module("_pidstep", PIDCORE),
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
     Extension("app.control._inbox", ["app/control/_inbox.c"], depends=[REPORT_NUMBERS], optional=True),
-    Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
-    Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
+    Extension("app.net._mmsg", ["app/net/_mmsg.c"]),
     Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR, REPORT_NUMBERS], optional=True),
     Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
               depends=["app/engine/ingest.h", SLOT_ATTR, REPORT_NUMBERS], libraries=["m"],

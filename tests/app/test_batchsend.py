@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import errno
-import importlib
 import socket
 import sys
 import time
@@ -13,28 +12,13 @@ import time
 import pytest
 
 from app.fleet.drone import Address
-from app.net import batchrecv, batchsend
-from app.net.batchrecv import ADDRESS_CACHE_LIMIT, BATCH, READ_BYTES, open_batch_receiver, unpack_sockaddr
+from app.net import _mmsg, batchrecv
+from app.net.batchrecv import BATCH, READ_BYTES, open_batch_receiver, unpack_sockaddr
 from app.net.batchsend import SOCKADDR_BYTES, open_batch_sender, pack_sockaddr
 from app.net.impairment import Impairment
 from app.net.udp import open_endpoint
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="sendmmsg is Linux's")
-
-
-@pytest.fixture(autouse=True, params=["compiled", "ctypes"])
-def send_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Every test runs with the compiled sender and receiver (app/net/_sendmany.c, _recvmany.c) and
-    with the ctypes ones."""
-    if request.param == "ctypes":
-        monkeypatch.setattr(batchsend, "compiled_module", lambda name: None)
-        monkeypatch.setattr(batchrecv, "compiled_module", lambda name: None)
-    else:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            sender, receiver = open_batch_sender(probe), open_batch_receiver(probe)
-            assert sender is not None and sender._compiled is not None, "_sendmany.c was not built"
-            assert receiver is not None and receiver._compiled is not None, "_recvmany.c was not built"
-    return str(request.param)
 
 
 def _receivers(count: int, host: str = "127.0.0.1") -> list[socket.socket]:
@@ -190,7 +174,7 @@ def test_one_call_reads_a_batch_with_every_sender(host: str) -> None:
             sender.close()
 
 
-def test_a_batch_keeps_to_its_limit_and_cuts_a_long_datagram_at_the_buffer(send_path: str) -> None:
+def test_a_batch_keeps_to_its_limit_and_cuts_a_long_datagram_at_the_buffer() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
         server.bind(("127.0.0.1", 0))
         server.setblocking(False)
@@ -242,7 +226,31 @@ def test_a_closed_socket_raises_with_its_error() -> None:
     assert raised.value.errno == errno.EBADF
 
 
-def test_the_compiled_receiver_has_the_modules_sizes() -> None:
-    module = importlib.import_module("app.net._recvmany")
-    assert (module.BATCH, module.READ_BYTES, module.ADDRESS_CACHE_LIMIT) == (BATCH, READ_BYTES,
-                                                                             ADDRESS_CACHE_LIMIT)
+def test_a_flood_of_senders_starts_the_table_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Past its limit the table of senders is emptied before a new one is kept, and every sender
+    is still told right."""
+    monkeypatch.setattr(batchrecv, "ADDRESS_CACHE_LIMIT", 4)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
+        server.bind(("127.0.0.1", 0))
+        server.setblocking(False)
+        receiver = open_batch_receiver(server)
+        assert receiver is not None
+        senders = _receivers(6)
+        for index, sender in enumerate(senders):
+            sender.sendto(b"%d" % index, server.getsockname())
+        datagrams, addresses = receiver.receive()
+        assert len(datagrams) == 6
+        assert addresses == [_address(senders[int(datagram)]) for datagram in datagrams]
+        assert 1 <= len(receiver._addresses) <= 4
+        for sender in senders:
+            sender.close()
+
+
+def test_the_shim_refuses_what_does_not_fit() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
+        with pytest.raises(ValueError, match="too small"):
+            _mmsg.receive(server.fileno(), 4, bytearray(READ_BYTES), {}, 16)
+        with pytest.raises(ValueError, match="do not match"):
+            _mmsg.send(server.fileno(), [b"a"], bytes(SOCKADDR_BYTES), 2)
+        with pytest.raises(TypeError, match="bytes"):
+            _mmsg.send(server.fileno(), ["a"], bytes(SOCKADDR_BYTES), 1)  # type: ignore[list-item]
