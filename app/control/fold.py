@@ -80,7 +80,7 @@ def _learned_period_s(state: FloatArray, row: FloatArray, now_s: float) -> float
     if 0 < last_steps < 20 and 0.2 * period < sample < 5.0 * period:
         period = state[PERIOD] = period + 0.02 * (sample - period)
     state[LAST_SEQ], state[LAST_AT] = seq, now_s
-    return period
+    return float(period)
 
 
 @kernel
@@ -91,7 +91,7 @@ def _since_s(state: FloatArray, seq: float, now_s: float, period_s: float, seq_c
     steps = _seq_steps(seq, state[seq_column])
     if math.isfinite(steps) and steps > 0:
         return steps * period_s
-    return now_s - state[at_column]
+    return float(now_s - state[at_column])
 
 
 @kernel

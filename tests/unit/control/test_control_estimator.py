@@ -252,7 +252,7 @@ def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.Monke
     rng = np.random.default_rng(21)
     count = 12
     folded, plain = FleetEstimator(count), FleetEstimator(count)
-    reference_rows = []
+    reference_rows: list[tuple[np.ndarray, np.ndarray]] = []
     monkeypatch.setattr(plain, "_take_inbox", _taking_into(plain, reference_rows))
     seqs = [int(rng.integers(2**32 - 40, 2**32)) for _ in range(count)]  # some wrap around
     now = 0.0
@@ -283,7 +283,7 @@ def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.Monke
     assert np.isnan(folded._m[:, 6:9]).sum() < folded._m[:, 6:9].size  # and attitudes
 
 
-def _taking_into(estimator: FleetEstimator, taken: list) -> object:
+def _taking_into(estimator: FleetEstimator, taken: list[tuple[np.ndarray, np.ndarray]]) -> object:
     """``estimator._take_inbox`` that hands its rows to ``taken`` and none to the kernel."""
     take = estimator._take_inbox
 
