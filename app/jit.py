@@ -21,3 +21,10 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(function: F) -> F:
     """``function`` compiled by numba (lazily, on its first call; cached on disk)."""
     return cast(F, numba.njit(cache=True, error_model="numpy")(function))
+
+
+def inlined(function: F) -> F:
+    """``function`` as a part of the kernels that call it: compiled into each of them (numba's
+    ``inline="always"``) rather than called across a function boundary, which keeps the small
+    helpers of a kernel's loop as cheap as the loop's own lines. Callable from Python too."""
+    return cast(F, numba.njit(cache=True, error_model="numpy", inline="always")(function))

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from app.jit import kernel
+from app.jit import inlined, kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -42,25 +42,25 @@ _LARGEST = float(np.finfo(np.float64).max)
 _BIAS_PRIOR = 2.0
 
 
-@kernel
+@inlined
 def wrapped_rad(angle_rad: float) -> float:
     """An angle into [0, 2π)."""
     wrapped = angle_rad % _TWO_PI
     return 0.0 if wrapped >= _TWO_PI else wrapped
 
 
-@kernel
+@inlined
 def _seq_steps(newer: float, older: float) -> float:
     """Sequence steps from ``older`` to ``newer`` (32-bit, wrapping); NaN where one is NaN."""
     return (newer - older + _HALF_SEQ) % _SEQ_MODULUS - _HALF_SEQ
 
 
-@kernel
+@inlined
 def _finite3(values: FloatArray, start: int) -> bool:
     return math.isfinite(values[start] + values[start + 1] + values[start + 2])
 
 
-@kernel
+@inlined
 def _or_zero(value: float) -> float:
     """NaN as 0, an infinity as the largest finite double of its sign."""
     if math.isnan(value):
@@ -70,7 +70,7 @@ def _or_zero(value: float) -> float:
     return value
 
 
-@kernel
+@inlined
 def _learned_period_s(state: FloatArray, row: FloatArray, now_s: float) -> float:
     """The report period, learned slowly from the arrival gaps (their jitter averages out),
     starting from the configured one; notes this report as the last one."""
@@ -83,7 +83,7 @@ def _learned_period_s(state: FloatArray, row: FloatArray, now_s: float) -> float
     return float(period)
 
 
-@kernel
+@inlined
 def _since_s(state: FloatArray, seq: float, now_s: float, period_s: float, seq_column: int,
              at_column: int) -> float:
     """Time since the reading noted in ``seq_column`` / ``at_column``: sequence steps × the report
@@ -94,7 +94,7 @@ def _since_s(state: FloatArray, seq: float, now_s: float, period_s: float, seq_c
     return float(now_s - state[at_column])
 
 
-@kernel
+@inlined
 def _fold_position(state: FloatArray, row: FloatArray, now_s: float, min_dt_s: float, max_dt_s: float,
                    tau_s: float) -> None:
     """Per axis (GPS and barometer may update different axes): take the new value, and where it
@@ -118,7 +118,7 @@ def _fold_position(state: FloatArray, row: FloatArray, now_s: float, min_dt_s: f
             state[POSITION + axis] = new
 
 
-@kernel
+@inlined
 def _fold_gyro_bias(state: FloatArray, row: FloatArray, now_s: float, max_gyro_dt_s: float,
                     tau_s: float) -> None:
     """Where a drone sends both ``R`` and ``G``: the gyro's bias is the slow average of the gyro
@@ -150,7 +150,7 @@ def _fold_gyro_bias(state: FloatArray, row: FloatArray, now_s: float, max_gyro_d
         state[GYRO_BIAS + axis] = min(max(learned, -0.2), 0.2)
 
 
-@kernel
+@inlined
 def body_to_euler_rates(yaw: float, pitch: float, roll: float, about_y: float, about_z: float,
                         about_x: float) -> tuple[float, float, float]:
     """Body rates in gyro order → rates of (yaw, pitch, roll); pitch is kept off ±90°."""
@@ -159,7 +159,7 @@ def body_to_euler_rates(yaw: float, pitch: float, roll: float, about_y: float, a
     return yaw_dot, sr * about_y + cr * about_z, about_x - sp * yaw_dot
 
 
-@kernel
+@inlined
 def _complementary(state: FloatArray, row: FloatArray, now_s: float, has_gyro: bool, has_accel: bool,
                    max_gyro_dt_s: float, tau_s: float, gravity_m_s2: float) -> tuple[float, float, float]:
     """The gyro integrated since the last attitude, pitch and roll pulled toward the
@@ -181,7 +181,7 @@ def _complementary(state: FloatArray, row: FloatArray, now_s: float, has_gyro: b
     return yaw, pitch + _or_zero(weight * pitch_error), roll + _or_zero(weight * roll_error)
 
 
-@kernel
+@inlined
 def _fold_attitude(state: FloatArray, row: FloatArray, now_s: float, max_gyro_dt_s: float, tau_s: float,
                    gravity_m_s2: float) -> None:
     """``R`` where the report has it, else the complementary filter (yaw then drifts with the gyro)."""
@@ -218,7 +218,7 @@ def fold_reports(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray, v
         slot_state[READ_AT] = now_s
 
 
-@kernel
+@inlined
 def carry_reading(source: FloatArray, now_s: float, max_age_s: float, position_m: FloatArray,
                   velocity_m_s: FloatArray, rotation_rad: FloatArray, rates_rad_s: FloatArray) -> None:
     """One slot's reading (its state row ``source``) carried to ``now_s`` at constant velocity and

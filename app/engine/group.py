@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch
 from app.control.predictor import Predictor
-from app.engine.stepinputs import SlotArrays, StepInputs, StepRules, gather_step_inputs
+from app.engine.stepinputs import SlotArrays, StepInputs, gather_step_inputs, step_rules
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import OutboundLog
@@ -255,15 +255,20 @@ class ControlGroup:
         return controlled, idle
 
     @functools.cached_property
-    def _rules(self) -> StepRules:
-        return StepRules(JITTER_MARGIN, DEFAULT_DT_S, MIN_DT_S, MAX_DT_S, LANDING_UNDERSHOOT_M,
-                         self.estimator.settings.max_velocity_dt_s)
+    def _rules(self) -> NDArray[np.float64]:
+        return step_rules(JITTER_MARGIN, DEFAULT_DT_S, MIN_DT_S, MAX_DT_S, LANDING_UNDERSHOOT_M,
+                          self.estimator.settings.max_velocity_dt_s)
 
     def _slot_arrays(self) -> SlotArrays:
-        """The arrays a step gathers its inputs from (renewed as the group grows)."""
-        return SlotArrays(self.controlled, self.has_state, self.descending, self.last_tick_s, self.ground_m,
-                          self.delay_s, self.jitter_s, self.target_position_m, self.target_yaw_rad,
-                          self.target_pitch_rad, self.target_roll_rad, self.hold_position)
+        """The arrays a step gathers its inputs from (made again once the group has grown)."""
+        made: tuple[int, SlotArrays] | None = getattr(self, "_step_arrays", None)
+        if made is not None and made[0] == self.capacity:
+            return made[1]
+        arrays = SlotArrays(self.controlled, self.has_state, self.descending, self.last_tick_s, self.ground_m,
+                            self.delay_s, self.jitter_s, self.target_position_m, self.target_yaw_rad,
+                            self.target_pitch_rad, self.target_roll_rad, self.hold_position)
+        self._step_arrays = (self.capacity, arrays)
+        return arrays
 
     def _control(self, inputs: StepInputs, now_s: float) -> tuple[ControlOutput, StateBatch]:
         """Predict (extrapolate, while shedding; neither without compensation: the reading is then

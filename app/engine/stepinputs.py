@@ -47,20 +47,22 @@ class SlotArrays(NamedTuple):
     hold_position: BoolArray
 
 
-@dataclass(frozen=True, slots=True)
-class StepRules:
-    """How a step's inputs follow from the arrays (the group's constants)."""
+# Places of the numbers of :func:`step_rules`.
+_MARGIN, _DEFAULT_DT, _MIN_DT, _MAX_DT, _UNDERSHOOT, _MAX_CARRY, _RULES = 0, 1, 2, 3, 4, 5, 6
 
-    #: The gain schedule's delay is age + round trip + this many round-trip variations.
-    jitter_margin: float
-    #: The dt of a drone never controlled yet, and the bounds of every dt.
-    default_dt_s: float
-    min_dt_s: float
-    max_dt_s: float
-    #: A landing target goes no lower than the ground less this.
-    landing_undershoot_m: float
-    #: Without compensation, a reading is carried forward for at most this long.
-    max_carry_s: float
+
+def step_rules(jitter_margin: float, default_dt_s: float, min_dt_s: float, max_dt_s: float,
+               landing_undershoot_m: float, max_carry_s: float) -> FloatArray:
+    """How a step's inputs follow from the arrays (a group's constants), as the kernel takes them:
+    the gain schedule's delay is age + round trip + ``jitter_margin`` round-trip variations; the
+    dt of a drone never controlled yet, and the bounds of every dt; a landing target goes no lower
+    than the ground less ``landing_undershoot_m``; without compensation, a reading is carried
+    forward for at most ``max_carry_s``."""
+    rules = np.empty(_RULES)
+    rules[_MARGIN], rules[_DEFAULT_DT], rules[_MIN_DT], rules[_MAX_DT] = (jitter_margin, default_dt_s,
+                                                                          min_dt_s, max_dt_s)
+    rules[_UNDERSHOOT], rules[_MAX_CARRY] = landing_undershoot_m, max_carry_s
+    return rules
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,17 +83,16 @@ class StepInputs:
 
 
 def gather_step_inputs(only: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float,
-                       arrays: SlotArrays, estimate: FloatArray, rules: StepRules) -> StepInputs:
+                       arrays: SlotArrays, estimate: FloatArray, rules: FloatArray) -> StepInputs:
     """The inputs of a step over ``only``'s slots that are controlled and have a state, with each
     kept slot's last tick set to ``now_s``; ``estimate`` is the estimator's folded state (its first
-    13 columns the reading)."""
+    13 columns the reading), ``rules`` those of :func:`step_rules`."""
     slots = np.ascontiguousarray(only, dtype=np.intp)
     rows = slots.size
     vectors, scalars = np.empty((_VECTORS, rows, 3)), np.empty((_SCALARS, rows))
     hold, kept = np.empty(rows, dtype=np.bool_), np.empty(rows, dtype=np.intp)
     count, landing = _gather(slots, float(now_s), compensate, float(landing_speed_m_s), *arrays, estimate,
-                             vectors, scalars, hold, kept, rules.jitter_margin, rules.default_dt_s,
-                             rules.min_dt_s, rules.max_dt_s, rules.landing_undershoot_m, rules.max_carry_s)
+                             vectors, scalars, hold, kept, rules)
     if count < rows:
         vectors, scalars, hold, kept = vectors[:, :count], scalars[:, :count], hold[:count], kept[:count]
     dt, age, rtt, delay, yaw, pitch, roll = scalars
@@ -106,10 +107,10 @@ def _gather(only: NDArray[np.intp], now_s: float, compensate: bool, landing_spee
             ground_m: FloatArray, delay_s: FloatArray, jitter_s: FloatArray, target_position_m: FloatArray,
             target_yaw_rad: FloatArray, target_pitch_rad: FloatArray, target_roll_rad: FloatArray,
             hold_position: BoolArray, estimate: FloatArray, vectors: FloatArray, scalars: FloatArray,
-            hold: BoolArray, kept: NDArray[np.intp], jitter_margin: float, default_dt_s: float,
-            min_dt_s: float, max_dt_s: float, undershoot_m: float, max_carry_s: float) -> tuple[int, int]:
+            hold: BoolArray, kept: NDArray[np.intp], rules: FloatArray) -> tuple[int, int]:
     """:func:`gather_step_inputs`' pass: (how many slots kept, how many of them landing). Every dt is
     read before any last tick is written (a slot named twice gets one dt)."""
+    default_dt_s, min_dt_s, max_dt_s = rules[_DEFAULT_DT], rules[_MIN_DT], rules[_MAX_DT]
     count = landing = 0
     for slot in only:
         if slot < 0 or slot >= controlled.shape[0]:
@@ -121,20 +122,21 @@ def _gather(only: NDArray[np.intp], now_s: float, compensate: bool, landing_spee
         if descending[slot]:
             landing += 1
             lowered = target_position_m[slot, 1] - landing_speed_m_s * dt
-            target_position_m[slot, 1] = max(ground_m[slot] - undershoot_m, lowered)
+            target_position_m[slot, 1] = max(ground_m[slot] - rules[_UNDERSHOOT], lowered)
         source = estimate[slot]
         if compensate:
             for vector in range(4):
                 for axis in range(3):
                     vectors[vector, count, axis] = source[3 * vector + axis]
         else:
-            carry_reading(source, now_s, max_carry_s, vectors[_POSITION, count], vectors[_VELOCITY, count],
-                          vectors[_ROTATION, count], vectors[_RATES, count])
-        vectors[_TARGET, count, :] = target_position_m[slot, :]
+            carry_reading(source, now_s, rules[_MAX_CARRY], vectors[_POSITION, count],
+                          vectors[_VELOCITY, count], vectors[_ROTATION, count], vectors[_RATES, count])
+        for axis in range(3):
+            vectors[_TARGET, count, axis] = target_position_m[slot, axis]
         age = now_s - source[READ_AT]
         age = 0.0 if math.isnan(age) else max(age, 0.0)
         scalars[_DT, count], scalars[_AGE, count], scalars[_RTT, count] = dt, age, delay_s[slot]
-        scalars[_DELAY, count] = (age + delay_s[slot]) + jitter_margin * jitter_s[slot]
+        scalars[_DELAY, count] = (age + delay_s[slot]) + rules[_MARGIN] * jitter_s[slot]
         scalars[_YAW, count], scalars[_PITCH, count] = target_yaw_rad[slot], target_pitch_rad[slot]
         scalars[_ROLL, count] = target_roll_rad[slot]
         hold[count], kept[count] = hold_position[slot], slot

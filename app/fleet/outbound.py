@@ -131,7 +131,8 @@ def log_commands(commands_out: NDArray[np.int64], motors_pct: NDArray[np.float64
         if slot < 0 or slot >= commands_out.shape[0]:
             raise ValueError("record: a slot is out of range")
         commands_out[slot] += 1
-        motors_pct[slot, :] = sent_motors_pct[row, :]
+        for motor in range(motors_pct.shape[1]):
+            motors_pct[slot, motor] = sent_motors_pct[row, motor]
         if seq == NO_SEQ:
             continue
         where = seq % ring
