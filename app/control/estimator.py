@@ -26,7 +26,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.fleet import StateBatch
-from app.control.fold import carry_forward, fold_reports
+from app.control.fold import (
+    BIAS_SAMPLES,
+    GYRO_BIAS,
+    PERIOD,
+    POSITION,
+    RATES,
+    READ_AT,
+    READING,
+    ROTATION,
+    VELOCITY,
+    WIDTH,
+    carry_forward,
+    fold_reports,
+)
 from app.control.inbox import Entry, inbox_rows
 from protocol import SensorReport
 from protocol.link import SENSOR_HZ, seq_delta
@@ -87,14 +100,11 @@ def gps_to_world(origin: GeoOrigin, latitude_deg: float, longitude_deg: float) -
     ) * north_per_deg
 
 
-# Columns of the per-slot state matrix: what :meth:`FleetEstimator.reading` gathers comes first.
-_POSITION, _VELOCITY, _ROTATION, _RATES, _READ_AT = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12
-_READING = slice(0, 13)
-_ANCHOR, _ANCHOR_AT, _ANCHOR_SEQ = slice(13, 16), slice(16, 19), slice(19, 22)
-_GYRO_RAW, _GYRO_BIAS = slice(22, 25), slice(25, 28)
-_LAST_AT, _LAST_SEQ, _PERIOD, _ATTITUDE_AT, _ATTITUDE_SEQ, _BIAS_SAMPLES = 28, 29, 30, 31, 32, 33
-_YAW = _ROTATION.start
-_WIDTH = 34
+# Columns of the per-slot state matrix (app.control.fold's layout): the reading comes first.
+_POSITION, _VELOCITY, _ROTATION, _RATES = (slice(column, column + 3) for column in (POSITION, VELOCITY,
+                                                                                   ROTATION, RATES))
+_READ_AT, _READING, _GYRO_BIAS = READ_AT, slice(0, READING), slice(GYRO_BIAS, GYRO_BIAS + 3)
+_PERIOD, _BIAS_SAMPLES, _WIDTH = PERIOD, BIAS_SAMPLES, WIDTH
 
 
 class FleetEstimator:
@@ -102,8 +112,8 @@ class FleetEstimator:
 
     :meth:`update` only records the report; the arithmetic is done for all slots with new
     reports at once, the next time :meth:`reading` or :meth:`state` is called. Each slot's state
-    is one row of a matrix (columns ``_POSITION`` … ``_ATTITUDE_SEQ``), so a fold gathers and
-    scatters it once.
+    is one row of a matrix (the columns of :mod:`app.control.fold`), which the fold's kernel
+    updates in place.
     """
 
     def __init__(self, capacity: int, settings: EstimatorSettings | None = None) -> None:
