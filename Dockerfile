@@ -7,12 +7,16 @@ COPY protocol ./protocol
 COPY app ./app
 COPY sim ./sim
 COPY web ./web
-# gcc builds the compiled fast paths (the C modules setup.py lists), then leaves
-# the image.
+# gcc builds the C modules setup.py lists (the report parser, the motor encoder, the mmsg shim),
+# then leaves the image. The numba kernels are compiled once here, into a cache the server's user
+# may read and extend, so a container starts warm.
+ENV NUMBA_CACHE_DIR=/var/cache/dumbdrone/numba
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && pip install --no-cache-dir . \
     && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
-    && useradd --create-home dumbdrone
+    && useradd --create-home dumbdrone \
+    && cd / && python -m app.engine.warmup \
+    && chown -R dumbdrone /var/cache/dumbdrone
 USER dumbdrone
 
 # Inside a container the listeners must face the container network; the compose file publishes

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from app.console import OperatorConsole, start_stdin_reader
 from app.engine.core import Engine
+from app.engine.warmup import warm_kernels
 from app.net.impairment import Impairment
 from app.net.udp import DroneEndpoint, open_endpoint
 from app.recorder import Recorder
@@ -55,6 +56,7 @@ class Runtime:
 
 async def start_runtime(settings: ServerSettings, request_shutdown: Callable[[], None]) -> Runtime:
     loop = asyncio.get_running_loop()
+    warm_kernels()  # before the first datagram: a cold numba cache compiles here, not in flight
     impairment = Impairment(settings.impairment(), seed=settings.seed)
     recorder = Recorder(settings.db) if settings.db is not None else None
     if recorder is not None:
