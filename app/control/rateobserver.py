@@ -68,9 +68,9 @@ class RateObserver:
         self._heard_at[slot] = np.nan
         self._read_at[slot] = np.nan
 
-    def blends(self, horizon_s: FloatArray) -> bool:
-        """Whether any replay of ``horizon_s`` is long enough to start from blended rates."""
-        return bool(horizon_s.max(initial=0.0) > self.settings.knee_s)
+    def blends(self, longest_s: float) -> bool:
+        """Whether a replay of ``longest_s`` is long enough to start from blended rates."""
+        return longest_s > self.settings.knee_s
 
     def gains(self, horizon_s: FloatArray) -> FloatArray:
         """The gyro's share (n,) for replays of ``horizon_s``."""

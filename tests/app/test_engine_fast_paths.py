@@ -9,11 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from app.airframes import quad_model
-from app.control import predictor as predictor_module
 from app.control.estimator import FleetEstimator
-from app.control.fleet import StateBatch
-from app.control.predictor import Predictor
 from app.engine import motorcodec
 from app.engine.core import Engine
 from app.engine.group import ControlGroup, GroupTick
@@ -231,30 +227,6 @@ def test_estimator_keeps_the_newest_report_and_forgets_on_reset() -> None:
     batch, read_at = estimator.reading(np.array([0, 1], dtype=np.intp))
     assert batch.position_m[0].tolist() == [2.0, 2.0, 2.0] and read_at[0] == 0.05
     assert np.isnan(batch.position_m[1]).all() and np.isnan(read_at[1])
-
-
-def test_predictor_short_scan_equals_the_full_one(monkeypatch: pytest.MonkeyPatch) -> None:
-    fast = Predictor(quad_model(), 5, max_horizon_s=3.0)
-    rng = np.random.default_rng(3)
-    slots = np.arange(5, dtype=np.intp)
-    for tick in range(40):
-        fast.record(slots[: 2 + tick % 4], 0.02 * tick, rng.uniform(40.0, 60.0, (2 + tick % 4, 4)))
-    reading = StateBatch(np.zeros((5, 3)), np.ones((5, 3)), np.full((5, 3), 0.1), np.zeros((5, 3)))
-    age_s = np.array([0.0, 0.01, 0.05, 0.3, 0.02])
-    rtt_s = np.array([0.004, 0.0, 0.04, 0.2, 1.5])
-    assert fast._in_order
-    gathered = fast.predict(slots, reading, age_s, rtt_s, 0.8)  # few slots: every age at once
-    monkeypatch.setattr(predictor_module, "_GATHER_AT_ONCE", 0)
-    quick = fast.predict(slots, reading, age_s, rtt_s, 0.8)  # the scan that stops early
-    fast._in_order = False
-    full = fast.predict(slots, reading, age_s, rtt_s, 0.8)
-    for name in ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s"):
-        np.testing.assert_array_equal(getattr(quick, name), getattr(full, name))
-        np.testing.assert_array_equal(getattr(gathered, name), getattr(full, name))
-    assert not np.allclose(quick.position_m, reading.position_m)  # the replay did run
-    fast._in_order = True
-    fast.record(slots[:1], 0.1, np.full((1, 4), 50.0))  # earlier than the newest: the scan is off
-    assert not fast._in_order
 
 
 class _FakeDatagramTransport:

@@ -130,7 +130,7 @@ def test_engines_give_the_same_commands_and_state_either_way(monkeypatch: pytest
     for name in ("last_tick_s", "fresh", "delay_s", "jitter_s"):
         assert np.array_equal(getattr(mine, name), getattr(theirs, name), equal_nan=True)
     assert np.array_equal(mine.estimator.folded(), theirs.estimator.folded(), equal_nan=True)
-    assert np.array_equal(mine.predictor._wrench_cells, theirs.predictor._wrench_cells, equal_nan=True)
+    assert np.array_equal(mine.predictor.commands.wrench, theirs.predictor.commands.wrench, equal_nan=True)
     for ours, other in ((mine.controller.rate.bank, theirs.controller.rate.bank),
                         (mine.controller.attitude.bank, theirs.controller.attitude.bank)):
         assert np.array_equal(ours._state_cells, other._state_cells, equal_nan=True)

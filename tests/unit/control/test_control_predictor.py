@@ -7,27 +7,23 @@ import math
 import numpy as np
 import pytest
 from control_plant import Plant
+from replay_oracle import ReplayOracle
+from replay_oracle import predict_state as oracle_predict_state
 
 from app.airframes import quad_model
-from app.control import fastreplay
-from app.control import predictor as predictor_module
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
 from app.control.predictor import Predictor, predict_state
 
 ONE = np.zeros(1, dtype=np.intp)
 STATE_FIELDS = ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s")
+#: How closely the kernels must give the numpy oracle's state (libm's exp, sin, cos may differ).
+RTOL, ATOL = 1e-9, 1e-12
 
 
-@pytest.fixture(params=["compiled", "numpy"])
-def replay_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """A test with this fixture runs with the compiled replay loop and with the numpy one."""
-    if request.param == "numpy":
-        monkeypatch.setattr(predictor_module, "compiled_replay", lambda *_: None)
-    else:
-        built = Predictor(quad_model(), 1)._compiled is not None
-        assert built, "the install did not build app/control/_replay.c"
-    return str(request.param)
+def assert_close(got: StateBatch, expected: StateBatch) -> None:
+    for name in STATE_FIELDS:
+        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=RTOL, atol=ATOL)
 
 
 def test_predict_state_carries_velocity_and_rates_forward() -> None:
@@ -44,11 +40,10 @@ def test_predict_state_carries_velocity_and_rates_forward() -> None:
     assert np.isnan(out.rates_rad_s[1]).all()
 
 
-def test_the_compiled_extrapolation_is_numpys() -> None:
-    """Load shedding's prediction in one compiled call: numpy's doubles, to libm's rounding, through
-    NaNs, infinite and negative delays, drones without a gyro and pitches near ±90°."""
-    extrapolate = fastreplay.compiled_extrapolate()
-    assert extrapolate is not None, "the install did not build app/control/_replay.c"
+def test_the_extrapolation_is_the_oracles() -> None:
+    """Load shedding's prediction: the numpy oracle's, through NaNs, infinite and negative delays,
+    drones without a gyro and pitches near ±90°."""
+    extrapolate = Predictor(quad_model(), 1).extrapolate
     rng = np.random.default_rng(5)
     count = 400
     state = StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 2.0, (count, 3)),
@@ -58,15 +53,12 @@ def test_the_compiled_extrapolation_is_numpys() -> None:
     state.rotation_rad[::13, 1] = math.pi / 2
     delay_s = rng.uniform(-0.1, 0.8, count)
     delay_s[::17], delay_s[::19], delay_s[::23] = np.nan, np.inf, -np.inf
-    got, expected = extrapolate(state, delay_s), predict_state(state, delay_s)
-    for name in STATE_FIELDS:
-        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-13, atol=1e-13)
+    got = extrapolate(state, delay_s)
+    assert_close(got, oracle_predict_state(state, delay_s))
     assert not np.allclose(got.rotation_rad[1:7], state.rotation_rad[1:7])
     assert np.array_equal(got.rotation_rad[7], state.rotation_rad[7])  # no gyro: the attitude kept
     assert np.array_equal(got.position_m[19], state.position_m[19])  # an infinite delay counts as none
     assert extrapolate(StateBatch(*(np.zeros((0, 3)),) * 4), np.zeros(0)).position_m.shape == (0, 3)
-    with pytest.raises(ValueError, match="does not fit"):
-        extrapolate(state, delay_s[:-1])
 
 
 def _hover_plant() -> tuple[Plant, Mixer, float]:
@@ -97,7 +89,6 @@ def test_without_history_the_drone_is_assumed_to_hover_on() -> None:
     assert out.velocity_m_s[0, 0] == pytest.approx(1.0 * math.exp(-0.25 / 1.5 * 0.5), abs=0.01)
 
 
-@pytest.mark.usefixtures("replay_path")
 @pytest.mark.parametrize(("uplink_s", "downlink_s"), [(0.0, 0.0), (0.1, 0.15), (0.4, 0.4)])
 def test_replaying_the_sent_commands_matches_the_plant(uplink_s: float, downlink_s: float) -> None:
     """Commands sent at s reach the drone at s + downlink; a reading taken at t arrives at
@@ -157,120 +148,106 @@ def test_drones_without_gyro_keep_nan_rates_and_get_derived_ones() -> None:
     assert again.rotation_rad[0, 0] == pytest.approx(1.1)
 
 
-def _random_window(rng: np.random.Generator, count: int) -> tuple[list[Predictor], float]:
-    """Two predictors, compiled and numpy, given the same history: some slots commanded at every
-    tick, others now and then (their heads differ), with jittered send times."""
-    compiled, plain = Predictor(quad_model(), count), Predictor(quad_model(), count)
-    plain._compiled = plain._forecast = None
-    assert compiled._compiled is not None, "the install did not build app/control/_replay.c"
+def _random_history(rng: np.random.Generator, count: int) -> tuple[Predictor, ReplayOracle, float]:
+    """A predictor (no rate blend, horizons up to 0.6 s) and the oracle given the same commands:
+    some slots commanded at every tick, others now and then (their heads differ), with jittered send
+    times. (Commands this wild tumble a drone within a second: past that, the last bits of libm's
+    sin and cos, which numpy's need not share, would grow into the result.)"""
+    history = 80
+    predictor = Predictor(quad_model(), count, history=history, max_horizon_s=0.6, rate_blend=None)
+    oracle = ReplayOracle(quad_model(), count, history)
     now = 0.0
     for tick in range(50):
         now += 0.02 + rng.uniform(-0.004, 0.004)
         slots = np.flatnonzero(rng.random(count) < (1.0 if tick % 3 else 0.6))
         motors = rng.uniform(10.0, 90.0, (slots.size, 4))
-        for predictor in (compiled, plain):
-            predictor.record(slots, now, motors)
-    return [compiled, plain], now
+        predictor.record(slots, now, motors)
+        oracle.record(slots, now, motors)
+    return predictor, oracle, now
 
 
-def test_the_compiled_and_numpy_replays_agree() -> None:
-    rng = np.random.default_rng(11)
-    count = 300
-    predictors, now = _random_window(rng, count)
-    reading = StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 1.0, (count, 3)),
-                         rng.uniform(-0.6, 0.6, (count, 3)), rng.normal(0.0, 1.0, (count, 3)))
-    reading.rates_rad_s[::5] = np.nan  # no gyro: rates derived from the attitude
-    reading.position_m[::17] = np.nan
-    age_s, rtt_s = rng.uniform(0.0, 0.1, count), rng.uniform(0.0, 0.5, count)
-    rtt_s[::9] = 0.0
-    rtt_s[::23] = np.inf  # no round trip known
-    slots = np.arange(count, dtype=np.intp)
-    compiled, plain = (predictor.predict(slots, reading, age_s, rtt_s, now) for predictor in predictors)
-    for name in STATE_FIELDS:
-        np.testing.assert_allclose(getattr(compiled, name), getattr(plain, name), rtol=1e-12, atol=1e-12)
-    assert not np.allclose(np.nan_to_num(compiled.position_m), np.nan_to_num(reading.position_m))
-    subset = slots[rng.random(count) < 0.3]
-    rows = StateBatch(*(getattr(reading, name)[subset] for name in STATE_FIELDS))
-    part = [predictor.predict(subset, rows, age_s[subset], rtt_s[subset], now + 0.01)
-            for predictor in predictors]
-    for name in STATE_FIELDS:
-        np.testing.assert_allclose(getattr(part[0], name), getattr(part[1], name), rtol=1e-12, atol=1e-12)
-
-
-def _gyro_reading(rng: np.random.Generator, count: int) -> StateBatch:
+def _reading(rng: np.random.Generator, count: int) -> StateBatch:
     return StateBatch(rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 1.0, (count, 3)),
                       rng.uniform(-0.6, 0.6, (count, 3)), rng.normal(0.0, 1.0, (count, 3)))
 
 
-def test_the_one_call_forecast_gives_the_step_by_step_doubles() -> None:
-    """Every drone with a gyro and no horizon past the rate blend's knee: the fused call's state is
-    the compiled window and replay's, to the bit; where it does not apply it changes nothing."""
-    rng = np.random.default_rng(21)
-    count = 160
-    (fused, steps), now = _random_window(rng, count)
-    steps._compiled = Predictor(quad_model(), 1)._compiled
-    assert fused._forecast is not None, "the install did not build app/control/_replay.c"
-    reading = _gyro_reading(rng, count)
-    reading.position_m[::13] = np.nan
-    age_s, rtt_s = rng.uniform(0.0, 0.05, count), rng.uniform(0.0, 0.2, count)
-    rtt_s[::11], rtt_s[::29] = 0.0, np.inf
-    for subset in (np.arange(count, dtype=np.intp), rng.permutation(count)[:7]):
-        rows = StateBatch(*(getattr(reading, name)[subset] for name in STATE_FIELDS))
-        one, two = (predictor.predict(subset, rows, age_s[subset], rtt_s[subset], now)
-                    for predictor in (fused, steps))
-        for name in STATE_FIELDS:
-            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
-        assert not np.allclose(np.nan_to_num(one.position_m), np.nan_to_num(rows.position_m))
-    history = fused_history(fused, np.arange(count, dtype=np.intp))
-    lacking = _gyro_reading(rng, count)
-    lacking.rates_rad_s[3] = np.nan
-    assert fused._forecast(history, lacking, age_s, rtt_s, now, 3.0, 0.25) is None  # a drone without a gyro
-    assert fused._forecast(history, reading, age_s + 0.3, rtt_s, now, 3.0, 0.25) is None  # past the knee
-    assert fused._forecast(history, reading, 0 * age_s, np.zeros(count), now, 3.0, 0.25) is None  # no horizon
-    assert fused._forecast(history, reading, age_s + 0.3, rtt_s, now, 3.0, -1.0) is not None  # no blend
+def _rows(state: StateBatch, rows: np.ndarray) -> StateBatch:
+    return StateBatch(*(getattr(state, name)[rows] for name in STATE_FIELDS))
 
 
-def fused_history(predictor: Predictor, slots: np.ndarray) -> fastreplay.History:
-    return fastreplay.History(predictor._sent_cells, predictor._wrench_cells, predictor._head, slots,
-                              predictor._hover, predictor_module._LAG_WARMUP, predictor._in_order)
+def test_the_replay_is_the_oracles() -> None:
+    """Drones without a gyro, NaN positions, no round trip known, horizons of 0 and long ones, a
+    slot that forgot its commands (hover), whole batches and subsets in any order."""
+    rng = np.random.default_rng(11)
+    count = 300
+    predictor, oracle, now = _random_history(rng, count)
+    predictor.reset(7)
+    oracle.sent_at[:, 7], oracle.wrench[:, :, 7] = -np.inf, 0.0
+    reading = _reading(rng, count)
+    reading.rates_rad_s[::5] = np.nan  # no gyro, no earlier reading: the replay starts from 0 rates
+    reading.position_m[::17] = np.nan
+    age_s, rtt_s = rng.uniform(0.0, 0.1, count), rng.uniform(0.0, 0.5, count)
+    rtt_s[::9] = 0.0
+    rtt_s[::23] = np.inf  # no round trip known
+    rtt_s[::31] = 2.0  # past the longest horizon
+    slots = np.arange(count, dtype=np.intp)
+    predicted = predictor.predict(slots, reading, age_s, rtt_s, now)
+    assert_close(predicted, oracle.predict(slots, reading, age_s, rtt_s, now, predictor.max_horizon_s))
+    assert not np.allclose(np.nan_to_num(predicted.position_m), np.nan_to_num(reading.position_m))
+    assert np.isnan(predicted.rates_rad_s[::5]).all() and np.isnan(predicted.position_m[::17]).all()
+    subset = rng.permutation(count)[:40]
+    rows, later_s = _rows(reading, subset), now + 0.01
+    part = predictor.predict(subset, rows, age_s[subset], rtt_s[subset], later_s)
+    expected = oracle.predict(subset, rows, age_s[subset], rtt_s[subset], later_s, predictor.max_horizon_s)
+    assert_close(part, expected)
 
 
-@pytest.mark.parametrize("in_order", [True, False])
-def test_the_compiled_and_numpy_windows_agree(in_order: bool) -> None:
-    rng = np.random.default_rng(5)
-    count = 120
-    (compiled, plain), now = _random_window(rng, count)
-    assert compiled._compiled_window is not None, "the install did not build app/control/_replay.c"
-    plain._compiled_window = None
-    for predictor in (compiled, plain):
-        predictor._in_order = in_order
-        predictor.reset(7)  # a slot with no history: its window reads as hover
-    subsets = (np.arange(count, dtype=np.intp), rng.permutation(count)[:9], np.array([7, 3], dtype=np.intp))
-    for subset in subsets:
-        start = now - rng.uniform(0.0, 1.2, subset.size)
-        sent_c, wrench_c = compiled._window(subset, start)
-        sent_p, wrench_p = plain._window(subset, start)
-        assert sent_c.shape == sent_p.shape and wrench_c.shape == wrench_p.shape
-        np.testing.assert_array_equal(sent_c, sent_p)
-        np.testing.assert_array_equal(wrench_c, wrench_p)
-    assert sent_c.shape[0] > 4 and np.isinf(sent_c[:, 0]).all()  # slot 7 forgot its commands
+@pytest.mark.parametrize("count", [1, 7, 120])
+def test_the_window_stops_early_only_where_the_history_is_in_order(count: int) -> None:
+    """Counting a window's commands stops at the first sent before its start while every command
+    was logged in time order — the same window as counting them all; one logged out of order
+    turns the early stop off."""
+    rng = np.random.default_rng(3)
+    predictor, _, now = _random_history(rng, count)
+    reading = _reading(rng, count)
+    slots = np.arange(count, dtype=np.intp)
+    age_s, rtt_s = rng.uniform(0.0, 0.1, count), rng.uniform(0.0, 0.5, count)
+    assert predictor.commands.in_order
+    quick = predictor.predict(slots, reading, age_s, rtt_s, now)
+    predictor.commands.in_order = False
+    full = predictor.predict(slots, reading, age_s, rtt_s, now)
+    for name in STATE_FIELDS:
+        np.testing.assert_array_equal(getattr(quick, name), getattr(full, name))
+    assert not np.allclose(quick.position_m, reading.position_m)  # the replay did run
+    predictor.commands.in_order = True
+    predictor.record(slots[:1], now - 0.5, np.full((1, 4), 50.0))  # earlier than the newest
+    assert not predictor.commands.in_order
 
 
-def test_the_compiled_and_numpy_records_agree() -> None:
+def test_the_record_is_the_oracles() -> None:
+    """The rings, their heads and the wrench of each command (the thrust curve clamps percents
+    outside [0, 100] and keeps NaN), across more commands than a ring holds."""
     rng = np.random.default_rng(8)
     count = 40
-    compiled, plain = Predictor(quad_model(), count), Predictor(quad_model(), count)
-    assert compiled._compiled_record is not None, "the install did not build app/control/_replay.c"
-    plain._compiled_record = None
-    for tick in range(120):  # more than the history: the rings wrap
+    predictor, oracle = Predictor(quad_model(), count), ReplayOracle(quad_model(), count)
+    for tick in range(120):
         slots = rng.permutation(count)[: rng.integers(1, count)]
-        if tick % 7 == 0:
-            slots = np.append(slots, slots[0])  # a slot named twice: the compiled record leaves it to numpy
-        motors = rng.uniform(-10.0, 110.0, (slots.size, 4))  # outside [0, 100] too: the curve clamps
+        motors = rng.uniform(-10.0, 110.0, (slots.size, 4))
         motors[rng.random(slots.size) < 0.05] = np.nan
-        for predictor in (compiled, plain):
-            predictor.record(slots, 0.02 * tick, motors)
-    np.testing.assert_array_equal(compiled._head, plain._head)
-    np.testing.assert_array_equal(compiled._sent_at, plain._sent_at)
-    np.testing.assert_allclose(compiled._wrench, plain._wrench, rtol=1e-12, atol=1e-12)
-    assert np.isnan(compiled._wrench).any() and np.isfinite(compiled._wrench).sum() > 1000
+        predictor.record(slots, 0.02 * tick, motors)
+        oracle.record(slots, 0.02 * tick, motors)
+    log = predictor.commands
+    np.testing.assert_array_equal(log.heads, oracle.head)
+    np.testing.assert_array_equal(log.sent_at_s, oracle.sent_at.T)
+    np.testing.assert_allclose(log.wrench, oracle.wrench.transpose(2, 0, 1), rtol=RTOL, atol=ATOL)
+    assert np.isnan(log.wrench).any() and np.isfinite(log.wrench).sum() > 1000
+
+
+def test_a_slot_named_twice_logs_both_commands_the_later_newest() -> None:
+    predictor = Predictor(quad_model(), 2)
+    twice = np.array([1, 1], dtype=np.intp)
+    predictor.record(twice, 0.5, np.array([[10.0] * 4, [60.0] * 4]))
+    log = predictor.commands
+    assert log.heads.tolist() == [0, 2]
+    assert log.sent_at_s[1, 1:3].tolist() == [0.5, 0.5]
+    assert log.wrench[1, 2, 0] > log.wrench[1, 1, 0] > 0.0

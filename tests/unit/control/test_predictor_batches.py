@@ -1,10 +1,10 @@
-"""The predictor over batches: a drone's prediction is the one it would get alone, and the drones the
-one-call forecast cannot take (past the rate blend's knee, without a gyro) leave it to the others."""
+"""The predictor over batches: a drone's prediction is the one it would get alone, whatever the
+windows, spans, gyros and horizons of its batch-mates."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
+from replay_oracle import ReplayOracle
 
 from app.airframes import quad_model
 from app.control.fleet import StateBatch
@@ -14,12 +14,9 @@ STATE_FIELDS = ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s")
 COUNT = 60
 
 
-def _predictors(rng: np.random.Generator) -> tuple[tuple[Predictor, Predictor], float]:
-    """A compiled predictor and a numpy one with the same history: most slots commanded at every
-    tick, some at every third (spans of 60 ms: more than one integration step each), some rarely."""
-    compiled, plain = Predictor(quad_model(), COUNT), Predictor(quad_model(), COUNT)
-    assert compiled._forecast is not None, "the install did not build app/control/_replay.c"
-    plain._compiled = plain._forecast = plain._compiled_window = plain._compiled_record = None
+def _history(rng: np.random.Generator, *predictors: Predictor | ReplayOracle) -> float:
+    """The same commands for each: most slots commanded at every tick, some at every third (spans of
+    60 ms: more than one integration step each), some rarely."""
     every = np.arange(COUNT) % 5
     now = 0.0
     for tick in range(60):
@@ -27,9 +24,9 @@ def _predictors(rng: np.random.Generator) -> tuple[tuple[Predictor, Predictor], 
         due = (every < 3) | ((every == 3) & (tick % 3 == 0)) | ((every == 4) & (tick % 11 == 0))
         slots = np.flatnonzero(due)
         motors = rng.uniform(20.0, 80.0, (slots.size, 4))
-        for predictor in (compiled, plain):
+        for predictor in predictors:
             predictor.record(slots, now, motors)
-    return (compiled, plain), now
+    return now
 
 
 def _batch(rng: np.random.Generator) -> tuple[StateBatch, np.ndarray, np.ndarray]:
@@ -51,13 +48,13 @@ def _assert_same(one: StateBatch, two: StateBatch) -> None:
         np.testing.assert_allclose(getattr(one, name), getattr(two, name), rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("path", ["compiled", "numpy"])
-def test_a_drones_prediction_is_the_one_it_would_get_alone(path: str) -> None:
-    """Neither a batch-mate's longer window (the silent drone's) nor its longer spans (the drones
-    commanded every third tick) change a drone's replay: each has its own window and steps."""
+def test_a_drones_prediction_is_the_one_it_would_get_alone() -> None:
+    """Neither a batch-mate's longer window (the silent drone's, blended rates) nor its longer spans
+    (the drones commanded every third tick) nor a batch-mate without a gyro change a drone's replay:
+    each has its own window and steps."""
     rng = np.random.default_rng(12)
-    predictors, now = _predictors(rng)
-    predictor = predictors[0 if path == "compiled" else 1]
+    predictor = Predictor(quad_model(), COUNT)
+    now = _history(rng, predictor)
     reading, age_s, rtt_s = _batch(rng)
     slots = np.arange(COUNT, dtype=np.intp)
     together = predictor.predict(slots, reading, age_s, rtt_s, now)
@@ -68,25 +65,15 @@ def test_a_drones_prediction_is_the_one_it_would_get_alone(path: str) -> None:
         _assert_same(_rows(together, one), alone)
 
 
-def test_the_drones_the_forecast_cannot_take_leave_it_to_the_others(monkeypatch: pytest.MonkeyPatch) -> None:
-    """One silent drone and two without a gyro in a batch of 60: only those three are replayed step
-    by step, the rest in the one compiled call, and the batch is what numpy predicts for it."""
+def test_a_mixed_batch_is_the_oracles() -> None:
+    """The same batch without the rate blend: every drone as the numpy oracle replays it."""
     rng = np.random.default_rng(13)
-    (compiled, plain), now = _predictors(rng)
+    predictor, oracle = Predictor(quad_model(), COUNT, rate_blend=None), ReplayOracle(quad_model(), COUNT)
+    now = _history(rng, predictor, oracle)
     reading, age_s, rtt_s = _batch(rng)
     slots = np.arange(COUNT, dtype=np.intp)
-    stepped: list[list[int]] = []
-    replay_steps = compiled._replay_steps
-
-    def recording(batch: np.ndarray, *args: object) -> StateBatch:
-        stepped.append(batch.tolist())
-        return replay_steps(batch, *args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(compiled, "_replay_steps", recording)
-    predicted = compiled.predict(slots, reading, age_s, rtt_s, now)
-    assert stepped == [[4, 17, 31]]
-    _assert_same(predicted, plain.predict(slots, reading, age_s, rtt_s, now))
-    stepped.clear()
-    age_s[17] = 0.01  # the silent drone reports again: now only the two without a gyro step
-    compiled.predict(slots, reading, age_s, rtt_s, now)
-    assert stepped == [[4, 31]]
+    predicted = predictor.predict(slots, reading, age_s, rtt_s, now)
+    expected = oracle.predict(slots, reading, age_s, rtt_s, now, predictor.max_horizon_s)
+    for name in STATE_FIELDS:
+        np.testing.assert_allclose(getattr(predicted, name), getattr(expected, name), rtol=1e-9, atol=1e-12)
+    assert np.isnan(predicted.rates_rad_s[[4, 31]]).all()

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from replay_oracle import ReplayOracle
 
 from app.airframes import quad_model
-from app.control import predictor as predictor_module
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
 from app.control.predictor import Predictor
@@ -17,13 +17,6 @@ PERIOD_S = 0.05  # reports at 20 Hz
 COMMAND_S = 0.02  # commands at 50 Hz
 RTT_S = 1.6
 PITCH_TORQUE_N_M = 0.06
-
-
-@pytest.fixture(params=["compiled", "numpy"])
-def replay_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    if request.param == "numpy":
-        monkeypatch.setattr(predictor_module, "compiled_replay", lambda *_: None)
-    return str(request.param)
 
 
 def test_the_gyro_is_taken_as_it_is_up_to_the_knee_and_less_beyond() -> None:
@@ -69,14 +62,12 @@ def _fly(predictor: Predictor, torque_n_m: float, gyro_noise: float,
     return true_rates, blended
 
 
-@pytest.mark.usefixtures("replay_path")
 def test_on_a_long_horizon_the_blend_smooths_the_gyro_noise() -> None:
     truth, blended = _fly(Predictor(quad_model(), 1, history=192), 0.0, gyro_noise=0.005, seconds=10.0)
     error = np.array(blended[20:]) - np.array(truth[20:])
     assert np.sqrt(np.mean(error**2)) < 0.5 * 0.005
 
 
-@pytest.mark.usefixtures("replay_path")
 def test_the_blend_follows_the_rate_the_commands_build_without_lag() -> None:
     """A constant pitch torque: the rate ramps; the model carries the ramp, so the blend is not
     left behind as a plain low-pass of the same gain would be (4 steps of the ramp, 0.1 rad/s)."""
@@ -107,22 +98,23 @@ def test_a_long_gap_or_a_reset_starts_again_from_the_gyro() -> None:
     assert blend(11.05, 0.2)[0].tolist() == pytest.approx([0.2] * 3)
 
 
-def test_the_compiled_and_numpy_carries_agree() -> None:
+def test_the_carry_is_the_oracles_replay() -> None:
+    """The model's rates carried between two send times: the numpy oracle's replay of a drone at rest
+    but for its rates, under the same commands."""
     rng = np.random.default_rng(5)
     count = 200
-    compiled, plain = Predictor(quad_model(), count, history=192), Predictor(quad_model(), count, history=192)
-    plain._compiled = None
-    assert compiled._compiled is not None, "the install did not build app/control/_replay.c"
+    predictor, oracle = Predictor(quad_model(), count, history=192), ReplayOracle(quad_model(), count, 192)
+    slots = np.arange(count, dtype=np.intp)
     now = 0.0
     for _ in range(120):
         now += 0.02 + rng.uniform(-0.004, 0.004)
         motors = rng.uniform(10.0, 90.0, (count, 4))
-        for predictor in (compiled, plain):
-            predictor.record(np.arange(count), now, motors)
-    slots = np.arange(count)
+        predictor.record(slots, now, motors)
+        oracle.record(slots, now, motors)
     rates = rng.normal(0.0, 1.0, (count, 3))
     to_s = now - rng.uniform(0.0, 1.5, count)
     from_s = to_s - rng.uniform(0.0, 0.3, count)
-    expected = plain._carry(slots, rates, from_s, to_s)
-    assert compiled._carry(slots, rates, from_s, to_s) == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    zeros = np.zeros((count, 3))
+    expected = oracle.replay(slots, StateBatch(zeros, zeros, zeros, rates), rates, from_s, to_s).rates_rad_s
+    assert predictor._carry(slots, rates, from_s, to_s) == pytest.approx(expected, rel=1e-9, abs=1e-12)
     assert np.abs(expected - rates).max() > 0.01  # the commands did move the rates
