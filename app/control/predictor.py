@@ -129,8 +129,6 @@ class Predictor:
         """Body rates to start the replay from: the gyro's, else the attitude's change between the
         two latest readings of a drone (over their arrival times), half-blended with the last."""
         rates = reading.rates_rad_s
-        if math.isfinite(float(rates.sum())):  # every drone has a gyro (a finite sum has no NaN or ∞)
-            return rates
         missing = ~rows_finite(rates)
         if not missing.any():
             return rates

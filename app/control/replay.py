@@ -96,6 +96,7 @@ def all_finite(values: FloatArray) -> bool:
 
 @kernel
 def row_of(values: FloatArray, j: int) -> Vector:
+    """Row ``j`` of (n, 3) ``values`` as three numbers."""
     return values[j, 0], values[j, 1], values[j, 2]
 
 
@@ -103,7 +104,7 @@ def row_of(values: FloatArray, j: int) -> Vector:
 def euler_rates(rotation: Vector, body: Vector) -> Vector:
     """Body rates (gyro order: about y, z, x) → rates of yaw, pitch, roll at ``rotation``; pitch
     kept off ±90°."""
-    cp, sp = max(math.cos(rotation[1]), 1e-3), math.sin(rotation[1])
+    cp, sp = nan_max(math.cos(rotation[1]), 1e-3), math.sin(rotation[1])
     cr, sr = math.cos(rotation[2]), math.sin(rotation[2])
     yaw = (cr * body[0] - sr * body[1]) / cp
     return yaw, sr * body[0] + cr * body[1], body[2] - sp * yaw

@@ -50,6 +50,7 @@ def test_the_extrapolation_is_the_oracles() -> None:
                        rng.uniform(-1.6, 6.5, (count, 3)), rng.normal(0.0, 2.0, (count, 3)))
     state.rates_rad_s[::7, 1] = np.nan  # no gyro
     state.rotation_rad[::11, 2] = np.nan
+    state.rotation_rad[::29, 1] = np.nan
     state.rotation_rad[::13, 1] = math.pi / 2
     delay_s = rng.uniform(-0.1, 0.8, count)
     delay_s[::17], delay_s[::19], delay_s[::23] = np.nan, np.inf, -np.inf
