@@ -152,8 +152,9 @@ def test_drones_without_gyro_keep_nan_rates_and_get_derived_ones() -> None:
 def _random_history(rng: np.random.Generator, count: int) -> tuple[Predictor, ReplayOracle, float]:
     """A predictor (no rate blend, horizons up to 0.6 s) and the oracle given the same commands:
     some slots commanded at every tick, others now and then (their heads differ), with jittered send
-    times. (Commands this wild tumble a drone within a second: past that, the last bits of libm's
-    sin and cos, which numpy's need not share, would grow into the result.)"""
+    times; motors within 35–65 %. (Wilder commands tumble a drone within a second, through
+    pitches near ±90° where the Euler rates amplify the last bits of libm's sin and cos, which
+    numpy's need not share, into the result.)"""
     history = 80
     predictor = Predictor(quad_model(), count, history=history, max_horizon_s=0.6, rate_blend=None)
     oracle = ReplayOracle(quad_model(), count, history)
@@ -161,7 +162,7 @@ def _random_history(rng: np.random.Generator, count: int) -> tuple[Predictor, Re
     for tick in range(50):
         now += 0.02 + rng.uniform(-0.004, 0.004)
         slots = np.flatnonzero(rng.random(count) < (1.0 if tick % 3 else 0.6))
-        motors = rng.uniform(10.0, 90.0, (slots.size, 4))
+        motors = rng.uniform(35.0, 65.0, (slots.size, 4))
         predictor.record(slots, now, motors)
         oracle.record(slots, now, motors)
     return predictor, oracle, now
@@ -207,9 +208,9 @@ def test_the_replay_is_the_oracles() -> None:
 def test_the_window_stops_early_only_where_the_history_is_in_order(count: int) -> None:
     """Counting a window's commands stops at the first sent before its start while every command
     was logged in time order — the same window as counting them all; one logged out of order
-    turns the early stop off."""
+    turns the early stop off, and the windows behind it still count every newer command."""
     rng = np.random.default_rng(3)
-    predictor, _, now = _random_history(rng, count)
+    predictor, oracle, now = _random_history(rng, count)
     reading = _reading(rng, count)
     slots = np.arange(count, dtype=np.intp)
     age_s, rtt_s = rng.uniform(0.0, 0.1, count), rng.uniform(0.0, 0.5, count)
@@ -221,8 +222,13 @@ def test_the_window_stops_early_only_where_the_history_is_in_order(count: int) -
         np.testing.assert_array_equal(getattr(quick, name), getattr(full, name))
     assert not np.allclose(quick.position_m, reading.position_m)  # the replay did run
     predictor.commands.in_order = True
-    predictor.record(slots[:1], now - 0.5, np.full((1, 4), 50.0))  # earlier than the newest
+    late, motors = slots[: max(1, count // 2)], np.full((max(1, count // 2), 4), 70.0)
+    predictor.record(late, now - 0.3, motors)  # earlier than the newest: the ring is out of order
+    oracle.record(late, now - 0.3, motors)
     assert not predictor.commands.in_order
+    after = predictor.predict(slots, reading, age_s, rtt_s, now)
+    assert_close(after, oracle.predict(slots, reading, age_s, rtt_s, now, predictor.max_horizon_s))
+    assert not np.allclose(after.position_m[late], quick.position_m[late])
 
 
 def test_the_record_is_the_oracles() -> None:
