@@ -115,7 +115,7 @@ class ReplayOracle:
         accel = np.stack((sy * sr - cy * sp * cr, cp * cr, sy * sp * cr + cy * sr))
         accel *= once[0] / (self.mass_kg * np.maximum(dt, 1e-9))
         accel[1] -= self.gravity_m_s2
-        new_velocity = (accel * dt + velocity) / (1.0 + self.drag_per_kg * dt)
+        new_velocity: FloatArray = (accel * dt + velocity) / (1.0 + self.drag_per_kg * dt)
         position += (velocity + new_velocity) * (0.5 * dt)
         return new_velocity
 
