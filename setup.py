@@ -1,6 +1,5 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
-the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
-(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
+the motor-command batch encoder (protocol/_motors.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's inbox rows (app/control/_inbox.c), the 3D
 view's pass over the drone records (app/view/_gather.c), the engine's handling of a batch of sensor
 reports (app/engine/_ingest.c with ingest_commit.c), and the sendmmsg/recvmmsg shim (app/net/_mmsg.c).
@@ -41,7 +40,6 @@ setup(ext_modules=[
     Extension("protocol._speedups", ["protocol/_speedups.c"], depends=["protocol/reportgrammar.h", REPORT_NUMBERS],
               optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
-    control_module("_replay", SLOTS, "app/control/replaycore.h"),
     control_module("_pidstep", PIDCORE),
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
     Extension("app.control._inbox", ["app/control/_inbox.c"], depends=[REPORT_NUMBERS], optional=True),
