@@ -1,16 +1,13 @@
-"""Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
+"""Build of the compiled modules: the sensor-report parser (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
-whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
-app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
-receiver's recvmmsg call (app/net/_recvmany.c), the 3D view's pass over the drone records
-(app/view/_gather.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
-the engine's handling of a batch of sensor reports (app/engine/_ingest.c with ingest_commit.c), and
-the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
+whole cascade (app/control/_cascade.c), the estimator's fold (app/control/_fold.c), the batch
+sender's sendmmsg call (app/net/_sendmany.c), the batch receiver's recvmmsg call
+(app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c), and the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
-doubles for the PID update and the inbox, the same state to within libm's rounding for the replay,
+doubles for the PID update, the same state to within libm's rounding for the replay,
 the fold and the cascade (the rest of the metadata is in pyproject.toml).
 """
 
@@ -24,10 +21,8 @@ PIDCORE = "app/control/pidcore.h"
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
 #: The checks of a batch's slots, shared by the kernels that take slots.
 SLOTS = "app/control/slots.h"
-#: A sensor report's numbers and the parser the decoder lends the other modules (a capsule).
+#: A sensor report's numbers as the parser reads them.
 REPORT_NUMBERS = "protocol/reportnumbers.h"
-#: Attribute access by slot, shared by the report intake and the 3D view's pass over the records.
-SLOT_ATTR = "app/slotattr.h"
 #: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
 #: modules must round each product as numpy does, or they would not give numpy's doubles.
 NUMPY_ROUNDING = ["-ffp-contract=off"]
@@ -47,15 +42,9 @@ setup(ext_modules=[
     control_module("_fold"),
     control_module("_pidstep", PIDCORE),
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
-    Extension("app.control._inbox", ["app/control/_inbox.c"], depends=[REPORT_NUMBERS], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),
-    Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR, REPORT_NUMBERS], optional=True),
     Extension("app.fleet._outbound", ["app/fleet/_outbound.c"], depends=[SLOTS], optional=True),
     Extension("app.engine._stepinputs", ["app/engine/_stepinputs.c"], depends=[NPMATH, SLOTS],
               libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True),
-    Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
-              depends=["app/engine/ingest.h", SLOT_ATTR, REPORT_NUMBERS], libraries=["m"],
-              extra_compile_args=NUMPY_ROUNDING,
-              optional=True),
 ])

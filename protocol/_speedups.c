@@ -1,36 +1,30 @@
-/* The decoder's compiled fast path for canonical sensor reports (protocol/fastpath.py, SPEC.md §2).
+/* The sensor-report parser (SPEC.md §2): a canonical report — fields in the canonical order (q, e,
+ * b, then the sensors in the table's order) — to numbers, with public API only.
  *
- * decode_report(data) returns the SensorReport that protocol.decode_general would return for a
- * report whose fields come in the canonical order (q, e, b, then the sensors in the table's
- * order), or None for anything else: the caller then tries the Python paths, which decide, and
- * name the error. It never raises on a peer's bytes. The sensor table, the limits and the classes
- * come from Python through configure(), so protocol/sensors.py stays the one table.
+ * report_values(data) gives a report's values for protocol/fastpath.py to build its SensorReport
+ * from, or None for anything else: the caller then tries the Python paths, which decide, and name
+ * the error. parse_reports() writes a batch's rows of numbers (protocol/reportnumbers.py's layout)
+ * for the server's report intake. Neither raises on a peer's bytes. The sensor table and the
+ * limits come from Python through configure(), so protocol/sensors.py stays the one table.
  *
  * Numbers follow the grammar -?DIGIT+("."DIGIT+)?; the integer fields (q, e, b) take digits only.
  * Sensor values are converted exactly as Python's float() converts them (parse_number, in
- * reportgrammar.h), so the values are bit-identical to the Python paths'.
- *
- * The parse itself (parse_report: a report's numbers, no objects) is lent to the other compiled
- * modules through the capsule `report_parser` (reportnumbers.h); decode_report builds its
- * SensorReport from those numbers, and report_numbers(data) shows them to the tests. */
+ * reportgrammar.h), so the values are bit-identical to the Python paths'. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <string.h>
-#include <structmember.h>
 
 #include "reportgrammar.h"
 #include "reportnumbers.h"
 
 #define MAX_SENSORS REPORT_MAX_SENSORS
 #define MAX_ARITY REPORT_MAX_ARITY
-#define MAX_FIELD 32
 
 typedef struct {
     char letter;
-    char field[MAX_FIELD];       /* the SensorReport field */
     int arities_mask;            /* bit n set: n values allowed */
-    int scalar;                  /* one value stored as a float, not a tuple */
+    int scalar;                  /* one value held as a float, not a tuple */
     double low[MAX_ARITY], high[MAX_ARITY];
 } Sensor;
 
@@ -38,11 +32,9 @@ static Sensor sensors[MAX_SENSORS];
 static int sensor_count = 0;
 static unsigned long long max_seq = 0, max_held_ms = 0, max_battery = 0;
 static Py_ssize_t max_bytes = 0;
-static PyTypeObject *report_type = NULL, *echo_type = NULL;
-/* Byte offsets of the slots inside a SensorReport and an Echo (read from their member descriptors). */
-static Py_ssize_t sensor_offset[MAX_SENSORS];
-static Py_ssize_t seq_offset, echo_offset, battery_offset, command_seq_offset, held_ms_offset;
-#define SLOT(object, offset) (*(PyObject **)((char *)(object) + (offset)))
+/* A row's layout: the four integer fields, then each sensor's values in its largest arity's columns. */
+static int column_start[MAX_SENSORS], column_width[MAX_SENSORS];
+static Py_ssize_t row_width = 0;
 
 /* After a value: the next is another value of the same field ('/'), or the field ended. */
 static int another_value(Cursor *c)
@@ -141,10 +133,10 @@ static int parse_sensors(Cursor *c, Parsed *parsed)
     }
 }
 
-/* The parser lent through the capsule (reportnumbers.h): a canonical report's numbers, or 0. */
-static int parse_report(const char *data, Py_ssize_t size, ReportNumbers *out)
+/* A canonical report's numbers into *out, or 0 (anything else, or before configure()). */
+static int parse_report(const char *data, Py_ssize_t size, Parsed *out)
 {
-    if (report_type == NULL || size < 2 || size > max_bytes || data[0] != 'S')
+    if (sensor_count == 0 || size < 2 || size > max_bytes || data[0] != 'S')
         return 0;
     Cursor cursor = {data + 1, data + size};
     memset(out->counts, 0, sizeof(out->counts));
@@ -152,150 +144,105 @@ static int parse_report(const char *data, Py_ssize_t size, ReportNumbers *out)
     return parse_meta(&cursor, out) && parse_sensors(&cursor, out);
 }
 
-static int sensor_index(const char *field)
-{
-    for (int i = 0; i < sensor_count; i++)
-        if (strcmp(sensors[i].field, field) == 0)
-            return i;
-    return -1;
-}
-
-static const ReportParser report_parser = {parse_report, sensor_index};
-
-static PyObject *make_echo(const Parsed *parsed)
-{
-    PyObject *command_seq = PyLong_FromLongLong(parsed->echo_seq);
-    PyObject *held_ms = PyLong_FromLongLong(parsed->held_ms);
-    PyObject *echo = command_seq && held_ms ? echo_type->tp_alloc(echo_type, 0) : NULL;
-    if (echo == NULL) {
-        Py_XDECREF(command_seq);
-        Py_XDECREF(held_ms);
-        return NULL;
-    }
-    SLOT(echo, command_seq_offset) = command_seq;
-    SLOT(echo, held_ms_offset) = held_ms;
-    return echo;
-}
-
 static PyObject *optional_int(long long value)
 {
     if (value < 0)
-        return Py_NewRef(Py_None);
+        Py_RETURN_NONE;
     return PyLong_FromLongLong(value);
 }
 
-/* The frozen SensorReport of a parsed report: allocated and its slots written directly, as the
- * dataclass's own __init__ would leave them (its frozen __setattr__ is for Python code). */
-static PyObject *make_report(const Parsed *parsed)
-{
-    PyObject *seq = optional_int(parsed->seq), *battery = optional_int(parsed->battery);
-    PyObject *echo = parsed->echo_seq >= 0 ? make_echo(parsed) : Py_NewRef(Py_None);
-    PyObject *values[MAX_SENSORS] = {NULL};
-    int made = seq && battery && echo;
-    for (int i = 0; made && i < sensor_count; i++) {
-        values[i] = parsed->counts[i] ? values_object(&sensors[i], parsed->values[i], parsed->counts[i])
-                                      : Py_NewRef(Py_None);
-        made = values[i] != NULL;
-    }
-    PyObject *report = made ? report_type->tp_alloc(report_type, 0) : NULL;
-    if (report == NULL) {
-        Py_XDECREF(seq);
-        Py_XDECREF(battery);
-        Py_XDECREF(echo);
-        for (int i = 0; i < sensor_count; i++)
-            Py_XDECREF(values[i]);
-        return NULL;
-    }
-    for (int i = 0; i < sensor_count; i++)
-        SLOT(report, sensor_offset[i]) = values[i];
-    SLOT(report, seq_offset) = seq;
-    SLOT(report, battery_offset) = battery;
-    SLOT(report, echo_offset) = echo;
-    return report;
-}
-
-static PyObject *decode_report(PyObject *module, PyObject *data)
-{
-    if (report_type == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "protocol._speedups is not configured");
-        return NULL;
-    }
-    Parsed parsed;
-    if (!PyBytes_CheckExact(data) || !parse_report(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &parsed))
-        Py_RETURN_NONE;
-    return make_report(&parsed);
-}
-
-/* report_field(data, index): sensor `index`'s values in a canonical report, as its SensorReport
- * holds them (a float or a tuple), or None where it lacks the sensor; a ValueError for anything
- * that is not a canonical report (the engine keeps only those as datagrams). */
-static PyObject *report_field(PyObject *module, PyObject *args)
-{
-    Py_buffer data;
-    int index;
-    if (!PyArg_ParseTuple(args, "y*i", &data, &index))
-        return NULL;
-    Parsed parsed;
-    int parsed_ok = parse_report(data.buf, data.len, &parsed);
-    PyBuffer_Release(&data);
-    if (!parsed_ok || index < 0 || index >= sensor_count) {
-        PyErr_SetString(PyExc_ValueError, "report_field: not a canonical sensor report, or no such sensor");
-        return NULL;
-    }
-    if (!parsed.counts[index])
-        Py_RETURN_NONE;
-    return values_object(&sensors[index], parsed.values[index], parsed.counts[index]);
-}
-
-/* report_numbers(data): the parser's numbers, for the tests — None, or (seq, echo_seq, held_ms,
- * battery, sensors) with -1 for an absent integer and per sensor a tuple of its values or None. */
-static PyObject *report_numbers(PyObject *module, PyObject *data)
+/* report_values(data): None where `data` is not a canonical report (the Python paths decide), else
+ * (seq, echo_seq, held_ms, battery_pct, *sensors): None for what is absent, each sensor's values
+ * as its SensorReport field holds them (a float for a one-value sensor, else a tuple). */
+static PyObject *report_values(PyObject *module, PyObject *data)
 {
     Parsed parsed;
-    if (!PyBytes_CheckExact(data) || !parse_report(PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data), &parsed))
+    char *buffer;
+    Py_ssize_t size;
+    if (!PyBytes_Check(data) || PyBytes_AsStringAndSize(data, &buffer, &size) < 0
+        || !parse_report(buffer, size, &parsed))
         Py_RETURN_NONE;
-    PyObject *sensors_out = PyTuple_New(sensor_count);
-    for (int i = 0; sensors_out != NULL && i < sensor_count; i++) {
-        Sensor as_tuple = sensors[i];
-        as_tuple.scalar = 0;
-        PyObject *item = parsed.counts[i] ? values_object(&as_tuple, parsed.values[i], parsed.counts[i])
-                                          : Py_NewRef(Py_None);
-        if (item == NULL)
-            Py_CLEAR(sensors_out);
+    PyObject *out = PyTuple_New(4 + sensor_count);
+    if (out == NULL)
+        return NULL;
+    long long ints[4] = {parsed.seq, parsed.echo_seq, parsed.held_ms, parsed.battery};
+    for (int i = 0; i < 4 + sensor_count; i++) {
+        PyObject *item;
+        if (i < 4)
+            item = optional_int(ints[i]);
+        else if (parsed.counts[i - 4])
+            item = values_object(&sensors[i - 4], parsed.values[i - 4], parsed.counts[i - 4]);
         else
-            PyTuple_SET_ITEM(sensors_out, i, item);
+            item = Py_NewRef(Py_None);
+        if (item == NULL) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        PyTuple_SetItem(out, i, item);
     }
-    if (sensors_out == NULL)
-        return NULL;
-    return Py_BuildValue("LLLLN", parsed.seq, parsed.echo_seq, parsed.held_ms, parsed.battery, sensors_out);
+    return out;
 }
 
-/* The byte offset of slot `name` of `type` (a __slots__ class), or -1 with an error set. */
-static Py_ssize_t slot_offset(PyTypeObject *type, const char *name)
+/* One datagram's row (reportnumbers.py's layout) and its mask: the sensors it carries, or -1. */
+static long long write_row(PyObject *data, double *row)
 {
-    PyObject *descriptor = PyDict_GetItemString(type->tp_dict, name);
-    if (descriptor == NULL || !PyObject_TypeCheck(descriptor, &PyMemberDescr_Type)
-        || ((PyMemberDescrObject *)descriptor)->d_member->type != T_OBJECT_EX) {
-        PyErr_Format(PyExc_TypeError, "%s.%s is not an object slot", type->tp_name, name);
+    Parsed parsed;
+    char *buffer;
+    Py_ssize_t size;
+    if (!PyBytes_Check(data) || PyBytes_AsStringAndSize(data, &buffer, &size) < 0
+        || !parse_report(buffer, size, &parsed))
         return -1;
+    row[0] = (double)parsed.seq, row[1] = (double)parsed.echo_seq;
+    row[2] = (double)parsed.held_ms, row[3] = (double)parsed.battery;
+    long long mask = 0;
+    for (int s = 0; s < sensor_count; s++) {
+        double *values = row + column_start[s];
+        for (int v = 0; v < column_width[s]; v++)
+            values[v] = v < parsed.counts[s] ? parsed.values[s][v] : Py_NAN;
+        if (parsed.counts[s])
+            mask |= 1LL << s;
     }
-    return ((PyMemberDescrObject *)descriptor)->d_member->offset;
+    return mask;
 }
 
-static int read_sensor(PyObject *row, Sensor *sensor, Py_ssize_t *offset)
+/* parse_reports(datagrams, start, numbers, masks): row i of `numbers` (a writable float64 buffer of
+ * len(datagrams) rows of report_width() values) and masks[i] (int64) for every i from `start`. */
+static PyObject *parse_reports(PyObject *module, PyObject *args)
 {
-    const char *letter, *field;
+    PyObject *datagrams;
+    Py_ssize_t start;
+    Py_buffer numbers, masks;
+    if (!PyArg_ParseTuple(args, "O!nw*w*", &PyList_Type, &datagrams, &start, &numbers, &masks))
+        return NULL;
+    Py_ssize_t count = PyList_Size(datagrams);
+    PyObject *result = NULL;
+    if (start < 0 || numbers.len < count * row_width * (Py_ssize_t)sizeof(double)
+        || masks.len < count * (Py_ssize_t)sizeof(long long))
+        PyErr_SetString(PyExc_ValueError, "parse_reports: the buffers are too small for the datagrams");
+    else {
+        for (Py_ssize_t i = start; i < count; i++)
+            ((long long *)masks.buf)[i] = write_row(PyList_GetItem(datagrams, i),
+                                                    (double *)numbers.buf + i * row_width);
+        result = Py_NewRef(Py_None);
+    }
+    PyBuffer_Release(&numbers);
+    PyBuffer_Release(&masks);
+    return result;
+}
+
+static PyObject *report_width(PyObject *module, PyObject *unused)
+{
+    return PyLong_FromSsize_t(row_width);
+}
+
+static int read_sensor(PyObject *row, Sensor *sensor)
+{
+    const char *letter;
     PyObject *arities, *bounds;
     int scalar;
-    if (!PyArg_ParseTuple(row, "ssO!O!p", &letter, &field, &PyTuple_Type, &arities, &PyTuple_Type,
-                          &bounds, &scalar))
+    if (!PyArg_ParseTuple(row, "sO!O!p", &letter, &PyTuple_Type, &arities, &PyTuple_Type, &bounds, &scalar))
         return -1;
     sensor->letter = letter[0];
-    if (strlen(field) >= MAX_FIELD) {
-        PyErr_SetString(PyExc_ValueError, "a sensor field name is too long");
-        return -1;
-    }
-    strcpy(sensor->field, field);
     sensor->scalar = scalar;
     sensor->arities_mask = 0;
     for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(arities); i++) {
@@ -312,66 +259,51 @@ static int read_sensor(PyObject *row, Sensor *sensor, Py_ssize_t *offset)
     for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(bounds) && i < MAX_ARITY; i++)
         if (!PyArg_ParseTuple(PyTuple_GET_ITEM(bounds, i), "dd", &sensor->low[i], &sensor->high[i]))
             return -1;
-    *offset = slot_offset(report_type, field);
-    return *offset < 0 ? -1 : 0;
+    return 0;
 }
 
-/* configure(table, limits, report_class, echo_class): table rows are (letter, field, arities,
- * bounds, scalar) in canonical order; limits are (max_datagram_bytes, max_seq, max_held_ms,
- * max_battery_pct). */
+/* configure(table, limits): table rows are (letter, arities, bounds, scalar) in canonical order;
+ * limits are (max_datagram_bytes, max_seq, max_held_ms, max_battery_pct). */
 static PyObject *configure(PyObject *module, PyObject *args)
 {
     PyObject *table;
-    PyTypeObject *report, *echo;
-    if (!PyArg_ParseTuple(args, "O!(nKKK)O!O!", &PyTuple_Type, &table, &max_bytes, &max_seq, &max_held_ms,
-                          &max_battery, &PyType_Type, &report, &PyType_Type, &echo))
+    if (!PyArg_ParseTuple(args, "O!(nKKK)", &PyTuple_Type, &table, &max_bytes, &max_seq, &max_held_ms,
+                          &max_battery))
         return NULL;
     if (PyTuple_GET_SIZE(table) > MAX_SENSORS) {
         PyErr_SetString(PyExc_ValueError, "too many sensors");
         return NULL;
     }
-    Py_INCREF(report);
-    Py_INCREF(echo);
-    Py_XSETREF(report_type, report);
-    Py_XSETREF(echo_type, echo);
     sensor_count = 0;
-    for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(table); i++)
-        if (read_sensor(PyTuple_GET_ITEM(table, i), &sensors[i], &sensor_offset[i]) < 0)
+    int start = 4;
+    for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(table); i++) {
+        if (read_sensor(PyTuple_GET_ITEM(table, i), &sensors[i]) < 0)
             return NULL;
-    if ((seq_offset = slot_offset(report, "seq")) < 0 || (echo_offset = slot_offset(report, "echo")) < 0
-        || (battery_offset = slot_offset(report, "battery_pct")) < 0
-        || (command_seq_offset = slot_offset(echo, "command_seq")) < 0
-        || (held_ms_offset = slot_offset(echo, "held_ms")) < 0)
-        return NULL;
+        int width = 0;
+        for (int arity = 1; arity <= MAX_ARITY; arity++)
+            if (sensors[i].arities_mask & (1 << arity))
+                width = arity;
+        column_start[i] = start, column_width[i] = width;
+        start += width;
+    }
+    row_width = start;
     sensor_count = (int)PyTuple_GET_SIZE(table);
     Py_RETURN_NONE;
 }
 
-
 static PyMethodDef methods[] = {
-    {"decode_report", decode_report, METH_O,
-     "The SensorReport of a canonical report, or None to leave it to the Python paths."},
-    {"configure", configure, METH_VARARGS, "Give the sensor table, the limits and the classes."},
-    {"report_numbers", report_numbers, METH_O, "A canonical report's numbers, as the lent parser reads."},
-    {"report_field", report_field, METH_VARARGS, "One sensor's values in a canonical report, or None."},
+    {"configure", configure, METH_VARARGS, "Give the sensor table and the limits."},
+    {"report_values", report_values, METH_O, "A canonical report's values, or None."},
+    {"parse_reports", parse_reports, METH_VARARGS, "A batch of datagrams' rows of numbers and masks."},
+    {"report_width", report_width, METH_NOARGS, "The numbers in a row of parse_reports."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module_def = {
-    PyModuleDef_HEAD_INIT, "protocol._speedups", "Compiled fast path of the sensor-report decoder.",
-    -1, methods,
+    PyModuleDef_HEAD_INIT, "protocol._speedups", "The sensor-report parser, to numbers.", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__speedups(void)
 {
-    PyObject *module = PyModule_Create(&module_def);
-    PyObject *capsule = NULL;
-    if (module != NULL)
-        capsule = PyCapsule_New((void *)&report_parser, REPORT_PARSER_CAPSULE, NULL);
-    if (capsule == NULL || PyModule_AddObject(module, "report_parser", capsule) < 0) {
-        Py_XDECREF(capsule);
-        Py_XDECREF(module);
-        return NULL;
-    }
-    return module;
+    return PyModule_Create(&module_def);
 }

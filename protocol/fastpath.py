@@ -260,61 +260,53 @@ def compiled_module(name: str) -> ModuleType | None:
 
 
 @functools.cache
-def _speedups() -> ModuleType | None:
-    """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
-    ``None`` where the install could not build it (no C compiler) or it would not fit them."""
-    module = compiled_module("protocol._speedups")
-    if module is None:
+def report_parser() -> ModuleType | None:
+    """``protocol._speedups`` (the C report parser) configured with this package's sensor table and
+    limits, or ``None`` where the install could not build it (no C compiler)."""
+    try:
+        module = importlib.import_module("protocol._speedups")
+    except ImportError:
         return None
-    meta = ("seq", "echo", "battery_pct")
-    if set(SensorReport.__slots__) != {spec.field for spec in SENSORS} | set(meta):
-        return None  # it fills exactly these slots
-    if tuple(Echo.__slots__) != ("command_seq", "held_ms"):
-        return None
-    table = tuple(
-        (spec.letter, spec.field, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS
-    )
-    limits = (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT)
-    module.configure(table, limits, SensorReport, Echo)
+    table = tuple((spec.letter, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS)
+    module.configure(table, (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT))
     return module
 
 
+def _report_of(values: tuple[Any, ...]) -> SensorReport:
+    """The :class:`SensorReport` of the C parser's ``report_values`` (see :class:`_ReportDraft`)."""
+    seq, echo_seq, held_ms, battery_pct, *sensors = values
+    report: Any = _ReportDraft()
+    for field, value in zip(_SENSOR_FIELDS, sensors, strict=True):
+        setattr(report, field, value)
+    report.seq, report.battery_pct = seq, battery_pct
+    if echo_seq is None:
+        report.echo = None
+    else:
+        echo: Any = _EchoDraft()
+        echo.command_seq, echo.held_ms = echo_seq, held_ms
+        echo.__class__ = Echo
+        report.echo = echo
+    report.__class__ = SensorReport
+    return cast(SensorReport, report)
+
+
+_SENSOR_FIELDS = tuple(spec.field for spec in SENSORS)
+
+
 def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
-    """The compiled twin of :func:`decode_report_fast` (``protocol/_speedups.c``); ``None`` where it
-    was not built: the Python paths then decode the same reports, several times slower."""
-    module = _speedups()
-    return module.decode_report if module is not None else None
-
-
-@functools.cache
-def _sensor_index() -> dict[str, int]:
-    return {spec.field: index for index, spec in enumerate(SENSORS)}
-
-
-def report_field(data: bytes, name: str) -> float | tuple[float, ...] | None:
-    """Field ``name`` of the canonical report ``data`` (a datagram the compiled decoder decodes), as
-    its :class:`SensorReport` holds it — without building the report; None for a field it lacks or
-    one that is not a sensor's. Decoded in full where the module is not built."""
-    index = _sensor_index().get(name)
-    if index is None:
-        return None
-    module = _speedups()
+    """The report of a canonical datagram from the C parser's numbers (``protocol/_speedups.c``),
+    None for anything else; ``None`` where the parser was not built: the Python paths then decode
+    the same reports, slower."""
+    module = report_parser()
     if module is None:
-        return cast(float | tuple[float, ...] | None, getattr(as_report(data), name))
-    values: float | tuple[float, ...] | None = module.report_field(data, index)
-    return values
+        return None
+    values_of = module.report_values
 
+    def decode(data: bytes) -> SensorReport | None:
+        values = values_of(data)
+        return _report_of(values) if values is not None else None
 
-def as_report(kept: SensorReport | bytes) -> SensorReport:
-    """A report kept as it came — its datagram, a canonical report, as the engine's compiled intake
-    keeps them — or already decoded, as a :class:`SensorReport`."""
-    if not isinstance(kept, bytes):
-        return kept
-    compiled = compiled_report_decoder()
-    report = compiled(kept) if compiled is not None else decode_report_fast(kept)
-    if report is None:
-        raise ValueError("not a canonical sensor report")
-    return report
+    return decode
 
 
 #: ``(motors, seqs, rows, columns, tie_margin)``: C-contiguous float64 and int64 buffers.

@@ -36,24 +36,24 @@ from app.control.frames import (
     wrap_angle,
 )
 from app.control.inbox import (
+    BARO_EXPONENT,
+    BARO_SCALE_M,
     IN_ACCEL,
     IN_GYRO,
     IN_POSITION,
     IN_ROTATION,
     IN_SEQ,
     IN_TIME,
-    Entry,
+    IN_WIDTH,
     compiled_fold,
-    inbox_rows,
+    geo_array,
+    post_report,
 )
 from protocol import SensorReport
-from protocol.link import SENSOR_HZ, seq_delta
+from protocol.link import SENSOR_HZ
+from protocol.reportnumbers import REPORT_WIDTH, numbers_of
 
 FloatArray = NDArray[np.float64]
-
-#: Standard atmosphere: h = 44330.77 m · (1 − (p / 1 atm)^0.190263).
-_BARO_SCALE_M = 44330.77
-_BARO_EXPONENT = 0.190263
 
 
 #: WGS-84 semi-major axis and first eccentricity squared.
@@ -94,7 +94,7 @@ class EstimatorSettings:
 
 def baro_altitude_m(pressure_atm: float) -> float:
     """Altitude above mean sea level of a static pressure, standard atmosphere."""
-    return float(_BARO_SCALE_M * (1.0 - max(pressure_atm, 1e-6) ** _BARO_EXPONENT))
+    return float(BARO_SCALE_M * (1.0 - max(pressure_atm, 1e-6) ** BARO_EXPONENT))
 
 
 def gps_to_world(origin: GeoOrigin, latitude_deg: float, longitude_deg: float) -> tuple[float, float]:
@@ -131,9 +131,15 @@ class FleetEstimator:
     def __init__(self, capacity: int, settings: EstimatorSettings | None = None) -> None:
         self.settings = settings if settings is not None else EstimatorSettings()
         self._m = np.full((0, _WIDTH), np.nan)
-        #: Per slot heard from since the last fold, its newest report and when it arrived.
-        self._inbox: dict[int, Entry] = {}
-        self._newest_seq: list[int | None] = []
+        #: The inbox (see :mod:`app.control.inbox`): per slot, whether a report waits for the fold,
+        #: its row of numbers, and the newest sequence number seen (−1: none).
+        self.inbox_pending = np.zeros(0, dtype=bool)
+        self.inbox_rows = np.zeros((0, IN_WIDTH))
+        self.newest_seq = np.zeros(0, dtype=np.int64)
+        origin = self.settings.origin
+        #: The geographic origin as the inbox's kernel reads it.
+        self.geo = geo_array(origin.latitude_deg, origin.longitude_deg, origin.altitude_m,
+                             origin.metres_per_degree())
         self.grow(capacity)
 
     @property
@@ -148,7 +154,11 @@ class FleetEstimator:
         grown = np.full((capacity, _WIDTH), np.nan)
         grown[:old] = self._m
         self._m = grown
-        self._newest_seq.extend([None] * (capacity - old))
+        for name in ("inbox_pending", "inbox_rows", "newest_seq"):
+            array = getattr(self, name)
+            wider = np.zeros((capacity, *array.shape[1:]), dtype=array.dtype)
+            wider[:old] = array
+            setattr(self, name, wider)
         for slot in range(old, capacity):
             self.reset(slot)
 
@@ -160,48 +170,25 @@ class FleetEstimator:
         row[_GYRO_BIAS] = 0.0
         row[_BIAS_SAMPLES] = 0.0
         row[_PERIOD] = self.settings.report_period_s
-        self._inbox.pop(slot, None)
-        self._newest_seq[slot] = None
+        self.inbox_pending[slot] = False
+        self.newest_seq[slot] = -1
 
     def update(self, slot: int, now_s: float, report: SensorReport) -> bool:
         """Record one report received at ``now_s``; False (ignored) if it is not newer than the
-        newest one seen for the slot."""
-        seq = report.seq
-        if seq is not None:
-            newest = self._newest_seq[slot]
-            if newest is not None and seq_delta(seq, newest) <= 0:
-                return False
-            self._newest_seq[slot] = seq
-        self._inbox[slot] = (report, now_s)
-        return True
-
-    def intake(self) -> tuple[list[int | None], dict[int, Entry]]:
-        """What :meth:`update` writes: each slot's newest sequence number and the inbox (a new
-        dict after each fold: ask again then)."""
-        return self._newest_seq, self._inbox
-
-    def _position_of(self, report: SensorReport) -> tuple[float, float, float] | None:
-        """``T``; else what GPS and barometer give (NaN for what this report does not tell)."""
-        if report.position_m is not None:
-            return report.position_m
-        gps = report.gps
-        origin = self.settings.origin
-        x = z = y = math.nan
-        if gps is not None and len(gps) >= 2:
-            x, z = gps_to_world(origin, gps[0], gps[1])
-            if len(gps) >= 3:
-                y = gps[2] - origin.altitude_m
-        if report.baro_atm is not None and report.baro_atm > 0:
-            y = baro_altitude_m(report.baro_atm) - origin.altitude_m
-        return (x, y, z)
+        newest one seen for the slot (the engine posts its reports' numbers itself)."""
+        numbers = np.empty(REPORT_WIDTH)
+        mask = numbers_of(report, numbers)
+        return bool(post_report(self.inbox_pending, self.inbox_rows, self.newest_seq, slot, numbers, mask,
+                                float(now_s), self.geo))
 
     def _take_inbox(self) -> tuple[NDArray[np.intp], FloatArray] | None:
-        """The slots heard from since the last fold and their reports (n, ``IN_WIDTH``)."""
-        inbox = self._inbox
-        if not inbox:
+        """The slots heard from since the last fold and their reports' rows (n, ``IN_WIDTH``)."""
+        pending = self.inbox_pending
+        if not pending.any():
             return None
-        self._inbox = {}
-        return inbox_rows(inbox, self._position_of)
+        slots = np.flatnonzero(pending)
+        pending[slots] = False
+        return slots, self.inbox_rows[slots]
 
     def _fold_pending(self) -> None:
         taken = self._take_inbox()

@@ -1,11 +1,9 @@
-"""The estimator's inbox as numbers: the newest report of each slot heard from since the last fold.
+"""The estimator's inbox as arrays: per slot, the numbers of its newest report since the last fold.
 
-:meth:`~app.control.estimator.FleetEstimator.update` only keeps ``(report, arrival_s)`` per slot
-(the engine's compiled intake keeps the report as its datagram, a canonical report, which the rows
-read as the report it is); the fold turns them all into rows of :data:`IN_WIDTH` numbers at once
-(:func:`inbox_rows`) — in C where the install built ``app/control/_inbox.c``, else in Python,
-the same rows — and folds the rows into the slots' state, in C where the install built
-``app/control/_fold.c`` (:func:`compiled_fold`), else with the estimator's numpy.
+The engine's report intake (:mod:`app.engine.ingest`) posts each report it takes with
+:func:`post_report`, a compiled kernel, into three arrays the estimator owns: a pending flag, a
+row of :data:`IN_WIDTH` numbers and the newest sequence number of each slot. The fold takes the
+pending rows at once (:meth:`~app.control.estimator.FleetEstimator._take_inbox`).
 """
 
 from __future__ import annotations
@@ -13,90 +11,116 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.control.frames import c_floats, c_slots
-from protocol import SensorReport
-from protocol.fastpath import as_report, compiled_module
-
-if TYPE_CHECKING:
-    from app.control.estimator import EstimatorSettings
+from app.jit import kernel
+from protocol.fastpath import compiled_module
+from protocol.link import SEQ_MODULUS
+from protocol.reportnumbers import SEQ, SENSOR_COLUMNS, SENSOR_FIELDS
 
 FloatArray = NDArray[np.float64]
-#: A report — or, from the engine's compiled intake, its datagram (a canonical report) — and its arrival.
-Entry = tuple[SensorReport | bytes, float]
 #: Columns of a row: position, rotation, gyro, accel (NaN where absent), arrival, sequence number.
 IN_POSITION, IN_ROTATION, IN_GYRO, IN_ACCEL = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 IN_TIME, IN_SEQ = 12, 13
 IN_WIDTH = 14
-_NAN3 = (math.nan, math.nan, math.nan)
-PositionOf = Callable[[SensorReport], tuple[float, float, float] | None]
+#: Standard atmosphere: h = 44330.77 m · (1 − (p / 1 atm)^0.190263).
+BARO_SCALE_M = 44330.77
+BARO_EXPONENT = 0.190263
+#: Where the geographic origin is, as :func:`post_report` takes it (see :func:`geo_array`).
+GEO_LATITUDE_DEG, GEO_LONGITUDE_DEG, GEO_ALTITUDE_M, GEO_NORTH_M_PER_DEG, GEO_EAST_M_PER_DEG = 0, 1, 2, 3, 4
+_HALF_SEQ = SEQ_MODULUS // 2
 
 
-FillInbox = Callable[[dict[int, Entry], NDArray[np.intp], FloatArray], list[int]]
+def _sensor(field: str) -> tuple[int, int, int]:
+    """A sensor's bit in a report's mask and its first column in the report's numbers."""
+    index = SENSOR_FIELDS.index(field)
+    return index, 1 << index, SENSOR_COLUMNS[index][0]
 
 
-@functools.cache
-def _compiled_inbox() -> FillInbox | None:
-    module = compiled_module("app.control._inbox")
-    return cast(FillInbox, module.fill_inbox) if module is not None else None
+_, _T_BIT, _T = _sensor("position_m")
+_, _GPS_BIT, _GPS = _sensor("gps")
+_, _BARO_BIT, _BARO = _sensor("baro_atm")
+_R, _G, _A = (_sensor(field)[2] for field in ("rotation_rad", "gyro_rad_s", "accel_m_s2"))
 
 
-def inbox_rows(inbox: dict[int, Entry], position_of: PositionOf) -> tuple[NDArray[np.intp], FloatArray]:
-    """The slots of the estimator's ``inbox`` and one row per entry, in the dict's order; a report
-    without ``T`` gets its position from ``position_of`` (GPS and barometer). In one C call where
-    the install built it (no lists of keys and entries)."""
-    count = len(inbox)
-    slots, rows = np.empty(count, dtype=np.intp), np.empty((count, IN_WIDTH))
-    fill = _compiled_inbox()
-    if fill is None:
-        slots[:] = list(inbox)
-        return slots, report_rows_python(list(inbox.values()), position_of, rows)
-    for row in fill(inbox, slots, rows):
-        position = position_of(as_report(inbox[int(slots[row])][0]))
-        rows[row, IN_POSITION] = position if position is not None else _NAN3
-    return slots, rows
+def geo_array(latitude_deg: float, longitude_deg: float, altitude_m: float,
+              metres_per_degree: tuple[float, float]) -> FloatArray:
+    """The origin's numbers :func:`post_report` reads (north and east metres per degree)."""
+    return np.array([latitude_deg, longitude_deg, altitude_m, *metres_per_degree])
 
 
-def report_rows_python(entries: list[Entry], position_of: PositionOf, rows: FloatArray) -> FloatArray:
-    """The rows of :func:`inbox_rows` for a list of entries, in Python, into ``rows``."""
-    for row, (kept, arrival_s) in enumerate(entries):
-        report = as_report(kept)
-        position = report.position_m if report.position_m is not None else position_of(report)
-        rows[row] = (
-            *(position if position is not None else _NAN3),
-            *(report.rotation_rad if report.rotation_rad is not None else _NAN3),
-            *(report.gyro_rad_s if report.gyro_rad_s is not None else _NAN3),
-            *(report.accel_m_s2 if report.accel_m_s2 is not None else _NAN3),
-            arrival_s,
-            math.nan if report.seq is None else report.seq,
-        )
-    return rows
+@kernel
+def baro_altitude_of(pressure_atm: float) -> float:
+    """Altitude above mean sea level of a static pressure, standard atmosphere."""
+    return BARO_SCALE_M * (1.0 - max(pressure_atm, 1e-6) ** BARO_EXPONENT)
+
+
+@kernel
+def position_of(numbers: FloatArray, mask: int, geo: FloatArray, row: FloatArray) -> None:
+    """``T`` into ``row[0:3]``; else what GPS (flat earth around the origin, north = −Z, east = +X)
+    and barometer give, NaN for what the report does not tell."""
+    if mask & _T_BIT:
+        for axis in range(3):
+            row[axis] = numbers[_T + axis]
+        return
+    x = y = z = math.nan
+    if mask & _GPS_BIT:
+        x = (numbers[_GPS + 1] - geo[GEO_LONGITUDE_DEG]) * geo[GEO_EAST_M_PER_DEG]
+        z = -(numbers[_GPS] - geo[GEO_LATITUDE_DEG]) * geo[GEO_NORTH_M_PER_DEG]
+        if not math.isnan(numbers[_GPS + 2]):
+            y = numbers[_GPS + 2] - geo[GEO_ALTITUDE_M]
+    if mask & _BARO_BIT and numbers[_BARO] > 0:
+        y = baro_altitude_of(numbers[_BARO]) - geo[GEO_ALTITUDE_M]
+    row[0], row[1], row[2] = x, y, z
+
+
+@kernel
+def post_report(pending: NDArray[np.bool_], rows: FloatArray, newest_seq: NDArray[np.int64], slot: int,
+                numbers: FloatArray, mask: int, now_s: float, geo: FloatArray) -> bool:
+    """Post one report's ``numbers`` (:mod:`protocol.reportnumbers`) that arrived at ``now_s`` to
+    ``slot``'s inbox; False (ignored) where its sequence number is not newer than the slot's newest."""
+    seq = numbers[SEQ]
+    if seq >= 0:
+        newest = newest_seq[slot]
+        delta = (np.int64(seq) - newest) % SEQ_MODULUS
+        if newest >= 0 and (delta == 0 or delta >= _HALF_SEQ):
+            return False
+        newest_seq[slot] = np.int64(seq)
+    row = rows[slot]
+    position_of(numbers, mask, geo, row)
+    for axis in range(3):
+        row[3 + axis] = numbers[_R + axis]
+        row[6 + axis] = numbers[_G + axis]
+        row[9 + axis] = numbers[_A + axis]
+    row[IN_TIME] = now_s
+    row[IN_SEQ] = seq if seq >= 0 else math.nan
+    pending[slot] = True
+    return True
 
 
 #: ``fold(state, slots, rows, settings)``: see :func:`compiled_fold`.
-Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, "EstimatorSettings"], None]
+Fold = Callable[[FloatArray, NDArray[np.intp], FloatArray, Any], None]
 
 
 @functools.cache
 def compiled_fold() -> Fold | None:
-    """``fold(state, slots, rows, settings)``: fold each row (:func:`inbox_rows`) into the row of
-    ``state`` (capacity, 34) of its slot, in place — what the estimator's numpy fold computes, to
-    within libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
+    """``fold(state, slots, rows, settings)``: fold each row of the inbox into the row of ``state``
+    (capacity, 34) of its slot, in place — what the estimator's numpy fold computes, to within
+    libm's rounding of the trigonometric functions. ``None`` where the module was not built."""
     module = compiled_module("app.control._fold")
     if module is None:
         return None
-    kernel = module.fold
+    fold_kernel = module.fold
 
-    def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray,
-             settings: EstimatorSettings) -> None:
-        kernel(state, c_slots(slots),
-               c_floats(rows), state.shape[0], slots.size,
-               settings.velocity_tau_s, settings.min_velocity_dt_s, settings.max_velocity_dt_s,
-               settings.attitude_tau_s, settings.max_gyro_dt_s, settings.gyro_bias_tau_s,
-               settings.gravity_m_s2)
+    def fold(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray, settings: Any) -> None:
+        fold_kernel(state, c_slots(slots),
+                    c_floats(rows), state.shape[0], slots.size,
+                    settings.velocity_tau_s, settings.min_velocity_dt_s, settings.max_velocity_dt_s,
+                    settings.attitude_tau_s, settings.max_gyro_dt_s, settings.gyro_bias_tau_s,
+                    settings.gravity_m_s2)
 
     return fold

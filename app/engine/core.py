@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick
-from app.engine.ingest import open_intake
+from app.engine.ingest import HANDLED, STALE, TOUCHED, ReportIntake
 from app.engine.models import build_groups
 from app.engine.motorcodec import encode_motor_array
 from app.engine.recording import record_tick
@@ -98,15 +98,18 @@ class Engine(CommandMixin):
         self.groups: dict[Airframe, ControlGroup] = build_groups(settings.max_drones)
         self.counters = EngineCounters()
         self._listeners: list[Callable[[FleetEvent], None]] = []
-        self._pending: dict[Airframe, set[int]] = {}
+        #: Compute-on-report mode: a report waits for its command (flagged per slot in the groups'
+        #: fleet state, :attr:`~app.fleet.state.FleetState.answer`).
+        self._pending = False
         #: No live drone was last heard from before this (inf: none live): the tick scans the
         #: registry for lost drones only once one could be. Every write of a drone's ``last_seen_s``
         #: (:meth:`_touch`, registration) lowers it when needed.
         self._heard_since_s = math.inf
         #: Told by the real-time loop how late and busy its ticks are (the evaluation never is).
         self.shedder = LoadShedder()
-        self._intake = open_intake(self.registry.address_index, self.groups, self.counters,
-                                   settings.low_battery_pct)
+        self._group_index = {airframe: index for index, airframe in enumerate(self.groups)}
+        self._intake = ReportIntake(list(self.groups.values()), settings.low_battery_pct,
+                                    settings.control_on_report)
         self.auth: ServerAuth | None = None
         if settings.drone_keys is not None:
             self.auth = ServerAuth(KeyStore.load(settings.drone_keys), settings.allow_unauthenticated,
@@ -136,16 +139,17 @@ class Engine(CommandMixin):
         return drone_snapshot(self.registry.by_id(drone_id), now_s)
 
     def on_datagrams(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
-        """:meth:`on_datagram` for each of a batch (the endpoint's read), in order; the common
-        reports in one C call where the install built it (:mod:`app.engine.ingest`)."""
-        intake = self._intake if self.auth is None and self.recorder is None else None
-        pending = self._pending if self.settings.control_on_report else None
+        """:meth:`on_datagram` for each of a batch (the endpoint's read), in order: the reports that
+        need nothing of Python in compiled calls over the whole batch (:mod:`app.engine.ingest`),
+        except where a flight recorder or drone keys are in play (each datagram is then recorded or
+        opened on its own)."""
+        intake = self._intake
+        batch = intake.parse(datagrams, senders) if self.auth is None and self.recorder is None else None
         start, count = 0, len(datagrams)
         while start < count:
-            if intake is not None:
-                start, touched = intake.ingest(datagrams, senders, start, now_s, pending)
-                if touched:
-                    self._heard(now_s)
+            if batch is not None:
+                start = intake.take(batch, start, now_s)
+                self._count_taken(now_s)
                 if start == count:
                     return
             try:
@@ -153,6 +157,17 @@ class Engine(CommandMixin):
             except Exception:
                 log.exception("engine failed on a datagram from %s", senders[start])
             start += 1
+
+    def _count_taken(self, now_s: float) -> None:
+        """Add what the intake's kernel took to the counters, and clear its tally."""
+        tally = self._intake.tally
+        handled, touched, stale = int(tally[HANDLED]), int(tally[TOUCHED]), int(tally[STALE])
+        tally[:] = 0
+        self.counters.datagrams_in += handled
+        self.counters.stale += stale
+        if touched:
+            self._heard(now_s)
+            self._pending = self._pending or self.settings.control_on_report
 
     def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
         """Handle one datagram from a drone; never raises on anything a peer can send."""
@@ -232,6 +247,7 @@ class Engine(CommandMixin):
         group = self.group(drone)
         if not rejoined:
             group.attach(drone.slot, drone)
+            self._intake.route(drone.address, self._group_index[drone.airframe], drone.slot)
         else:
             group.reset(drone.slot)
         group.sync_mode(drone)
@@ -251,41 +267,35 @@ class Engine(CommandMixin):
         drone.last_seen_s = now_s
         self._heard(now_s)
         drone.link.packets_in += 1
+        self._resume(drone, now_s)
+
+    def _resume(self, drone: DroneRecord, now_s: float) -> None:
+        """A lost drone heard from again resumes its mode."""
         if drone.mode is Mode.LOST:
             drone.mode = next_mode(drone.mode, Event.RESUMED, drone.mode_before_lost)
             self.group(drone).sync_mode(drone)
             self.emit("resumed", drone, now_s)
 
     def _on_report(self, drone: DroneRecord, report: SensorReport, now_s: float) -> None:
-        if report.seq is not None:
-            arrival = drone.inbound_seq.observe(report.seq)
-            if arrival is Arrival.STALE or arrival is Arrival.DUPLICATE:  # not ``arrival.fresh``
-                self.counters.stale += 1
-                drone.link.stale += 1
-                return
-        self._touch(drone, now_s)
-        group = self.groups[drone.airframe]
-        slot = drone.slot
-        rtt = drone.rtt
-        echo = report.echo
-        if echo is not None:
-            sent_s = group.outbound.take_sent_s(slot, echo.command_seq)
-            if sent_s is not None:
-                rtt.measured(sent_s, echo.held_ms, now_s)
-        group.estimator.update(slot, now_s, report)
-        rtt_ms = rtt.smoothed_ms
-        group.note_report(slot, rtt_ms / 1000.0 if rtt_ms is not None else 0.0, rtt.variation_ms / 1000.0)
+        """The report intake's kernel on this report alone (:meth:`ReportIntake.apply_one`), then what
+        only Python does: resume a lost drone, record, the first report, a low battery."""
         first = drone.reports == 0
-        drone.store_report(report, now_s)
+        if not self._intake.apply_one(self._group_index[drone.airframe], drone.slot, report, now_s):
+            self.counters.stale += 1
+            self._intake.tally[:] = 0
+            return
+        self._intake.tally[:] = 0
+        self._heard(now_s)
+        self._resume(drone, now_s)
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.sensor(drone.flight_id, now_s, report)
         if first:
             self._first_report(drone, now_s)
         settings = self.settings
-        if settings.control_on_report:
-            self._pending.setdefault(drone.airframe, set()).add(slot)
-        if drone.battery_pct is not None and drone.battery_pct < settings.low_battery_pct:
-            self._low_battery(drone, now_s, f"battery {drone.battery_pct:.0f} %")
+        self._pending = self._pending or settings.control_on_report
+        battery_pct = drone.battery_pct
+        if battery_pct is not None and battery_pct < settings.low_battery_pct:
+            self._low_battery(drone, now_s, f"battery {battery_pct:.0f} %")
 
     def _first_report(self, drone: DroneRecord, now_s: float) -> None:
         """A drone that (re)joins in the air is held where it is; one on the ground waits."""
@@ -345,10 +355,16 @@ class Engine(CommandMixin):
 
     def flush_pending(self, now_s: float) -> None:
         """Compute-on-report mode: control the drones whose reports arrived since the last flush."""
-        pending, self._pending = self._pending, {}
-        self.counters.report_steps += bool(pending)
-        for airframe, slots in pending.items():
-            self._tick_group(self.groups[airframe], now_s, only=np.fromiter(slots, dtype=np.intp))
+        pending, self._pending = self._pending, False
+        self.counters.report_steps += pending
+        if not pending:
+            return
+        for group in self.groups.values():
+            answer = group.state.answer
+            slots = np.flatnonzero(answer)
+            if slots.size:
+                answer[slots] = False
+                self._tick_group(group, now_s, only=slots)
 
     def _tick_group(
         self, group: ControlGroup, now_s: float, only: NDArray[np.intp] | None = None,

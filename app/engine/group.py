@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +22,7 @@ from app.engine.stepinputs import StepInputs, compiled_step_inputs, gather_step_
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import OutboundLog
+from app.fleet.state import FleetState
 from protocol import PROTOCOL_V1
 
 TWO_PI = 2.0 * math.pi
@@ -46,7 +47,6 @@ _SLOT_ARRAYS = (
 )
 _FILL: dict[str, object] = {"hold_position": True, "last_tick_s": math.nan}
 _NO_ADDRESS: Address = ("", 0)
-_ReportViews = tuple["memoryview[bool]", "memoryview[bool]", "memoryview[float]", "memoryview[float]"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +76,8 @@ class ControlGroup:
         self.estimator = estimator
         self.predictor = predictor
         self.outbound = OutboundLog(controller.motor_count)
+        #: The hot state of the group's drones, a row a slot (their records read it there).
+        self.state = FleetState()
         #: While the engine sheds load: no replay of the commands in flight (constant-velocity
         #: prediction instead), and only the drones heard from since their last command are
         #: controlled — each at its sensor rate rather than at every tick.
@@ -111,17 +113,13 @@ class ControlGroup:
     def _grow(self, capacity: int) -> None:
         """Make room for ``capacity`` slots (arrays of every stage grow together)."""
         old = self.capacity
-        for stage in (self.controller, self.estimator, self.predictor, self.outbound):
+        for stage in (self.controller, self.estimator, self.predictor, self.outbound, self.state):
             stage.grow(capacity)
         for name in _SLOT_ARRAYS:
             array = getattr(self, name)
             grown = np.full((capacity, *array.shape[1:]), _FILL.get(name, 0), dtype=array.dtype)
             grown[:old] = array
             setattr(self, name, grown)
-        #: Memoryviews of what :meth:`note_report` writes: a single element set through one costs
-        #: a fraction of numpy's scalar assignment (renewed here as the arrays are).
-        views = (self.has_state.data, self.fresh.data, self.delay_s.data, self.jitter_s.data)
-        self._report_views = cast(_ReportViews, views)
         self.drones.extend([None] * (capacity - old))
         self.addresses.extend([_NO_ADDRESS] * (capacity - old))
         self.drone_ids.extend([-1] * (capacity - old))
@@ -142,11 +140,13 @@ class ControlGroup:
         self.addresses[slot], self.drone_ids[slot] = drone.address, drone.drone_id
         self.outbound.attach(slot, sequenced=drone.version != PROTOCOL_V1)
         drone.outbound = self.outbound
+        drone.bind(self.state, slot)
         self.reset(slot)
 
     def release(self, slot: int) -> None:
         self.drones[slot] = None
         self.addresses[slot], self.drone_ids[slot] = _NO_ADDRESS, -1
+        self.state.clear(slot)
         self.reset(slot)
         self.controlled[slot] = self.idle[slot] = False
         self._free.append(slot)
@@ -172,10 +172,9 @@ class ControlGroup:
 
     def note_report(self, slot: int, delay_s: float, jitter_s: float) -> None:
         """A report of ``slot`` reached the estimator: the slot has a state, is fresh, and its link's
-        round trip and jitter are these."""
-        has_state, fresh, delay, jitter = self._report_views
-        has_state[slot] = fresh[slot] = True
-        delay[slot], jitter[slot] = delay_s, jitter_s
+        round trip and jitter are these (the report intake's kernel writes the same)."""
+        self.has_state[slot] = self.fresh[slot] = True
+        self.delay_s[slot], self.jitter_s[slot] = delay_s, jitter_s
 
     @property
     def occupied(self) -> int:
@@ -183,11 +182,13 @@ class ControlGroup:
         return self.capacity - len(self._free)
 
     def intake(self) -> tuple[Any, ...]:
-        """What a report changes in the group, for :mod:`app.engine.ingest`: the outbound log's
-        send-time ring, the estimator's newest sequence numbers and inbox, and the arrays
-        :meth:`note_report` writes (valid until the group grows or the estimator folds)."""
-        return (*self.outbound.ring(), *self.estimator.intake(), self.has_state, self.fresh, self.delay_s,
-                self.jitter_s)
+        """The arrays a report changes, in the order :func:`app.engine.ingest.apply_reports` takes
+        them: the fleet state's, the outbound log's send-time ring, the estimator's inbox and the
+        group's report arrays (valid until the group grows: ask again for each batch)."""
+        estimator, state = self.estimator, self.state
+        return (state.ints, state.floats, state.readings, state.reading_s, state.answer, *self.outbound.ring(),
+                estimator.inbox_pending, estimator.inbox_rows, estimator.newest_seq, estimator.geo,
+                self.has_state, self.fresh, self.delay_s, self.jitter_s)
 
     def routes(self, slots: list[int]) -> tuple[list[Address], list[int]]:
         """The addresses and drone ids of ``slots`` (gathered in C, not by a Python loop)."""

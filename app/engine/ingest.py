@@ -1,82 +1,183 @@
-"""A batch of sensor reports handled at once: the common case in C (``app/engine/_ingest.c``).
+"""Sensor reports into the fleet-state arrays: one compiled kernel for a batch, or for one report.
 
-A report from a registered drone takes the engine a dozen Python calls (decode, sequence check,
-touch, the echo's round trip, the estimator's inbox, the group's report arrays, the drone's last
-report, the compute-on-report pending set), 5–10 µs; at 20 reports a second from each of
-thousands of drones that is a large part of a core. :class:`ReportIntake` hands a batch the
-endpoint read (:meth:`app.engine.core.Engine.on_datagrams`) to one C call that does the same to
-the same objects for every report it can: one the engine would handle with nothing else to do —
-from a drone it knows that is not lost, has reported before, is not short of battery, and carries
-the sensors its last report did. At any other datagram it stops, before touching anything of it,
-so that the engine's own path handles it and the order of a drone's reports is kept. It is used
-only where no flight recorder or drone keys are in play (the engine's path records and opens each
-datagram itself), and only where the install built the module (``None`` from :func:`open_intake`
-otherwise: every datagram then goes through :meth:`~app.engine.core.Engine.on_datagram`).
-The records' slotted attributes are read and written at their offsets where Python would reach
-them through plain member descriptors (``app/slotattr.h``; the generic lookups were a third
-of a report's cost: 3.8 → 2.5 µs per report at 2000 drones in process). A report is read by the
-compiled decoder's own parser, to numbers, and never built as a ``SensorReport``: the estimator's
-inbox and the drone's last report keep its datagram, which they read as the report it is
-(``app/control/_inbox.c``, :class:`~app.fleet.drone.DroneRecord`, the 3D view).
+A report from a registered drone changes a dozen things: its sequence numbers (a stale or
+duplicate one changes only the counts), when it was last heard from, the link's counters, the
+round trip (its echo matched against the outbound log's send times), the estimator's inbox, the
+group's report arrays (``has_state``, ``fresh``, ``delay_s``, ``jitter_s``), the battery, the
+newest readings and, in compute-on-report mode, the flag that it waits for its command.
+:func:`apply_reports` does all of it, over rows of numbers (:mod:`protocol.reportnumbers`) that
+the C parser read from a batch of datagrams in one call, into the arrays of one control group.
 
-The tests hold both to the same state — every drone's link, sequence, round trip and last report,
-the estimator's inbox, the groups' arrays, the pending set and the counters — over streams that
-take each branch.
+It stops, before touching anything of it, at a datagram that needs Python — one from an unknown
+sender or of another group, one that is not a canonical report, a report of a lost drone, its
+first report, a low battery not yet handled — and returns its index: the engine handles that one
+(:meth:`~app.engine.core.Engine.on_datagram`, whose report path calls the same kernel on that
+report alone, :meth:`ReportIntake.apply_one`, and then does what only Python does) and calls
+again, so a drone's reports keep their order.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, cast
+import math
+from dataclasses import dataclass
 
-from app.fleet.drone import Address, DroneRecord, absent_sensors, absent_sensors_python
+import numpy as np
+from numpy.typing import NDArray
+
+from app.control.inbox import post_report
+from app.engine.group import ControlGroup
+from app.fleet.drone import MODE_CODE, Address
 from app.fleet.modes import Mode
-from protocol import Airframe
-from protocol.fastpath import compiled_module, compiled_report_decoder
+from app.fleet.outbound import NO_SEQ
+from app.fleet.state import (
+    BATTERY_PCT,
+    FRESH,
+    LAST_SEEN_S,
+    LINK_STALE,
+    LOW_BATTERY,
+    MODE,
+    PACKETS_IN,
+    REPORTS,
+    RTT_SMOOTHED_MS,
+    RTT_VARIATION_MS,
+    measure_rtt,
+    observe_seq,
+    store_readings,
+)
+from app.jit import kernel
+from protocol import SensorReport
+from protocol.reportnumbers import BATTERY, ECHO_SEQ, HELD_MS, REPORT_WIDTH, SEQ, numbers_of, parse_reports
 
-if TYPE_CHECKING:
-    from app.engine.core import EngineCounters
-    from app.engine.group import ControlGroup
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+#: A drone's route: its group's index shifted by this many bits, or'd with its slot.
+_GROUP_SHIFT = 32
+_SLOT_MASK = (1 << _GROUP_SHIFT) - 1
+#: The counts :func:`apply_reports` adds to: reports handled, fresh ones (touched), stale ones.
+HANDLED, TOUCHED, STALE = 0, 1, 2
+_LOST = MODE_CODE[Mode.LOST]
 
-#: ``ingest(datagrams, senders, start, now_s, by_address, groups, pending, low_battery_pct,
-#: lost_mode)`` → (next index, handled, touched, stale): see the C file.
-Kernel = Callable[..., tuple[int, int, int, int]]
+
+@kernel
+def _needs_python(ints: IntArray, floats: FloatArray, slot: int, battery_pct: float,
+                  low_battery_pct: float) -> bool:
+    """Whether a report of ``slot`` does more than the kernel does: the drone is lost (it resumes),
+    it is the first report (the drone may be airborne), or the battery is low and not handled yet."""
+    if ints[slot, MODE] == _LOST or ints[slot, REPORTS] == 0:
+        return True
+    battery = battery_pct if battery_pct >= 0.0 else floats[slot, BATTERY_PCT]
+    return battery < low_battery_pct and ints[slot, LOW_BATTERY] == 0
+
+
+@kernel
+def _take_echo(ring_seq: IntArray, ring_s: FloatArray, floats: FloatArray, slot: int, echo_seq: float,
+               held_ms: float, now_s: float) -> None:
+    """The round trip of an echoed command, measured once (the outbound log's ring, then cleared)."""
+    seq = np.int64(echo_seq)
+    where = seq % ring_seq.shape[1]
+    if ring_seq[slot, where] == seq:
+        ring_seq[slot, where] = NO_SEQ
+        measure_rtt(floats, slot, ring_s[slot, where], held_ms, now_s)
+
+
+@kernel
+def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start: int, group: int,
+                  now_s: float, low_battery_pct: float, stop_for_python: bool, on_report: bool,
+                  ints: IntArray, floats: FloatArray, readings: FloatArray, reading_s: FloatArray,
+                  answer: BoolArray, ring_seq: IntArray, ring_s: FloatArray, inbox_pending: BoolArray,
+                  inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray, has_state: BoolArray,
+                  fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray, tally: IntArray) -> int:
+    """Apply the reports from ``start`` while they are of ``group`` and (``stop_for_python``) need
+    nothing of Python; the index of the first one left (or the count)."""
+    for index in range(start, numbers.shape[0]):
+        route, mask, row = routes[index], masks[index], numbers[index]
+        if route < 0 or route >> _GROUP_SHIFT != group or mask < 0:
+            return index
+        slot = route & _SLOT_MASK
+        if stop_for_python and _needs_python(ints, floats, slot, row[BATTERY], low_battery_pct):
+            return index
+        tally[HANDLED] += 1
+        if row[SEQ] >= 0 and observe_seq(ints, slot, np.int64(row[SEQ])) != FRESH:
+            ints[slot, LINK_STALE] += 1
+            tally[STALE] += 1
+            continue
+        tally[TOUCHED] += 1
+        floats[slot, LAST_SEEN_S] = now_s
+        ints[slot, PACKETS_IN] += 1
+        if row[ECHO_SEQ] >= 0:
+            _take_echo(ring_seq, ring_s, floats, slot, row[ECHO_SEQ], row[HELD_MS], now_s)
+        post_report(inbox_pending, inbox_rows, newest_seq, slot, row, mask, now_s, geo)
+        smoothed_ms = floats[slot, RTT_SMOOTHED_MS]
+        has_state[slot] = fresh[slot] = True
+        delay_s[slot] = 0.0 if math.isnan(smoothed_ms) else smoothed_ms / 1000.0
+        jitter_s[slot] = floats[slot, RTT_VARIATION_MS] / 1000.0
+        store_readings(ints, floats, readings, reading_s, slot, row, mask, row[BATTERY], now_s)
+        if on_report:
+            answer[slot] = True
+    return numbers.shape[0]
+
+
+@dataclass(slots=True)
+class ReportBatch:
+    """A batch's datagrams as numbers: per datagram its row, mask and route (−1: unknown sender)."""
+
+    numbers: FloatArray
+    masks: IntArray
+    routes: IntArray
 
 
 class ReportIntake:
-    """The compiled batch path over one engine's registry, groups and pending set."""
+    """Reports into the arrays of the engine's groups: a batch at once, or one report."""
 
-    def __init__(self, kernel: Kernel, by_address: dict[Address, DroneRecord],
-                 groups: dict[Airframe, ControlGroup], counters: EngineCounters,
-                 low_battery_pct: float) -> None:
-        self._kernel = kernel
-        self._by_address = by_address
+    def __init__(self, groups: list[ControlGroup], low_battery_pct: float, on_report: bool) -> None:
         self._groups = groups
-        self._counters = counters
         self._low_battery_pct = low_battery_pct
+        self._on_report = on_report
+        #: Each registered drone's route (its group's index and its slot), by address.
+        self._routes: dict[Address, int] = {}
+        self.tally = np.zeros(3, dtype=np.int64)
+        self._one = ReportBatch(np.empty((1, REPORT_WIDTH)), np.zeros(1, dtype=np.int64),
+                                np.zeros(1, dtype=np.int64))
 
-    def ingest(self, datagrams: list[bytes], senders: list[Address], start: int, now_s: float,
-               pending: dict[Airframe, set[int]] | None) -> tuple[int, int]:
-        """Handle ``datagrams[start:]`` while the C path can, adding each report's slot to
-        ``pending`` (compute-on-report mode; None otherwise); the index of the first datagram it
-        left (or their count) and how many reports it took that were not stale (for the engine's
-        ``_heard``)."""
-        groups = [(airframe, *group.intake()) for airframe, group in self._groups.items() if group.occupied]
-        following, handled, touched, stale = self._kernel(
-            datagrams, senders, start, float(now_s), self._by_address, groups, pending, self._low_battery_pct,
-            Mode.LOST)
-        counters = self._counters
-        counters.datagrams_in += handled
-        counters.stale += stale
-        return following, touched
+    def route(self, address: Address, group: int, slot: int) -> None:
+        """Reports from ``address`` go to ``slot`` of the ``group``-th group."""
+        self._routes[address] = group << _GROUP_SHIFT | slot
 
+    def parse(self, datagrams: list[bytes], senders: list[Address]) -> ReportBatch:
+        """The batch's numbers, in one call of the C parser, and its senders' routes."""
+        count = len(datagrams)
+        batch = ReportBatch(np.empty((count, REPORT_WIDTH)), np.empty(count, dtype=np.int64),
+                            np.array([self._routes.get(sender, -1) for sender in senders], dtype=np.int64))
+        parse_reports(datagrams, 0, batch.numbers, batch.masks)
+        return batch
 
-def open_intake(by_address: dict[Address, DroneRecord], groups: dict[Airframe, ControlGroup],
-                counters: EngineCounters, low_battery_pct: float) -> ReportIntake | None:
-    """A :class:`ReportIntake`, or ``None`` where the install did not build the module (or the
-    compiled decoder whose parser it reads reports with, or the compiled mask of the sensors a
-    report lacks that the records keep) or compiled paths are off."""
-    module: Any = compiled_module("app.engine._ingest")
-    if module is None or compiled_report_decoder() is None or absent_sensors() is absent_sensors_python:
-        return None
-    return ReportIntake(cast(Kernel, module.ingest), by_address, groups, counters, low_battery_pct)
+    def take(self, batch: ReportBatch, start: int, now_s: float) -> int:
+        """Apply the batch's reports from ``start`` while none needs Python; the index of the first
+        one that does (or the count). :attr:`tally` counts what was applied (cleared by the caller)."""
+        count = batch.masks.shape[0]
+        while start < count:
+            route = int(batch.routes[start])
+            if route < 0:
+                return start
+            following = self._apply(batch, start, route >> _GROUP_SHIFT, float(now_s), True)
+            if following == start:
+                return start
+            start = following
+        return start
+
+    def apply_one(self, group: int, slot: int, report: SensorReport, now_s: float) -> bool:
+        """Apply one decoded report to ``slot`` of the ``group``-th group (the engine's own path, which
+        does the rest); whether it was fresh (not stale, not a duplicate)."""
+        one = self._one
+        one.masks[0] = numbers_of(report, one.numbers[0])
+        one.routes[0] = group << _GROUP_SHIFT | slot
+        stale = int(self.tally[STALE])
+        self._apply(one, 0, group, float(now_s), False)
+        return int(self.tally[STALE]) == stale
+
+    def _apply(self, batch: ReportBatch, start: int, group: int, now_s: float, stop_for_python: bool) -> int:
+        target = self._groups[group]
+        return int(apply_reports(batch.numbers, batch.masks, batch.routes, start, group, now_s,
+                                 self._low_battery_pct, stop_for_python, self._on_report, *target.intake(),
+                                 self.tally))

@@ -1,20 +1,33 @@
-"""What the server knows of one drone: identity, link, last readings, mode and setpoint."""
+"""What the server knows of one drone: identity, link, last readings, mode and setpoint.
+
+The record keeps the cold fields itself; the hot ones — what every report changes — are a row of
+its control group's :class:`~app.fleet.state.FleetState` (its own one-row table until the group
+takes it in, :meth:`DroneRecord.bind`), read and written through the properties below.
+"""
 
 from __future__ import annotations
 
 import math
-import operator
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import NamedTuple, cast
+from dataclasses import dataclass
+from typing import NamedTuple
 
+import numpy as np
+
+from app.fleet import state as st
 from app.fleet.modes import Mode
 from app.fleet.outbound import OutboundLog
-from protocol import Airframe, SensorReport
-from protocol.fastpath import as_report, compiled_module, report_field
-from protocol.link import RttEstimator, SequenceTracker
+from app.fleet.state import FleetState, store_readings
+from protocol import SENSORS, Airframe, SensorReport
+from protocol.link import LinkStats
+from protocol.reportnumbers import BATTERY, REPORT_WIDTH, SENSOR_FIELDS, numbers_of
 
 Address = tuple[str, int]
+#: Modes by their code in :data:`app.fleet.state.MODE`.
+MODES = tuple(Mode)
+MODE_CODE = {mode: code for code, mode in enumerate(MODES)}
+_SENSOR_INDEX = {field: index for index, field in enumerate(SENSOR_FIELDS)}
+#: Each sensor's fewest and most values.
+_ARITIES = tuple((min(spec.arities), max(spec.arities)) for spec in SENSORS)
 
 
 def format_address(address: Address) -> str:
@@ -42,110 +55,190 @@ class Reading(NamedTuple):
     t_s: float
 
 
-#: Builds a :class:`Reading` without the generated ``__new__``'s Python call (the hot path).
-_new_reading: Callable[[type[Reading], tuple[tuple[float, ...], float]], Reading] = tuple.__new__  # type: ignore[assignment]
+class _Row:
+    """One row of a :class:`FleetState` (a drone's), seen through properties."""
+
+    __slots__ = ("_table", "_slot")
+
+    def __init__(self, table: FleetState, slot: int) -> None:
+        self._table, self._slot = table, slot
+
+    def _int(self, column: int) -> int:
+        return int(self._table.ints[self._slot, column])
+
+    def _add(self, column: int, amount: int) -> None:
+        self._table.ints[self._slot, column] += amount
 
 
-#: The sensor fields of a report, by their reading's name (the barometer's one value is a reading
-#: of one value).
-_SENSORS = ("gyro_rad_s", "accel_m_s2", "gps", "position_m", "rotation_rad", "baro_atm")
-_SENSOR_SET = frozenset(_SENSORS)
-_GET_SENSORS = operator.attrgetter(*_SENSORS)
-_NONES = (None,) * len(_SENSORS)
+class LinkCounters(_Row):
+    """The inbound link's counts of one drone."""
+
+    __slots__ = ()
+
+    @property
+    def packets_in(self) -> int:
+        return self._int(st.PACKETS_IN)
+
+    @packets_in.setter
+    def packets_in(self, value: int) -> None:
+        self._table.ints[self._slot, st.PACKETS_IN] = value
+
+    @property
+    def malformed(self) -> int:
+        return self._int(st.MALFORMED)
+
+    @malformed.setter
+    def malformed(self, value: int) -> None:
+        self._table.ints[self._slot, st.MALFORMED] = value
+
+    @property
+    def stale(self) -> int:
+        return self._int(st.LINK_STALE)
+
+    @stale.setter
+    def stale(self, value: int) -> None:
+        self._table.ints[self._slot, st.LINK_STALE] = value
+
+    @property
+    def duplicates(self) -> int:
+        return self._int(st.LINK_DUPLICATES)
 
 
-def absent_sensors_python(report: SensorReport) -> object:
-    """Which sensor fields ``report`` lacks, as a value equal for equal choices of sensors."""
-    return tuple(map(operator.is_, _GET_SENSORS(report), _NONES))
+class InboundSequence(_Row):
+    """The drone's inbound sequence numbers, as ``protocol.link.SequenceTracker`` tells them."""
+
+    __slots__ = ()
+
+    @property
+    def newest(self) -> int | None:
+        newest = self._int(st.SEQ_NEWEST)
+        return None if newest < 0 else newest
+
+    def observe(self, seq: int) -> bool:
+        """Count ``seq``; whether it is fresh (newer than every number before it)."""
+        return int(st.observe_seq(self._table.ints, self._slot, seq)) == st.FRESH
+
+    def reset(self) -> None:
+        """Forget the stream (the drone re-registered)."""
+        self._table.ints[self._slot, st.SEQ_NEWEST] = -1
+
+    def stats(self) -> LinkStats:
+        received, stale, duplicates, lost, recovered = self._table.ints[
+            self._slot, st.SEQ_RECEIVED:st.SEQ_RECOVERED + 1].tolist()
+        return LinkStats(received, stale, duplicates, lost, recovered)
 
 
-def _absent_sensors() -> Callable[[SensorReport], object]:
-    """:func:`absent_sensors_python`, or its compiled twin (a bit mask) where the install built it."""
-    global _absent
-    module = compiled_module("app.control._inbox")
-    _absent = module.absent_mask if module is not None else absent_sensors_python
-    return _absent
+class RoundTrip(_Row):
+    """The drone's round trip as ``protocol.link.RttEstimator`` smooths it (None before the first echo)."""
+
+    __slots__ = ()
+
+    def _ms(self, column: int) -> float | None:
+        value = float(self._table.floats[self._slot, column])
+        return None if math.isnan(value) else value
+
+    @property
+    def smoothed_ms(self) -> float | None:
+        return self._ms(st.RTT_SMOOTHED_MS)
+
+    @property
+    def variation_ms(self) -> float:
+        return float(self._table.floats[self._slot, st.RTT_VARIATION_MS])
+
+    @property
+    def last_ms(self) -> float | None:
+        return self._ms(st.RTT_LAST_MS)
 
 
-_absent: Callable[[SensorReport], object] | None = None
-
-
-def absent_sensors() -> Callable[[SensorReport], object]:
-    """What :meth:`DroneRecord.store_report` tells a report's missing sensors by (a value that
-    compares equal for reports lacking the same ones)."""
-    return _absent or _absent_sensors()
-
-
-#: A drone's newest report: the engine's compiled intake keeps it as its datagram (a canonical
-#: report, read without building it: see :func:`_field`), the Python path as the decoded report.
-Latest = SensorReport | bytes
-
-
-def _field(latest: Latest, name: str) -> tuple[float, ...] | float | None:
-    """One sensor's field of the newest report (None where it lacks the sensor, or for a name that
-    is not a sensor's)."""
-    if name not in _SENSOR_SET:
-        return None
-    if isinstance(latest, bytes):
-        return report_field(latest, name)
-    return cast(tuple[float, ...] | float | None, getattr(latest, name))
-
-
-def _numbers(name: str, values: tuple[float, ...] | float) -> tuple[float, ...]:
-    """A report field's values as a reading holds them (the barometer's one number as a tuple of one)."""
-    return (cast(float, values),) if name == "baro_atm" else cast(tuple[float, ...], values)
-
-
-def _reading(name: str, values: tuple[float, ...] | float, t_s: float) -> Reading:
-    """A report field's values as a reading."""
-    return _new_reading(Reading, (_numbers(name, values), t_s))
-
-
-def _readings_of(report: SensorReport, t_s: float) -> dict[str, Reading]:
-    """The readings one report carries, each with the time it arrived."""
-    return {name: _reading(name, values, t_s)
-            for name, values in zip(_SENSORS, _GET_SENSORS(report), strict=True) if values is not None}
-
-
-@dataclass(slots=True)
-class LinkCounters:
-    packets_in: int = 0
-    malformed: int = 0
-    stale: int = 0
-    duplicates: int = 0
-
-
-@dataclass(slots=True)
 class DroneRecord:
     """Mutable per-drone state owned by the registry and the engine (never handed out raw)."""
 
-    drone_id: int
-    address: Address
-    version: int
-    airframe: Airframe
-    motor_count: int
-    slot: int
-    registered_s: float
-    mode: Mode = Mode.REGISTERED
-    mode_before_lost: Mode | None = None
-    last_seen_s: float = 0.0
-    battery_pct: float | None = None
-    low_battery: bool = False
-    setpoint: Setpoint = field(default_factory=Setpoint)
-    ground_altitude_m: float = 0.0
-    reports: int = 0
-    flight_id: int | None = None
-    link: LinkCounters = field(default_factory=LinkCounters)
-    inbound_seq: SequenceTracker = field(default_factory=SequenceTracker)
-    rtt: RttEstimator = field(default_factory=RttEstimator)
-    #: The group's log of what was sent to each slot (set when the drone gets its slot).
-    outbound: OutboundLog | None = None
-    #: The newest report, when it arrived, and which of its sensors it lacks; the readings of the
-    #: sensors that reports before it carried and it lacks are in ``_older`` (see :attr:`readings`).
-    _latest: Latest | None = field(default=None, init=False, repr=False)
-    _latest_s: float = field(default=0.0, init=False, repr=False)
-    _latest_lacks: object = field(default=None, init=False, repr=False)
-    _older: dict[str, Reading] = field(default_factory=dict, init=False, repr=False)
+    __slots__ = ("drone_id", "address", "version", "airframe", "motor_count", "slot", "registered_s",
+                 "mode_before_lost", "setpoint", "ground_altitude_m", "flight_id", "outbound", "_table",
+                 "_row")
+
+    def __init__(self, drone_id: int, address: Address, version: int, airframe: Airframe, motor_count: int,
+                 slot: int, registered_s: float, mode: Mode = Mode.REGISTERED, last_seen_s: float = 0.0) -> None:
+        self.drone_id, self.address, self.version = drone_id, address, version
+        self.airframe, self.motor_count, self.slot, self.registered_s = airframe, motor_count, slot, registered_s
+        self.mode_before_lost: Mode | None = None
+        self.setpoint = Setpoint()
+        self.ground_altitude_m = 0.0
+        self.flight_id: int | None = None
+        #: The group's log of what was sent to each slot (set when the drone gets its slot).
+        self.outbound: OutboundLog | None = None
+        #: The table the hot fields live in, and the drone's row there.
+        self._table = FleetState(1)
+        self._row = 0
+        self.mode = mode
+        self.last_seen_s = last_seen_s
+
+    def __repr__(self) -> str:
+        return f"DroneRecord(drone_id={self.drone_id}, address={self.address}, mode={self.mode.value})"
+
+    def bind(self, table: FleetState, row: int) -> None:
+        """Move the hot fields into row ``row`` of ``table`` (the group's, on attach)."""
+        table.copy_row(self._table, self._row, row)
+        self._table, self._row = table, row
+
+    @property
+    def table(self) -> FleetState:
+        """The fleet-state table that holds the drone's hot fields (row :attr:`row`)."""
+        return self._table
+
+    @property
+    def row(self) -> int:
+        return self._row
+
+    @property
+    def mode(self) -> Mode:
+        return MODES[self._table.ints[self._row, st.MODE]]
+
+    @mode.setter
+    def mode(self, mode: Mode) -> None:
+        self._table.ints[self._row, st.MODE] = MODE_CODE[mode]
+
+    @property
+    def last_seen_s(self) -> float:
+        return float(self._table.floats[self._row, st.LAST_SEEN_S])
+
+    @last_seen_s.setter
+    def last_seen_s(self, value: float) -> None:
+        self._table.floats[self._row, st.LAST_SEEN_S] = value
+
+    @property
+    def battery_pct(self) -> float | None:
+        battery = float(self._table.floats[self._row, st.BATTERY_PCT])
+        return None if math.isnan(battery) else battery
+
+    @property
+    def low_battery(self) -> bool:
+        return bool(self._table.ints[self._row, st.LOW_BATTERY])
+
+    @low_battery.setter
+    def low_battery(self, value: bool) -> None:
+        self._table.ints[self._row, st.LOW_BATTERY] = int(value)
+
+    @property
+    def reports(self) -> int:
+        """Reports taken since the drone (re)registered."""
+        return int(self._table.ints[self._row, st.REPORTS])
+
+    @reports.setter
+    def reports(self, value: int) -> None:
+        self._table.ints[self._row, st.REPORTS] = value
+
+    @property
+    def link(self) -> LinkCounters:
+        return LinkCounters(self._table, self._row)
+
+    @property
+    def inbound_seq(self) -> InboundSequence:
+        return InboundSequence(self._table, self._row)
+
+    @property
+    def rtt(self) -> RoundTrip:
+        return RoundTrip(self._table, self._row)
 
     @property
     def command_seq(self) -> int:
@@ -162,45 +255,41 @@ class DroneRecord:
         return self.outbound.last_motors(self.slot) if self.outbound is not None else ()
 
     def store_report(self, report: SensorReport, now_s: float) -> None:
-        """Keep the last reading of every sensor the report carries, with its time. Only the report
-        is kept: its readings are made when asked for (:attr:`readings`), and those of the report
-        before it are kept apart only where this one lacks a sensor that one had."""
-        lacks = absent_sensors()(report)
-        latest = self._latest
-        if latest is not None and lacks != self._latest_lacks:
-            self._older.update(_readings_of(as_report(latest), self._latest_s))
-        self._latest, self._latest_s, self._latest_lacks = report, now_s, lacks
-        if report.battery_pct is not None:
-            self.battery_pct = float(report.battery_pct)
-        self.reports += 1
+        """Keep the last reading of every sensor the report carries, with its time, and its battery
+        (what the engine's report intake does for each report it takes)."""
+        numbers = np.empty(REPORT_WIDTH)
+        mask = numbers_of(report, numbers)
+        table = self._table
+        store_readings(table.ints, table.floats, table.readings, table.reading_s, self._row, numbers, mask,
+                       float(numbers[BATTERY]), float(now_s))
 
     @property
     def readings(self) -> dict[str, Reading]:
         """The last reading of every sensor, by name, with the time it arrived (a new dict)."""
-        readings = dict(self._older)
-        if self._latest is not None:
-            readings.update(_readings_of(as_report(self._latest), self._latest_s))
+        readings = {}
+        for name in SENSOR_FIELDS:
+            reading = self.reading_of(name)
+            if reading is not None:
+                readings[name] = reading
         return readings
 
     def reading_of(self, name: str) -> Reading | None:
         """The last reading of one sensor (a name of :attr:`readings`), or None."""
-        latest = self._latest
-        if latest is not None:
-            values = _field(latest, name)
-            if values is not None:
-                return _reading(name, values, self._latest_s)
-        return self._older.get(name)
+        values = self.reading(name)
+        if values is None:
+            return None
+        return Reading(values, float(self._table.reading_s[self._row, _SENSOR_INDEX[name]]))
 
     def reading(self, name: str) -> tuple[float, ...] | None:
-        """The values of :meth:`reading_of`, without making the reading (the 3D view asks for two
-        of every drone's at 30 Hz)."""
-        latest = self._latest
-        if latest is not None:
-            values = _field(latest, name)
-            if values is not None:
-                return _numbers(name, values)
-        older = self._older.get(name)
-        return older.values if older is not None else None
+        """The values of :meth:`reading_of`, without its time."""
+        index = _SENSOR_INDEX.get(name)
+        if index is None or math.isnan(self._table.reading_s[self._row, index]):
+            return None
+        values: list[float] = self._table.readings[self._row, index].tolist()
+        fewest, most = _ARITIES[index]
+        while most > fewest and math.isnan(values[most - 1]):
+            most -= 1  # GPS without its altitude
+        return tuple(values[:most])
 
     @property
     def altitude_m(self) -> float:

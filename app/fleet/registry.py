@@ -54,12 +54,6 @@ class Registry:
     def by_address(self, address: Address) -> DroneRecord | None:
         return self._by_address.get(address)
 
-    @property
-    def address_index(self) -> dict[Address, DroneRecord]:
-        """The registered drones by address, the registry's own dict (to read only: the engine's
-        batch path looks its reports' senders up in it)."""
-        return self._by_address
-
     def by_id(self, drone_id: int) -> DroneRecord:
         try:
             return self._by_id[drone_id]

@@ -1,31 +1,32 @@
-"""The fleet as arrays for the 3D view, read from the registry's last sensor readings.
+"""The fleet as arrays for the 3D view, read from the fleet-state tables' last readings.
 
-One pass over the drone records copies the readings' numbers into one table — compiled
-(``app/view/_gather.c``, which reads the records' slots at their offsets: 70–130 µs a pass at
-1000 drones, against 240–310 through attribute lookups) where the install built it, else a
-Python loop into a flat list of floats (no object per drone); every conversion after that is
-numpy over the whole fleet. Drones
-that have left (``D``) or have not reported a position (``T``) yet are not drawn.
+The drones' rows are read from their groups' :class:`~app.fleet.state.FleetState` with numpy,
+one fancy index per table (no datagram parsed, no reading made per drone); every conversion
+after that is numpy over the whole fleet. Drones that have left (``D``) or have not reported a
+position (``T``) yet are not drawn.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from app.fleet.drone import DroneRecord
+from app.fleet.drone import MODE_CODE, MODES, DroneRecord
 from app.fleet.modes import Mode
-from app.view.colours import MODE_INDEX, MODE_ORDER, fleet_colours
+from app.fleet.state import BATTERY_PCT, MODE, FleetState
+from app.view.colours import MODE_INDEX, fleet_colours
 from app.view.frames import attitude_wxyz, wire_to_zup
-from protocol.fastpath import compiled_module
+from protocol.reportnumbers import SENSOR_FIELDS
 
 FloatArray = NDArray[np.float64]
-_LEVEL = (0.0, 0.0, 0.0)
 _COLUMNS = 9  # id, mode index, battery %, position (3), rotation (3)
+_POSITION, _ROTATION = SENSOR_FIELDS.index("position_m"), SENSOR_FIELDS.index("rotation_rad")
+_GONE = MODE_CODE[Mode.DISCONNECTED]
+#: The colour table's index of each mode code.
+_MODE_INDEX = np.array([MODE_INDEX[mode] for mode in MODES], dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,30 +50,40 @@ def empty_fleet() -> FleetArrays:
     return FleetArrays(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8))
 
 
-def _flat_readings(drones: Iterable[DroneRecord]) -> list[float]:
-    flat: list[float] = []
-    extend = flat.extend
-    nan, level, gone, index = math.nan, _LEVEL, Mode.DISCONNECTED, MODE_INDEX
-    for drone in drones:
-        position = drone.reading("position_m")
-        if position is None or drone.mode is gone or len(position) != 3:
-            continue
-        rotation = drone.reading("rotation_rad")
-        battery = drone.battery_pct
-        extend((drone.drone_id, index[drone.mode], nan if battery is None else battery))
-        extend(position)
-        extend(rotation if rotation is not None and len(rotation) == 3 else level)
-    return flat
-
-
 def fleet_table(drones: Iterable[DroneRecord]) -> FloatArray:
-    """(drawn, 9): id, mode index, battery % (NaN: none), position, rotation of each drawn drone."""
-    module = compiled_module("app.view._gather")
-    if module is not None:
-        packed = module.rows(drones, MODE_ORDER, Mode.DISCONNECTED)
-        return np.frombuffer(packed, dtype=np.float64).reshape(-1, _COLUMNS)
-    flat = _flat_readings(drones)
-    return np.fromiter(flat, dtype=np.float64, count=len(flat)).reshape(-1, _COLUMNS)
+    """(drawn, 9): id, mode index, battery % (NaN: none), position, rotation of each drawn drone,
+    in the order of ``drones``."""
+    by_table: dict[int, tuple[FleetState, list[int], list[int], list[int]]] = {}
+    for order, drone in enumerate(drones):
+        table = drone.table
+        _, orders, ids, rows = by_table.setdefault(id(table), (table, [], [], []))
+        orders.append(order)
+        ids.append(drone.drone_id)
+        rows.append(drone.row)
+    if not by_table:
+        return np.zeros((0, _COLUMNS))
+    parts = [_table_rows(table, orders, ids, rows) for table, orders, ids, rows in by_table.values()]
+    if len(parts) == 1:
+        return parts[0][:, 1:]
+    gathered = np.concatenate(parts)
+    return gathered[np.argsort(gathered[:, 0], kind="stable"), 1:]
+
+
+def _table_rows(table: FleetState, orders: list[int], ids: list[int], rows: list[int]) -> FloatArray:
+    """The rows of :func:`fleet_table` of one table's drones that are drawn, each led by its order."""
+    at = np.array(rows, dtype=np.intp)
+    modes = table.ints[at, MODE]
+    position = table.readings[at, _POSITION]
+    drawn = (modes != _GONE) & np.isfinite(position).all(axis=1)
+    out = np.empty((int(np.count_nonzero(drawn)), 1 + _COLUMNS))
+    out[:, 0] = np.array(orders, dtype=np.float64)[drawn]
+    out[:, 1] = np.array(ids, dtype=np.float64)[drawn]
+    out[:, 2] = _MODE_INDEX[modes[drawn]]
+    out[:, 3] = table.floats[at[drawn], BATTERY_PCT]
+    out[:, 4:7] = position[drawn]
+    rotation = table.readings[at[drawn], _ROTATION]
+    out[:, 7:10] = np.where(np.isfinite(rotation).all(axis=1)[:, None], rotation, 0.0)
+    return out
 
 
 def gather_fleet(drones: Iterable[DroneRecord]) -> FleetArrays:

@@ -18,7 +18,6 @@ from app.engine import motorcodec
 from app.engine.core import Engine
 from app.engine.group import ControlGroup, GroupTick
 from app.engine.motorcodec import encode_motor_array_numpy, encode_motor_rows
-from app.fleet import drone as drone_module
 from app.fleet.drone import Address, DroneRecord, Reading
 from app.net.impairment import Impairment, ImpairmentConfig
 from app.net.udp import DroneEndpoint
@@ -192,17 +191,9 @@ def test_a_group_gathers_the_addresses_and_ids_of_its_slots() -> None:
     assert group.routes(slots[1:2]) == ([("", 0)], [-1])
 
 
-@pytest.mark.parametrize("key", ["compiled", "python"])
-def test_each_sensors_last_reading_survives_reports_that_lack_it(
-    key: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Readings are made from the kept reports when asked for; they must be what storing every
-    report's readings one by one into a dict gives, whichever sensors each report carries (with
-    the compiled and the Python key of which sensors a report lacks)."""
-    if key == "python":
-        monkeypatch.setattr(drone_module, "_absent", drone_module.absent_sensors_python)
-    else:
-        assert drone_module._absent_sensors() is not drone_module.absent_sensors_python
+def test_each_sensors_last_reading_survives_reports_that_lack_it() -> None:
+    """Each sensor's row of the fleet state keeps the newest values a report carried: what storing
+    every report's readings one by one into a dict gives, whichever sensors each report carries."""
     drone = DroneRecord(1, ("127.0.0.1", 40000), 2, Airframe.QUAD, 4, 0, 0.0)
     rng = np.random.default_rng(4)
     expected: dict[str, Reading] = {}

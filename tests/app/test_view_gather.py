@@ -1,19 +1,17 @@
-"""The 3D view's pass over the drone records: the compiled table is the Python loop's, row for row."""
+"""The 3D view's table of the fleet, read from the fleet-state arrays: each drone's readings, row for row."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-import pytest
 
 from app.fleet.drone import DroneRecord
 from app.fleet.modes import Mode
-from app.view import fleet as fleet_module
+from app.fleet.state import FleetState
 from app.view.colours import MODE_INDEX
 from app.view.fleet import fleet_table, gather_fleet
 from protocol import Airframe, SensorReport
-from protocol.fastpath import compiled_module
 
 
 def _drone(drone_id: int, mode: Mode, *reports: SensorReport) -> DroneRecord:
@@ -40,29 +38,38 @@ def _fleet() -> list[DroneRecord]:
 
 
 def _python_table(drones: list[DroneRecord]) -> np.ndarray:
-    flat = fleet_module._flat_readings(drones)
-    return np.array(flat, dtype=np.float64).reshape(-1, 9)
+    """The oracle: each drawn drone's row from its record's readings, one by one."""
+    rows = []
+    for drone in drones:
+        position = drone.reading("position_m")
+        if position is None or drone.mode is Mode.DISCONNECTED or not all(map(math.isfinite, position)):
+            continue
+        rotation = drone.reading("rotation_rad") or (0.0, 0.0, 0.0)
+        battery = drone.battery_pct
+        rows.append((drone.drone_id, MODE_INDEX[drone.mode], math.nan if battery is None else battery,
+                     *position, *rotation))
+    return np.array(rows, dtype=np.float64).reshape(-1, 9)
 
 
-def test_the_compiled_and_python_tables_agree() -> None:
-    assert compiled_module("app.view._gather") is not None, "the install did not build app/view/_gather.c"
+def test_the_table_is_the_records_readings_row_for_row() -> None:
     drones = _fleet()
-    compiled = fleet_table(drones)
-    assert np.array_equal(compiled, _python_table(drones), equal_nan=True)
-    ids = compiled[:, 0].tolist()
+    table = fleet_table(drones)
+    assert np.array_equal(table, _python_table(drones), equal_nan=True)
+    ids = table[:, 0].tolist()
     assert 10 + list(Mode).index(Mode.DISCONNECTED) not in ids and 31 not in ids and 32 not in ids
-    row = compiled[ids.index(33)]
+    row = table[ids.index(33)]
     assert row.tolist()[1:] == [MODE_INDEX[Mode.LANDING], 12.0, 1.0, 2.0, -3.0, 0.5, 0.1, -0.2]
-    assert compiled[ids.index(30), 6:].tolist() == [0.0, 0.0, 0.0]
+    assert table[ids.index(30), 6:].tolist() == [0.0, 0.0, 0.0]
+    assert 34 not in ids  # a NaN position is not drawn
 
 
-def test_without_the_compiled_module_the_python_loop_gives_the_fleet(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_drones_of_one_shared_table_are_read_in_the_order_given() -> None:
     drones = _fleet()
-    expected = gather_fleet(drones)
-    monkeypatch.setattr(fleet_module, "compiled_module", lambda _name: None)
-    assert np.array_equal(fleet_table(drones), _python_table(drones), equal_nan=True)
-    fallback = gather_fleet(drones)
-    assert fallback.ids.tolist() == expected.ids.tolist()
-    assert np.array_equal(fallback.positions_zup_m, expected.positions_zup_m)
-    assert np.array_equal(fallback.colours, expected.colours)
-    assert 34 not in fallback.ids.tolist()  # a NaN position is not drawn
+    shared = FleetState(len(drones) + 3)
+    for row, drone in enumerate(drones):
+        drone.bind(shared, row + 3)
+    order = drones[::-1]
+    assert np.array_equal(fleet_table(order), _python_table(order), equal_nan=True)
+    fleet = gather_fleet(order)
+    assert fleet.ids.tolist() == _python_table(order)[:, 0].astype(int).tolist()
+    assert len(gather_fleet([])) == 0

@@ -1,18 +1,20 @@
-"""The compiled fast path (protocol/_speedups.c): built by the install, and wherever it decodes a
-report, the very report the general path decodes — every float to the bit, -0.0 included."""
+"""The C report parser (protocol/_speedups.c): built by the install, and wherever it reads a report,
+the very report (and numbers) the pure-Python paths decode — every float to the bit, -0.0 included."""
 
 from __future__ import annotations
 
 import random
 from collections.abc import Callable
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import DecodeError, SensorReport, encode
+from protocol import MAX_DATAGRAM_BYTES, DecodeError, SensorReport, encode
 from protocol.codec import decode_general
-from protocol.fastpath import compiled_report_decoder
+from protocol.fastpath import compiled_report_decoder, decode_report_fast, report_parser
+from protocol.reportnumbers import NOT_A_REPORT, REPORT_WIDTH, numbers_of, parse_reports
 from tests.protocol.strategies import sensor_reports
 from tests.protocol.test_protocol_fuzz import _mutate, _seeds
 
@@ -115,35 +117,39 @@ def test_mutated_datagrams_are_decoded_alike_or_declined(
     assert decoded > 300  # about 2 % of the mutations stay valid canonical reports
 
 
-def _numbers_of(report: SensorReport) -> tuple[object, ...]:
-    """What the lent parser gives for a decoded report: -1 for an absent integer field, each
-    sensor's values as a tuple (the barometer's one number too) or None."""
-    echo = report.echo
-    sensors = tuple(None if value is None else tuple(value) if isinstance(value, tuple) else (value,)
-                    for value in (report.gyro_rad_s, report.accel_m_s2, report.baro_atm, report.gps,
-                                  report.position_m, report.rotation_rad))
-    return (-1 if report.seq is None else report.seq, -1 if echo is None else echo.command_seq,
-            -1 if echo is None else echo.held_ms, -1 if report.battery_pct is None else report.battery_pct,
-            sensors)
+def _rows_agree(parsed: np.ndarray, expected: np.ndarray) -> bool:
+    """Two rows of numbers equal to the bit (NaN where both are absent, -0.0 kept)."""
+    return parsed.tobytes() == expected.tobytes() or bool(
+        np.array_equal(parsed, expected, equal_nan=True) and (np.signbit(parsed) == np.signbit(expected)).all())
 
 
-def test_the_lent_parser_reads_what_the_decoder_decodes(
-    compiled: Callable[[bytes], SensorReport | None]
-) -> None:
-    """The numbers other compiled modules read a report by (the capsule's parser, shown by
-    report_numbers) are the decoded report's, to the bit, and it declines what the decoder declines."""
-    from protocol import _speedups
-
+def test_the_batch_parser_reads_what_the_pure_decoder_decodes() -> None:
+    """parse_reports' rows and masks (protocol/reportnumbers.py's layout) are numbers_of() of the
+    pure-Python decode of each datagram, to the bit, and it marks what that path declines."""
+    assert report_parser() is not None, "the install did not build protocol/_speedups.c"
     rng = random.Random(17)
     seeds = _seeds()
+    datagrams = [_mutate(rng, rng.choice(seeds)) if rng.random() < 0.8 else rng.choice(seeds)
+                 for _ in range(20_000)] + [b"SB2", b"", b"N", "S".encode() * 200]
+    numbers, masks = np.full((len(datagrams), REPORT_WIDTH), 7.0), np.zeros(len(datagrams), dtype=np.int64)
+    parse_reports(datagrams, 0, numbers, masks)
+    expected = np.empty(REPORT_WIDTH)
     parsed = 0
-    for _ in range(20_000):
-        data = _mutate(rng, rng.choice(seeds)) if rng.random() < 0.8 else rng.choice(seeds)
-        report, numbers = compiled(data), _speedups.report_numbers(data)
-        assert (report is None) == (numbers is None), data
-        if report is not None:
-            assert repr(numbers) == repr(_numbers_of(report)), data
-            parsed += 1
+    for index, data in enumerate(datagrams):
+        report = decode_report_fast(data) if len(data) <= MAX_DATAGRAM_BYTES else None
+        if report is None:
+            assert masks[index] == NOT_A_REPORT, data
+            continue
+        assert masks[index] == numbers_of(report, expected), data
+        assert _rows_agree(numbers[index], expected), data
+        parsed += 1
     assert parsed > 500
-    assert _speedups.report_numbers("S") is None and _speedups.report_numbers(b"SB2") == (-1, -1, -1, -1, (
-        None, None, (2.0,), None, None, None))
+    assert masks[-4] == 1 << 2 and numbers[-4, 10] == 2.0  # the barometer alone
+
+
+def test_the_batch_parser_leaves_the_rows_before_its_start() -> None:
+    numbers, masks = np.zeros((2, REPORT_WIDTH)), np.zeros(2, dtype=np.int64)
+    parse_reports([b"ST1/2/3", b"ST4/5/6"], 1, numbers, masks)
+    assert masks.tolist() == [0, 1 << 4] and not numbers[0].any() and numbers[1, 14:17].tolist() == [4, 5, 6]
+    with pytest.raises(ValueError):
+        parse_reports([b"ST1/2/3"] * 3, 0, numbers, masks)
