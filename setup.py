@@ -1,9 +1,10 @@
-"""Build of the compiled modules: the sensor-report parser (protocol/_speedups.c),
-the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
+"""Build of the compiled modules: the sensor-report parser (protocol/_speedups.c), the
+motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
 (app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
 whole cascade (app/control/_cascade.c), the estimator's fold (app/control/_fold.c), the batch
 sender's sendmmsg call (app/net/_sendmany.c), the batch receiver's recvmmsg call
-(app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c), and the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
+(app/net/_recvmany.c), the outbound log's bookkeeping (app/fleet/_outbound.c), and the gathering
+of a report-driven step's inputs (app/engine/_stepinputs.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
@@ -35,7 +36,8 @@ def control_module(name: str, *headers: str) -> Extension:
 
 
 setup(ext_modules=[
-    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=["protocol/reportgrammar.h", REPORT_NUMBERS],
+    Extension("protocol._speedups", ["protocol/_speedups.c"],
+              depends=["protocol/reportgrammar.h", REPORT_NUMBERS],
               optional=True),
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     control_module("_replay", SLOTS, "app/control/replaycore.h"),

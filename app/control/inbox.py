@@ -20,7 +20,7 @@ from app.control.frames import c_floats, c_slots
 from app.jit import kernel
 from protocol.fastpath import compiled_module
 from protocol.link import SEQ_MODULUS
-from protocol.reportnumbers import SEQ, SENSOR_COLUMNS, SENSOR_FIELDS
+from protocol.reportnumbers import SENSOR_COLUMNS, SENSOR_FIELDS, SEQ
 
 FloatArray = NDArray[np.float64]
 #: Columns of a row: position, rotation, gyro, accel (NaN where absent), arrival, sequence number.
@@ -56,7 +56,7 @@ def geo_array(latitude_deg: float, longitude_deg: float, altitude_m: float,
 @kernel
 def baro_altitude_of(pressure_atm: float) -> float:
     """Altitude above mean sea level of a static pressure, standard atmosphere."""
-    return BARO_SCALE_M * (1.0 - max(pressure_atm, 1e-6) ** BARO_EXPONENT)
+    return float(BARO_SCALE_M * (1.0 - max(pressure_atm, 1e-6) ** BARO_EXPONENT))
 
 
 @kernel

@@ -48,7 +48,6 @@ from protocol import (
     encode,
 )
 from protocol.auth import AuthReason, KeyStore, ServerAuth
-from protocol.link import Arrival
 
 log = logging.getLogger(__name__)
 

@@ -186,7 +186,8 @@ class ControlGroup:
         them: the fleet state's, the outbound log's send-time ring, the estimator's inbox and the
         group's report arrays (valid until the group grows: ask again for each batch)."""
         estimator, state = self.estimator, self.state
-        return (state.ints, state.floats, state.readings, state.reading_s, state.answer, *self.outbound.ring(),
+        return (state.ints, state.floats, state.readings, state.reading_s, state.answer,
+                *self.outbound.ring(),
                 estimator.inbox_pending, estimator.inbox_rows, estimator.newest_seq, estimator.geo,
                 self.has_state, self.fresh, self.delay_s, self.jitter_s)
 

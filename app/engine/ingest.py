@@ -84,10 +84,10 @@ def _take_echo(ring_seq: IntArray, ring_s: FloatArray, floats: FloatArray, slot:
 @kernel
 def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start: int, group: int,
                   now_s: float, low_battery_pct: float, stop_for_python: bool, on_report: bool,
-                  ints: IntArray, floats: FloatArray, readings: FloatArray, reading_s: FloatArray,
+                  tally: IntArray, ints: IntArray, floats: FloatArray, readings: FloatArray, reading_s: FloatArray,
                   answer: BoolArray, ring_seq: IntArray, ring_s: FloatArray, inbox_pending: BoolArray,
                   inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray, has_state: BoolArray,
-                  fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray, tally: IntArray) -> int:
+                  fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray) -> int:
     """Apply the reports from ``start`` while they are of ``group`` and (``stop_for_python``) need
     nothing of Python; the index of the first one left (or the count)."""
     for index in range(start, numbers.shape[0]):
@@ -98,7 +98,7 @@ def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start:
         if stop_for_python and _needs_python(ints, floats, slot, row[BATTERY], low_battery_pct):
             return index
         tally[HANDLED] += 1
-        if row[SEQ] >= 0 and observe_seq(ints, slot, np.int64(row[SEQ])) != FRESH:
+        if row[SEQ] >= 0 and observe_seq(ints, slot, int(row[SEQ])) != FRESH:
             ints[slot, LINK_STALE] += 1
             tally[STALE] += 1
             continue
@@ -115,7 +115,7 @@ def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start:
         store_readings(ints, floats, readings, reading_s, slot, row, mask, row[BATTERY], now_s)
         if on_report:
             answer[slot] = True
-    return numbers.shape[0]
+    return int(numbers.shape[0])
 
 
 @dataclass(slots=True)
@@ -179,5 +179,5 @@ class ReportIntake:
     def _apply(self, batch: ReportBatch, start: int, group: int, now_s: float, stop_for_python: bool) -> int:
         target = self._groups[group]
         return int(apply_reports(batch.numbers, batch.masks, batch.routes, start, group, now_s,
-                                 self._low_battery_pct, stop_for_python, self._on_report, *target.intake(),
-                                 self.tally))
+                                 self._low_battery_pct, stop_for_python, self._on_report, self.tally,
+                                 *target.intake()))

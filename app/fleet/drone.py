@@ -158,9 +158,11 @@ class DroneRecord:
                  "_row")
 
     def __init__(self, drone_id: int, address: Address, version: int, airframe: Airframe, motor_count: int,
-                 slot: int, registered_s: float, mode: Mode = Mode.REGISTERED, last_seen_s: float = 0.0) -> None:
+                 slot: int, registered_s: float, mode: Mode = Mode.REGISTERED,
+                 last_seen_s: float = 0.0) -> None:
         self.drone_id, self.address, self.version = drone_id, address, version
-        self.airframe, self.motor_count, self.slot, self.registered_s = airframe, motor_count, slot, registered_s
+        self.airframe, self.motor_count, self.slot = airframe, motor_count, slot
+        self.registered_s = registered_s
         self.mode_before_lost: Mode | None = None
         self.setpoint = Setpoint()
         self.ground_altitude_m = 0.0
@@ -192,7 +194,7 @@ class DroneRecord:
 
     @property
     def mode(self) -> Mode:
-        return MODES[self._table.ints[self._row, st.MODE]]
+        return MODES[int(self._table.ints[self._row, st.MODE])]
 
     @mode.setter
     def mode(self, mode: Mode) -> None:

@@ -133,7 +133,8 @@ def measure_rtt(floats: FloatArray, slot: int, sent_s: float, held_ms: float, no
         floats[slot, RTT_VARIATION_MS] = sample_ms / 2.0
     else:
         variation_ms = floats[slot, RTT_VARIATION_MS]
-        floats[slot, RTT_VARIATION_MS] = variation_ms + RTT_BETA * (abs(sample_ms - smoothed_ms) - variation_ms)
+        deviation_ms = abs(sample_ms - smoothed_ms)
+        floats[slot, RTT_VARIATION_MS] = variation_ms + RTT_BETA * (deviation_ms - variation_ms)
         floats[slot, RTT_SMOOTHED_MS] = smoothed_ms + RTT_ALPHA * (sample_ms - smoothed_ms)
 
 

@@ -1,18 +1,18 @@
-"""The engine's batch path for sensor reports (app/engine/_ingest.c) leaves the engine as its
-per-datagram path does, over streams that take every branch of both."""
+"""The engine's batch path for sensor reports (one kernel over the C parser's numbers,
+app/engine/ingest.py) leaves the engine as its per-datagram path does, over streams that take
+every branch of both."""
 
 from __future__ import annotations
 
 import random
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pytest
 
-from app.engine import ingest
 from app.engine.core import Engine
-from app.fleet.drone import Address, DroneRecord, LinkCounters
+from app.fleet.drone import Address, DroneRecord
 from app.settings import ServerSettings
 from protocol import Echo, MotorCommand, SensorReport, decode, encode
 
@@ -143,32 +143,28 @@ def _run(batched: bool, on_report: bool) -> tuple[Engine, LastCommands, int]:
 def _drone_state(drone: DroneRecord) -> tuple[Any, ...]:
     tracker, rtt = drone.inbound_seq, drone.rtt
     return (drone.drone_id, drone.address, drone.slot, drone.mode, drone.mode_before_lost, drone.last_seen_s,
-            drone.battery_pct, drone.low_battery, drone.reports, drone.link, tracker.newest, tracker.stats(),
-            rtt.smoothed_ms, rtt.variation_ms, rtt.last_ms, drone.readings, drone._latest_lacks,
-            drone.ground_altitude_m, drone.setpoint)
+            drone.battery_pct, drone.low_battery, drone.reports, drone.link.packets_in, drone.link.malformed,
+            drone.link.stale, tracker.newest, tracker.stats(), rtt.smoothed_ms, rtt.variation_ms, rtt.last_ms,
+            drone.readings, drone.ground_altitude_m, drone.setpoint)
 
 
 def _group_state(engine: Engine) -> list[Any]:
     """Per group: its arrays a report writes, the estimator's newest sequence numbers and inbox."""
     state: list[Any] = []
     for airframe, group in engine.groups.items():
-        newest, inbox = group.estimator.intake()
-        arrays = [*group.outbound.ring(), group.has_state, group.fresh, group.delay_s, group.jitter_s]
-        state.append((airframe, arrays, list(newest), dict(inbox)))
+        state.append((airframe, list(group.intake())))
     return state
 
 
 def _same_groups(one: list[Any], other: list[Any]) -> bool:
     return len(one) == len(other) and all(
-        mine[0] == theirs[0] and mine[2:] == theirs[2:]
+        mine[0] == theirs[0]
         and all(np.array_equal(a, b, equal_nan=True) for a, b in zip(mine[1], theirs[1], strict=True))
         for mine, theirs in zip(one, other, strict=True))
 
 
 @pytest.mark.parametrize("on_report", [False, True])
 def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool) -> None:
-    built = Engine(ServerSettings(console=False, view=False), LastCommands())._intake is not None
-    assert built, "the install did not build app/engine/_ingest.c"
     one, one_sent, everything = _run(False, on_report)
     batch, batch_sent, left = _run(True, on_report)
     drones = [_drone_state(drone) for drone in one.registry.drones()]
@@ -184,17 +180,6 @@ def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool
     assert any(drone.low_battery for drone in drones_now)
     # the batch path took most datagrams itself and left the rest to the engine's own path
     assert everything == counters.datagrams_in and 0 < left < 0.25 * everything
-
-
-
-def test_without_the_module_every_datagram_takes_the_engine_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(ingest, "compiled_module", lambda name: None)
-    assert Engine(ServerSettings(console=False, view=False), LastCommands())._intake is None
-    one, one_sent, everything = _run(False, True)
-    batch, batch_sent, left = _run(True, True)
-    assert [_drone_state(drone) for drone in one.registry.drones()] == [
-        _drone_state(drone) for drone in batch.registry.drones()]
-    assert one_sent == batch_sent and left == everything == one.counters.datagrams_in
 
 
 def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
@@ -213,49 +198,3 @@ def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
     drone = engine.registry.by_address(address)
     assert drone is not None and drone.inbound_seq.newest == 3 and drone.reports == 3
     assert "engine failed on a datagram" in caplog.text
-
-
-class _WatchedCounters(LinkCounters):
-    """Link counters whose ``packets_in`` is a property: what the batch path writes reaches it."""
-
-    __slots__ = ("sets", "_count")
-
-    def __init__(self) -> None:
-        self.sets, self._count = 0, 0
-        super().__init__()  # its packets_in = 0 is one set
-
-    @property  # type: ignore[override]
-    def packets_in(self) -> int:
-        return self._count
-
-    @packets_in.setter
-    def packets_in(self, value: int) -> None:
-        self.sets += 1
-        self._count = value
-
-
-def test_the_batch_path_reads_and_writes_each_class_as_python_does() -> None:
-    """Slots are reached at their offsets for the classes that have them as plain members; a record
-    whose counters are of another class, or a class changed since, goes through its own rules."""
-    engine = Engine(ServerSettings(console=False, view=False), LastCommands())
-    usual, watched = V2_QUADS[0], V2_QUADS[1]
-    engine.on_datagrams([REGISTRATIONS[usual], REGISTRATIONS[watched]], [usual, watched], 0.0)
-    counters = _WatchedCounters()
-    cast(DroneRecord, engine.registry.by_address(watched)).link = counters
-
-    def reports(seq: int) -> list[bytes]:
-        return [encode(SensorReport(position_m=(0.0, 1.0, 0.0), seq=seq))] * 2
-
-    for seq in range(1, 6):
-        engine.on_datagrams(reports(seq), [usual, watched], 0.02 * seq)
-    SensorReport.__doc__ = SensorReport.__doc__  # a class's attribute set: its version tag changes
-    LinkCounters.stale_hint = 0  # type: ignore[attr-defined]
-    try:
-        for seq in range(6, 9):
-            engine.on_datagrams(reports(seq), [usual, watched], 0.02 * seq)
-    finally:
-        del LinkCounters.stale_hint  # type: ignore[attr-defined]
-    first = cast(DroneRecord, engine.registry.by_address(usual))
-    assert first.link.packets_in == counters.packets_in == 8 and counters.sets == 1 + 8
-    assert first.reports == 8 and first.inbound_seq.newest == 8
-    assert engine.counters.datagrams_in >= 16

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import MAX_DATAGRAM_BYTES, DecodeError, SensorReport, encode
+from protocol import MAX_DATAGRAM_BYTES, DecodeError, SensorReport, encode, reportnumbers
 from protocol.codec import decode_general
 from protocol.fastpath import compiled_report_decoder, decode_report_fast, report_parser
 from protocol.reportnumbers import NOT_A_REPORT, REPORT_WIDTH, numbers_of, parse_reports
@@ -120,7 +120,8 @@ def test_mutated_datagrams_are_decoded_alike_or_declined(
 def _rows_agree(parsed: np.ndarray, expected: np.ndarray) -> bool:
     """Two rows of numbers equal to the bit (NaN where both are absent, -0.0 kept)."""
     return parsed.tobytes() == expected.tobytes() or bool(
-        np.array_equal(parsed, expected, equal_nan=True) and (np.signbit(parsed) == np.signbit(expected)).all())
+        np.array_equal(parsed, expected, equal_nan=True)
+        and (np.signbit(parsed) == np.signbit(expected)).all())
 
 
 def test_the_batch_parser_reads_what_the_pure_decoder_decodes() -> None:
@@ -130,7 +131,7 @@ def test_the_batch_parser_reads_what_the_pure_decoder_decodes() -> None:
     rng = random.Random(17)
     seeds = _seeds()
     datagrams = [_mutate(rng, rng.choice(seeds)) if rng.random() < 0.8 else rng.choice(seeds)
-                 for _ in range(20_000)] + [b"SB2", b"", b"N", "S".encode() * 200]
+                 for _ in range(20_000)] + [b"SB2", b"", b"N", b"S" * 200]
     numbers, masks = np.full((len(datagrams), REPORT_WIDTH), 7.0), np.zeros(len(datagrams), dtype=np.int64)
     parse_reports(datagrams, 0, numbers, masks)
     expected = np.empty(REPORT_WIDTH)
@@ -153,3 +154,17 @@ def test_the_batch_parser_leaves_the_rows_before_its_start() -> None:
     assert masks.tolist() == [0, 1 << 4] and not numbers[0].any() and numbers[1, 14:17].tolist() == [4, 5, 6]
     with pytest.raises(ValueError):
         parse_reports([b"ST1/2/3"] * 3, 0, numbers, masks)
+
+
+def test_without_the_c_parser_the_codec_fills_the_same_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = random.Random(18)
+    datagrams = [_mutate(rng, rng.choice(_seeds())) for _ in range(3000)]
+    count = len(datagrams)
+    compiled = np.empty((count, REPORT_WIDTH)), np.empty(count, dtype=np.int64)
+    parse_reports(datagrams, 0, *compiled)
+    monkeypatch.setattr(reportnumbers, "report_parser", lambda: None)
+    plain = np.empty((count, REPORT_WIDTH)), np.empty(count, dtype=np.int64)
+    parse_reports(datagrams, 0, *plain)
+    assert np.array_equal(compiled[1], plain[1])
+    taken = compiled[1] >= 0
+    assert taken.sum() > 50 and np.array_equal(compiled[0][taken], plain[0][taken], equal_nan=True)

@@ -194,40 +194,6 @@ def test_the_gyro_bias_is_known_within_two_seconds_of_the_first_reports() -> Non
     assert learned == pytest.approx(bias, abs=0.004)
 
 
-def test_the_compiled_and_python_inbox_rows_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    from app.control import inbox
-
-    rng = np.random.default_rng(9)
-
-    def vector() -> tuple[float, float, float] | None:
-        return tuple(rng.normal(size=3).tolist()) if rng.random() < 0.8 else None  # type: ignore[return-value]
-
-    entries = []
-    for index in range(300):
-        gps = (51.5 + rng.normal() * 1e-4, -0.12, 30.0) if rng.random() < 0.3 else None
-        report = SensorReport(gyro_rad_s=vector(), accel_m_s2=vector(), gps=gps, position_m=vector(),
-                              rotation_rad=vector(), baro_atm=0.99 if rng.random() < 0.3 else None,
-                              seq=None if rng.random() < 0.2 else int(rng.integers(0, 2**32)))
-        entries.append((report, 0.05 * index))
-    estimator = FleetEstimator(1)
-    assert inbox._compiled_inbox() is not None, "the install did not build app/control/_inbox.c"
-    rows_out = np.empty((len(entries), inbox.IN_WIDTH))
-    plain = inbox.report_rows_python(entries, estimator._position_of, rows_out)
-    by_slot = {int(slot): entry for slot, entry in zip(rng.permutation(1000)[:300], entries, strict=True)}
-    slots, rows = inbox.inbox_rows(by_slot, estimator._position_of)
-    assert slots.tolist() == list(by_slot)  # the dict's order
-    np.testing.assert_array_equal(rows, plain)
-    lacking = [row for row, (report, _) in enumerate(entries) if report.position_m is None]
-    assert lacking and np.isfinite(rows[lacking][:, 0]).any()  # GPS gave those a position
-    with monkeypatch.context() as patch:
-        patch.setattr(inbox, "_compiled_inbox", lambda: None)
-        python_slots, python_rows = inbox.inbox_rows(by_slot, estimator._position_of)
-    assert python_slots.tolist() == slots.tolist()
-    np.testing.assert_array_equal(python_rows, rows)
-    with pytest.raises(TypeError):
-        inbox.inbox_rows({1: (entries[0][0],)}, estimator._position_of)  # type: ignore[dict-item]
-
-
 def _random_report(rng: np.random.Generator, seq: int | None, step: int) -> SensorReport:
     """A report with a random choice of sensors (some repeat the last position)."""
 
@@ -273,19 +239,3 @@ def test_the_compiled_and_numpy_folds_agree(monkeypatch: pytest.MonkeyPatch) -> 
     moved = compiled._m[:, 3:6]
     assert np.isfinite(moved).all() and np.abs(moved).max() > 0.1  # velocities were estimated
     assert (compiled._m[:, 25:28] != 0).any()  # and some gyro bias learned
-
-
-def test_a_reports_absent_sensors_are_one_bit_each() -> None:
-    from app.control._inbox import absent_mask
-
-    assert absent_mask(SensorReport()) == 63
-    assert absent_mask(SensorReport(gyro_rad_s=(0.0, 0.0, 0.0), baro_atm=1.0)) == 2 | 4 | 8 | 16
-    assert absent_mask(SensorReport(gps=(51.0, 0.0), position_m=(1.0, 2.0, 3.0))) == 1 | 2 | 16 | 32
-
-    class Posing:  # not a SensorReport: its fields are looked up by name
-        gyro_rad_s = accel_m_s2 = gps = position_m = rotation_rad = None
-        baro_atm = 0.99
-
-    assert absent_mask(Posing()) == 31
-    with pytest.raises(AttributeError):
-        absent_mask(object())
