@@ -5,9 +5,9 @@
 
 Decoding has two paths. :mod:`protocol.fastpath` decodes a sensor report or a motor command
 written in the canonical field order with a handful of C-level calls (a report in another
-order is sorted into it first; a canonical report goes first to the compiled twin of that
-path, ``protocol/_speedups.c``, where the install built it); anything the fast path does not
-accept goes to the general path here
+order is sorted into it first; a canonical report is first read to numbers by the C parser,
+``protocol/_speedups.c``, where the install built it, and its report built from them); anything
+the fast path does not accept goes to the general path here
 (:func:`decode_general`), which accepts every valid datagram and names what is wrong with an
 invalid one. Both apply the same checks; the tests run them side by side on fuzzed input.
 """

@@ -1,5 +1,10 @@
 """The decoder's fast path: canonical sensor reports and motor commands in a few C-level calls.
 
+Where the install built it, a canonical report is read by the C parser (``protocol/_speedups.c``,
+:func:`report_parser`) to its values, and its :class:`SensorReport` is built from them here
+(:func:`compiled_report_decoder`). The Python path below decodes the same reports, and is the
+reference the tests hold the parser to.
+
 A datagram the encoder could have written (fields in the canonical order) is recognised by its
 *skeleton*: the datagram with every digit, '.' and '-' deleted, e.g. ``Sq:e/:b:G//:T//:R//``.
 Each canonical skeleton gets, on first sight, a small decoder generated for it (as

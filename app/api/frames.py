@@ -1,13 +1,14 @@
 """The websocket's fleet snapshot: one JSON text per frame, columnar, built once for every client.
 
 A frame is ``{"type": "snapshot", "t_s": …, "count": N, "drones": {column: [N values]}}``. Columns
-instead of one object per drone keep a 1000-drone frame small (no repeated keys) and cheap: one
-Python pass gathers each drone's numbers into a tuple, numpy rounds them all at once (millimetres,
-a hundredth of a milliradian) so that the JSON encoder writes short numbers. Values the server
+instead of one object per drone keep a 1000-drone frame small (no repeated keys) and cheap: the
+numbers are read from the fleet-state tables with numpy (the setpoints from the records), and
+rounded all at once (millimetres, a hundredth of a milliradian) so that the JSON encoder writes
+short numbers. Values the server
 does not know yet (no report, no round trip) are ``null``.
 
-It reads the registry's records directly (read-only, on the event loop): building a
-:class:`~app.engine.snapshot.DroneSnapshot` per drone would cost several times more.
+It reads the registry's records and their tables directly (read-only, on the event loop): building
+a :class:`~app.engine.snapshot.DroneSnapshot` per drone would cost several times more.
 """
 
 from __future__ import annotations
@@ -17,14 +18,28 @@ import math
 from collections.abc import Generator, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
-from app.fleet.drone import DroneRecord
+from app.fleet.drone import DroneRecord, table_rows
+from app.fleet.state import (
+    BATTERY_PCT,
+    LAST_SEEN_S,
+    RTT_SMOOTHED_MS,
+    SEQ_DUPLICATES,
+    SEQ_LOST,
+    SEQ_RECEIVED,
+    SEQ_RECOVERED,
+    SEQ_STALE,
+)
+from protocol.reportnumbers import SENSOR_FIELDS
 
 TWO_PI = 2.0 * math.pi
 _NAN = math.nan
+FloatArray = NDArray[np.float64]
+_POSITION, _ROTATION = SENSOR_FIELDS.index("position_m"), SENSOR_FIELDS.index("rotation_rad")
 
-#: Numeric columns and the decimals they are rounded to, in the order :func:`_row` gathers them.
+#: Numeric columns and the decimals they are rounded to, in the order :func:`_numbers` gathers them.
 NUMERIC_COLUMNS: tuple[tuple[str, int], ...] = (
     ("altitude_m", 3), ("x_m", 3), ("z_m", 3),
     ("yaw_rad", 4), ("pitch_rad", 4), ("roll_rad", 4),
@@ -72,34 +87,38 @@ class SnapshotFrame(BaseModel):
     drones: FleetColumns
 
 
-def _row(drone: DroneRecord, now_s: float) -> tuple[float, ...]:
-    position = drone.reading("position_m")
-    rotation = drone.reading("rotation_rad")
-    x_m = y_m = z_m = yaw = pitch = roll = _NAN
-    if position is not None and len(position) >= 3:
-        x_m, y_m, z_m = position[0], position[1], position[2]
-    if rotation is not None and len(rotation) >= 3:
-        yaw, pitch, roll = rotation[0] % TWO_PI, rotation[1], rotation[2]
-    rtt_ms = drone.rtt.smoothed_ms
-    battery = drone.battery_pct
-    sp = drone.setpoint
-    return (
-        y_m, x_m, z_m, yaw, pitch, roll,
-        _NAN if battery is None else battery,
-        drone.inbound_seq.stats().loss_pct,
-        _NAN if rtt_ms is None else rtt_ms,
-        max(0.0, now_s - drone.last_seen_s),
-        sp.altitude_m, sp.x_m, sp.z_m, sp.yaw_rad, sp.pitch_rad, sp.roll_rad,
-    )
+def _numbers(drones: Sequence[DroneRecord], now_s: float) -> FloatArray:
+    """(n, :data:`NUMERIC_COLUMNS`): each drone's numbers, NaN where not known — the link's and the
+    readings' read from the fleet-state tables with numpy, the setpoints from the records."""
+    numbers = np.full((len(drones), len(NUMERIC_COLUMNS)), _NAN)
+    for part in table_rows(drones):
+        table, at = part.table, part.rows
+        position, rotation = table.readings[at, _POSITION], table.readings[at, _ROTATION]
+        floats, seq = table.floats[at], table.ints[at]
+        lost = seq[:, SEQ_LOST]
+        expected = (seq[:, SEQ_RECEIVED] - seq[:, SEQ_STALE] - seq[:, SEQ_DUPLICATES] + seq[:, SEQ_RECOVERED]
+                    + lost)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            loss_pct = np.where(expected > 0, 100.0 * lost / expected, 0.0)
+        numbers[part.order, :10] = np.column_stack((
+            position[:, 1], position[:, 0], position[:, 2],
+            np.mod(rotation[:, 0], TWO_PI), rotation[:, 1], rotation[:, 2],
+            floats[:, BATTERY_PCT], loss_pct, floats[:, RTT_SMOOTHED_MS],
+            np.maximum(0.0, now_s - floats[:, LAST_SEEN_S]),
+        ))
+    if drones:
+        numbers[:, 10:] = [(sp.altitude_m, sp.x_m, sp.z_m, sp.yaw_rad, sp.pitch_rad, sp.roll_rad)
+                           for sp in (drone.setpoint for drone in drones)]
+    return numbers
 
 
 def fleet_columns(drones: Sequence[DroneRecord], now_s: float) -> dict[str, list[object]]:
     """The frame's ``drones`` object (see :class:`FleetColumns`)."""
-    return _columns(drones, [_row(drone, now_s) for drone in drones])
+    return _columns(drones, _numbers(drones, now_s))
 
 
-def _columns(drones: Sequence[DroneRecord], rows: list[tuple[float, ...]]) -> dict[str, list[object]]:
-    """:func:`fleet_columns` from each drone's numbers (:func:`_row`), gathered beforehand."""
+def _columns(drones: Sequence[DroneRecord], values: FloatArray) -> dict[str, list[object]]:
+    """:func:`fleet_columns` from each drone's numbers (:func:`_numbers`), gathered beforehand."""
     columns: dict[str, list[object]] = {
         "id": [d.drone_id for d in drones],
         "mode": [d.mode.value for d in drones],
@@ -110,7 +129,6 @@ def _columns(drones: Sequence[DroneRecord], rows: list[tuple[float, ...]]) -> di
     if not drones:
         columns.update({name: [] for name, _ in NUMERIC_COLUMNS})
         return columns
-    values = np.array(rows, dtype=np.float64)
     values = np.round(values * _SCALE) / _SCALE
     known = np.isfinite(values)
     for index, (name, _) in enumerate(NUMERIC_COLUMNS):
@@ -132,11 +150,11 @@ def snapshot_frame_steps(drones: Sequence[DroneRecord], now_s: float,
     """:func:`snapshot_frame` in steps: it yields after each ``chunk`` drones' numbers, so that the
     event loop can run a control tick in between (a 1000-drone frame takes milliseconds), and
     returns the frame (each drone's numbers as of its own step; ids, modes and flags as of the last)."""
-    rows: list[tuple[float, ...]] = []
+    parts: list[FloatArray] = [np.zeros((0, len(NUMERIC_COLUMNS)))]
     for start in range(0, len(drones), chunk):
-        rows.extend(_row(drone, now_s) for drone in drones[start:start + chunk])
+        parts.append(_numbers(drones[start:start + chunk], now_s))
         yield
-    return _encode(drones, _columns(drones, rows), now_s)
+    return _encode(drones, _columns(drones, np.concatenate(parts)), now_s)
 
 
 def _encode(drones: Sequence[DroneRecord], columns: dict[str, list[object]], now_s: float) -> str:

@@ -84,10 +84,10 @@ def _take_echo(ring_seq: IntArray, ring_s: FloatArray, floats: FloatArray, slot:
 @kernel
 def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start: int, group: int,
                   now_s: float, low_battery_pct: float, stop_for_python: bool, on_report: bool,
-                  tally: IntArray, ints: IntArray, floats: FloatArray, readings: FloatArray, reading_s: FloatArray,
-                  answer: BoolArray, ring_seq: IntArray, ring_s: FloatArray, inbox_pending: BoolArray,
-                  inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray, has_state: BoolArray,
-                  fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray) -> int:
+                  tally: IntArray, ints: IntArray, floats: FloatArray, readings: FloatArray,
+                  reading_s: FloatArray, answer: BoolArray, ring_seq: IntArray, ring_s: FloatArray,
+                  inbox_pending: BoolArray, inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray,
+                  has_state: BoolArray, fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray) -> int:
     """Apply the reports from ``start`` while they are of ``group`` and (``stop_for_python``) need
     nothing of Python; the index of the first one left (or the count)."""
     for index in range(start, numbers.shape[0]):

@@ -8,6 +8,7 @@ takes it in, :meth:`DroneRecord.bind`), read and written through the properties 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -297,3 +298,27 @@ class DroneRecord:
     def altitude_m(self) -> float:
         position = self.reading("position_m")
         return position[1] if position is not None else math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class TableRows:
+    """Some drones' rows of one :class:`FleetState`, and where each drone stood in the list given."""
+
+    table: FleetState
+    order: np.ndarray
+    rows: np.ndarray
+    ids: np.ndarray
+
+
+def table_rows(drones: Iterable[DroneRecord]) -> list[TableRows]:
+    """The drones by the table that holds their hot fields (one per group, in practice), so that a
+    reader gathers each table's columns with numpy."""
+    by_table: dict[int, tuple[FleetState, list[int], list[int], list[int]]] = {}
+    for order, drone in enumerate(drones):
+        table = drone._table
+        _, orders, rows, ids = by_table.setdefault(id(table), (table, [], [], []))
+        orders.append(order)
+        rows.append(drone._row)
+        ids.append(drone.drone_id)
+    return [TableRows(table, np.array(orders, dtype=np.intp), np.array(rows, dtype=np.intp),
+                      np.array(ids, dtype=np.int64)) for table, orders, rows, ids in by_table.values()]

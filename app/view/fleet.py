@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from app.fleet.drone import MODE_CODE, MODES, DroneRecord
+from app.fleet.drone import MODE_CODE, MODES, DroneRecord, TableRows, table_rows
 from app.fleet.modes import Mode
-from app.fleet.state import BATTERY_PCT, MODE, FleetState
+from app.fleet.state import BATTERY_PCT, MODE
 from app.view.colours import MODE_INDEX, fleet_colours
 from app.view.frames import attitude_wxyz, wire_to_zup
 from protocol.reportnumbers import SENSOR_FIELDS
@@ -53,31 +53,24 @@ def empty_fleet() -> FleetArrays:
 def fleet_table(drones: Iterable[DroneRecord]) -> FloatArray:
     """(drawn, 9): id, mode index, battery % (NaN: none), position, rotation of each drawn drone,
     in the order of ``drones``."""
-    by_table: dict[int, tuple[FleetState, list[int], list[int], list[int]]] = {}
-    for order, drone in enumerate(drones):
-        table = drone.table
-        _, orders, ids, rows = by_table.setdefault(id(table), (table, [], [], []))
-        orders.append(order)
-        ids.append(drone.drone_id)
-        rows.append(drone.row)
-    if not by_table:
+    parts = [_table_rows(part) for part in table_rows(drones)]
+    if not parts:
         return np.zeros((0, _COLUMNS))
-    parts = [_table_rows(table, orders, ids, rows) for table, orders, ids, rows in by_table.values()]
     if len(parts) == 1:
         return parts[0][:, 1:]
     gathered = np.concatenate(parts)
     return gathered[np.argsort(gathered[:, 0], kind="stable"), 1:]
 
 
-def _table_rows(table: FleetState, orders: list[int], ids: list[int], rows: list[int]) -> FloatArray:
+def _table_rows(part: TableRows) -> FloatArray:
     """The rows of :func:`fleet_table` of one table's drones that are drawn, each led by its order."""
-    at = np.array(rows, dtype=np.intp)
+    table, at = part.table, part.rows
     modes = table.ints[at, MODE]
     position = table.readings[at, _POSITION]
     drawn = (modes != _GONE) & np.isfinite(position).all(axis=1)
     out = np.empty((int(np.count_nonzero(drawn)), 1 + _COLUMNS))
-    out[:, 0] = np.array(orders, dtype=np.float64)[drawn]
-    out[:, 1] = np.array(ids, dtype=np.float64)[drawn]
+    out[:, 0] = part.order[drawn]
+    out[:, 1] = part.ids[drawn]
     out[:, 2] = _MODE_INDEX[modes[drawn]]
     out[:, 3] = table.floats[at[drawn], BATTERY_PCT]
     out[:, 4:7] = position[drawn]
