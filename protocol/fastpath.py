@@ -268,6 +268,8 @@ def compiled_module(name: str) -> ModuleType | None:
 def report_parser() -> ModuleType | None:
     """``protocol._speedups`` (the C report parser) configured with this package's sensor table and
     limits, or ``None`` where the install could not build it (no C compiler)."""
+    if tuple(spec.field for spec in SENSORS) != _SENSOR_FIELDS:
+        return None  # _report_of writes these fields
     try:
         module = importlib.import_module("protocol._speedups")
     except ImportError:
@@ -277,17 +279,19 @@ def report_parser() -> ModuleType | None:
     return module
 
 
+#: The sensor fields in the table's order, as :func:`_report_of` writes them.
+_SENSOR_FIELDS = ("gyro_rad_s", "accel_m_s2", "baro_atm", "gps", "position_m", "rotation_rad")
+
+
 def _report_of(values: tuple[Any, ...]) -> SensorReport:
     """The :class:`SensorReport` of the C parser's ``report_values`` (see :class:`_ReportDraft`)."""
-    seq, echo_seq, held_ms, battery_pct, *sensors = values
-    report: Any = _ReportDraft()
-    for field, value in zip(_SENSOR_FIELDS, sensors, strict=True):
-        setattr(report, field, value)
-    report.seq, report.battery_pct = seq, battery_pct
-    if echo_seq is None:
-        report.echo = None
-    else:
-        echo: Any = _EchoDraft()
+    seq, echo_seq, held_ms, battery_pct, gyro, accel, baro, gps, position, rotation = values
+    report: Any = _new(_ReportDraft)
+    report.gyro_rad_s, report.accel_m_s2, report.baro_atm = gyro, accel, baro
+    report.gps, report.position_m, report.rotation_rad = gps, position, rotation
+    report.seq, report.battery_pct, report.echo = seq, battery_pct, None
+    if echo_seq is not None:
+        echo: Any = _new(_EchoDraft)
         echo.command_seq, echo.held_ms = echo_seq, held_ms
         echo.__class__ = Echo
         report.echo = echo
@@ -295,7 +299,7 @@ def _report_of(values: tuple[Any, ...]) -> SensorReport:
     return cast(SensorReport, report)
 
 
-_SENSOR_FIELDS = tuple(spec.field for spec in SENSORS)
+_new = object.__new__
 
 
 def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:

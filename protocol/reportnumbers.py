@@ -14,6 +14,7 @@ where the install built it; :func:`numbers_of` writes the row of a decoded
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 from protocol.fastpath import decode_report_fast, report_parser
@@ -42,22 +43,34 @@ REPORT_WIDTH = SENSOR_COLUMNS[-1][0] + SENSOR_COLUMNS[-1][1]
 NOT_A_REPORT = -1
 
 
+#: Per sensor: its bit in the mask, its number of columns and NaNs to fill them.
+_LAYOUT = tuple((1 << index, width, (math.nan,) * width) for index, (_, width) in enumerate(SENSOR_COLUMNS))
+_SENSORS_OF = operator.attrgetter(*SENSOR_FIELDS)
+
+
 def numbers_of(report: SensorReport, row: Any) -> int:
     """Write ``report``'s numbers into ``row`` (a sequence of :data:`REPORT_WIDTH` floats); its
     sensor mask."""
     echo = report.echo
-    row[SEQ] = -1 if report.seq is None else report.seq
-    row[ECHO_SEQ] = -1 if echo is None else echo.command_seq
-    row[HELD_MS] = -1 if echo is None else echo.held_ms
-    row[BATTERY] = -1 if report.battery_pct is None else report.battery_pct
+    numbers: list[float] = [
+        -1 if report.seq is None else report.seq,
+        -1 if echo is None else echo.command_seq,
+        -1 if echo is None else echo.held_ms,
+        -1 if report.battery_pct is None else report.battery_pct,
+    ]
     mask = 0
-    for index, (field, (start, width)) in enumerate(zip(SENSOR_FIELDS, SENSOR_COLUMNS, strict=True)):
-        values = getattr(report, field)
-        if values is not None:
-            mask |= 1 << index
-            values = (values,) if isinstance(values, float | int) else values
-        for column in range(width):
-            row[start + column] = values[column] if values is not None and column < len(values) else math.nan
+    for values, (bit, width, nans) in zip(_SENSORS_OF(report), _LAYOUT, strict=True):
+        if values is None:
+            numbers.extend(nans)
+        elif type(values) is tuple:
+            mask |= bit
+            numbers.extend(values)
+            if len(values) < width:
+                numbers.extend(nans[len(values):])
+        else:  # a one-value sensor's float
+            mask |= bit
+            numbers.append(values)
+    row[:] = numbers
     return mask
 
 

@@ -20,7 +20,15 @@ from numpy.typing import NDArray
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick
-from app.engine.ingest import HANDLED, STALE, TOUCHED, ReportIntake
+from app.engine.ingest import (
+    HANDLED,
+    NEEDS_FIRST,
+    NEEDS_LOW_BATTERY,
+    NEEDS_RESUME,
+    STALE,
+    TOUCHED,
+    ReportIntake,
+)
 from app.engine.models import build_groups
 from app.engine.motorcodec import encode_motor_array
 from app.engine.recording import record_tick
@@ -161,7 +169,7 @@ class Engine(CommandMixin):
         """Add what the intake's kernel took to the counters, and clear its tally."""
         tally = self._intake.tally
         handled, touched, stale = int(tally[HANDLED]), int(tally[TOUCHED]), int(tally[STALE])
-        tally[:] = 0
+        tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
         self.counters.datagrams_in += handled
         self.counters.stale += stale
         if touched:
@@ -278,23 +286,20 @@ class Engine(CommandMixin):
     def _on_report(self, drone: DroneRecord, report: SensorReport, now_s: float) -> None:
         """The report intake's kernel on this report alone (:meth:`ReportIntake.apply_one`), then what
         only Python does: resume a lost drone, record, the first report, a low battery."""
-        first = drone.reports == 0
-        if not self._intake.apply_one(self._group_index[drone.airframe], drone.slot, report, now_s):
+        needs = self._intake.apply_one(self._group_index[drone.airframe], drone.slot, report, now_s)
+        if needs is None:
             self.counters.stale += 1
-            self._intake.tally[:] = 0
             return
-        self._intake.tally[:] = 0
         self._heard(now_s)
-        self._resume(drone, now_s)
+        if needs & NEEDS_RESUME:
+            self._resume(drone, now_s)
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.sensor(drone.flight_id, now_s, report)
-        if first:
+        if needs & NEEDS_FIRST:
             self._first_report(drone, now_s)
-        settings = self.settings
-        self._pending = self._pending or settings.control_on_report
-        battery_pct = drone.battery_pct
-        if battery_pct is not None and battery_pct < settings.low_battery_pct:
-            self._low_battery(drone, now_s, f"battery {battery_pct:.0f} %")
+        self._pending = self._pending or self.settings.control_on_report
+        if needs & NEEDS_LOW_BATTERY:
+            self._low_battery(drone, now_s, f"battery {drone.battery_pct:.0f} %")
 
     def _first_report(self, drone: DroneRecord, now_s: float) -> None:
         """A drone that (re)joins in the air is held where it is; one on the ground waits."""

@@ -54,20 +54,26 @@ BoolArray = NDArray[np.bool_]
 #: A drone's route: its group's index shifted by this many bits, or'd with its slot.
 _GROUP_SHIFT = 32
 _SLOT_MASK = (1 << _GROUP_SHIFT) - 1
-#: The counts :func:`apply_reports` adds to: reports handled, fresh ones (touched), stale ones.
-HANDLED, TOUCHED, STALE = 0, 1, 2
+#: The tally :func:`apply_reports` keeps: reports handled, fresh ones (touched), stale ones, and
+#: what the last report needs of Python (:data:`NEEDS_RESUME` …).
+HANDLED, TOUCHED, STALE, NEEDS = 0, 1, 2, 3
+#: What a report needs of Python: its lost drone resumes, it is the drone's first report (the
+#: drone may be airborne), the battery is low and that is not handled yet.
+NEEDS_RESUME, NEEDS_FIRST, NEEDS_LOW_BATTERY = 1, 2, 4
 _LOST = MODE_CODE[Mode.LOST]
 
 
 @kernel
-def _needs_python(ints: IntArray, floats: FloatArray, slot: int, battery_pct: float,
-                  low_battery_pct: float) -> bool:
-    """Whether a report of ``slot`` does more than the kernel does: the drone is lost (it resumes),
-    it is the first report (the drone may be airborne), or the battery is low and not handled yet."""
-    if ints[slot, MODE] == _LOST or ints[slot, REPORTS] == 0:
-        return True
+def _python_needs(ints: IntArray, floats: FloatArray, slot: int, battery_pct: float,
+                  low_battery_pct: float) -> int:
+    """What a report of ``slot`` needs of Python besides what the kernel does (0: nothing)."""
+    needs = NEEDS_RESUME if ints[slot, MODE] == _LOST else 0
+    if ints[slot, REPORTS] == 0:
+        needs |= NEEDS_FIRST
     battery = battery_pct if battery_pct >= 0.0 else floats[slot, BATTERY_PCT]
-    return battery < low_battery_pct and ints[slot, LOW_BATTERY] == 0
+    if battery < low_battery_pct and ints[slot, LOW_BATTERY] == 0:
+        needs |= NEEDS_LOW_BATTERY
+    return needs
 
 
 @kernel
@@ -89,14 +95,17 @@ def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start:
                   inbox_pending: BoolArray, inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray,
                   has_state: BoolArray, fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray) -> int:
     """Apply the reports from ``start`` while they are of ``group`` and (``stop_for_python``) need
-    nothing of Python; the index of the first one left (or the count)."""
+    nothing of Python; the index of the first one left (or the count). ``tally[NEEDS]`` tells what
+    the last one applied needs of Python."""
     for index in range(start, numbers.shape[0]):
         route, mask, row = routes[index], masks[index], numbers[index]
         if route < 0 or route >> _GROUP_SHIFT != group or mask < 0:
             return index
         slot = route & _SLOT_MASK
-        if stop_for_python and _needs_python(ints, floats, slot, row[BATTERY], low_battery_pct):
+        needs = _python_needs(ints, floats, slot, row[BATTERY], low_battery_pct)
+        if needs and stop_for_python:
             return index
+        tally[NEEDS] = needs
         tally[HANDLED] += 1
         if row[SEQ] >= 0 and observe_seq(ints, slot, int(row[SEQ])) != FRESH:
             ints[slot, LINK_STALE] += 1
@@ -136,9 +145,14 @@ class ReportIntake:
         self._on_report = on_report
         #: Each registered drone's route (its group's index and its slot), by address.
         self._routes: dict[Address, int] = {}
-        self.tally = np.zeros(3, dtype=np.int64)
+        self.tally = np.zeros(4, dtype=np.int64)
         self._one = ReportBatch(np.empty((1, REPORT_WIDTH)), np.zeros(1, dtype=np.int64),
                                 np.zeros(1, dtype=np.int64))
+        #: Element views of the tally and of the one-report batch (a scalar read or write through
+        #: a memoryview costs a fraction of numpy's).
+        self._tally_view: memoryview[int] = self.tally.data
+        self._one_mask: memoryview[int] = self._one.masks.data
+        self._one_route: memoryview[int] = self._one.routes.data
 
     def route(self, address: Address, group: int, slot: int) -> None:
         """Reports from ``address`` go to ``slot`` of the ``group``-th group."""
@@ -166,15 +180,17 @@ class ReportIntake:
             start = following
         return start
 
-    def apply_one(self, group: int, slot: int, report: SensorReport, now_s: float) -> bool:
+    def apply_one(self, group: int, slot: int, report: SensorReport, now_s: float) -> int | None:
         """Apply one decoded report to ``slot`` of the ``group``-th group (the engine's own path, which
-        does the rest); whether it was fresh (not stale, not a duplicate)."""
-        one = self._one
-        one.masks[0] = numbers_of(report, one.numbers[0])
-        one.routes[0] = group << _GROUP_SHIFT | slot
-        stale = int(self.tally[STALE])
+        counts it and does the rest): None where it was stale (or a duplicate), else what it needs of
+        Python (:data:`NEEDS_RESUME` …, or 0)."""
+        one, tally = self._one, self._tally_view
+        self._one_mask[0] = numbers_of(report, one.numbers[0])
+        self._one_route[0] = group << _GROUP_SHIFT | slot
         self._apply(one, 0, group, float(now_s), False)
-        return int(self.tally[STALE]) == stale
+        needs = tally[NEEDS] if tally[TOUCHED] else None
+        tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
+        return needs
 
     def _apply(self, batch: ReportBatch, start: int, group: int, now_s: float, stop_for_python: bool) -> int:
         target = self._groups[group]
