@@ -20,15 +20,7 @@ from numpy.typing import NDArray
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick
-from app.engine.ingest import (
-    HANDLED,
-    NEEDS_FIRST,
-    NEEDS_LOW_BATTERY,
-    NEEDS_RESUME,
-    STALE,
-    TOUCHED,
-    ReportIntake,
-)
+from app.engine.ingest import NEEDS_FIRST, NEEDS_LOW_BATTERY, NEEDS_RESUME, ReportIntake
 from app.engine.models import build_groups
 from app.engine.motorcodec import encode_motor_array
 from app.engine.recording import record_tick
@@ -58,8 +50,6 @@ from protocol import (
 from protocol.auth import AuthReason, KeyStore, ServerAuth
 
 log = logging.getLogger(__name__)
-
-_NOT_LIVE = (Mode.LOST, Mode.DISCONNECTED)
 
 
 class Transport(Protocol):
@@ -155,8 +145,12 @@ class Engine(CommandMixin):
         start, count = 0, len(datagrams)
         while start < count:
             if batch is not None:
-                start = intake.take(batch, start, now_s)
-                self._count_taken(now_s)
+                start, handled, touched, stale = intake.take(batch, start, now_s)
+                self.counters.datagrams_in += handled
+                self.counters.stale += stale
+                if touched:
+                    self._heard(now_s)
+                    self._pending = self._pending or self.settings.control_on_report
                 if start == count:
                     return
             try:
@@ -164,17 +158,6 @@ class Engine(CommandMixin):
             except Exception:
                 log.exception("engine failed on a datagram from %s", senders[start])
             start += 1
-
-    def _count_taken(self, now_s: float) -> None:
-        """Add what the intake's kernel took to the counters, and clear its tally."""
-        tally = self._intake.tally
-        handled, touched, stale = int(tally[HANDLED]), int(tally[TOUCHED]), int(tally[STALE])
-        tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
-        self.counters.datagrams_in += handled
-        self.counters.stale += stale
-        if touched:
-            self._heard(now_s)
-            self._pending = self._pending or self.settings.control_on_report
 
     def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
         """Handle one datagram from a drone; never raises on anything a peer can send."""
@@ -339,16 +322,24 @@ class Engine(CommandMixin):
         self.counters.ticks += 1
         if self._pending:
             self.flush_pending(now_s)
-        lost_after_s = self.settings.lost_after_s
-        if not now_s - self._heard_since_s <= lost_after_s:
-            for drone in self.registry.expire(now_s, lost_after_s):
-                self.group(drone).sync_mode(drone)
-                self.emit("lost", drone, now_s)
-            live = (d.last_seen_s for d in self.registry.drones() if d.mode not in _NOT_LIVE)
-            self._heard_since_s = min(live, default=math.inf)
+        if not now_s - self._heard_since_s <= self.settings.lost_after_s:
+            self._heard_since_s = min((self._expire(group, now_s) for group in self.groups.values()),
+                                      default=math.inf)
         for group in self.groups.values():
             group.shed = self.shedder.next_tick_sheds
             self._tick_group(group, now_s, skip_answered=self.settings.control_on_report)
+
+    def _expire(self, group: ControlGroup, now_s: float) -> float:
+        """Declare lost the live drones of ``group`` silent for longer than ``lost_after_s``; when
+        the longest silent of the others was heard (inf: none is live)."""
+        attached = np.array(group.drone_ids, dtype=np.int64) >= 0
+        silent, heard_s = group.state.silent(attached, now_s, self.settings.lost_after_s)
+        for slot in silent:
+            drone = cast(DroneRecord, group.drones[slot])
+            self.registry.lose(drone)
+            group.sync_mode(drone)
+            self.emit("lost", drone, now_s)
+        return heard_s
 
     @property
     def tick_share(self) -> float:
@@ -361,13 +352,10 @@ class Engine(CommandMixin):
         """Compute-on-report mode: control the drones whose reports arrived since the last flush."""
         pending, self._pending = self._pending, False
         self.counters.report_steps += pending
-        if not pending:
-            return
-        for group in self.groups.values():
-            answer = group.state.answer
-            slots = np.flatnonzero(answer)
+        for group in self.groups.values() if pending else ():
+            slots = np.flatnonzero(group.state.answer)
             if slots.size:
-                answer[slots] = False
+                group.state.answer[slots] = False
                 self._tick_group(group, now_s, only=slots)
 
     def _tick_group(

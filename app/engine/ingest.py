@@ -145,12 +145,12 @@ class ReportIntake:
         self._on_report = on_report
         #: Each registered drone's route (its group's index and its slot), by address.
         self._routes: dict[Address, int] = {}
-        self.tally = np.zeros(4, dtype=np.int64)
+        self._tally = np.zeros(4, dtype=np.int64)
         self._one = ReportBatch(np.empty((1, REPORT_WIDTH)), np.zeros(1, dtype=np.int64),
                                 np.zeros(1, dtype=np.int64))
         #: Element views of the tally and of the one-report batch (a scalar read or write through
         #: a memoryview costs a fraction of numpy's).
-        self._tally_view: memoryview[int] = self.tally.data
+        self._tally_view: memoryview[int] = self._tally.data
         self._one_mask: memoryview[int] = self._one.masks.data
         self._one_route: memoryview[int] = self._one.routes.data
 
@@ -166,19 +166,22 @@ class ReportIntake:
         parse_reports(datagrams, 0, batch.numbers, batch.masks)
         return batch
 
-    def take(self, batch: ReportBatch, start: int, now_s: float) -> int:
-        """Apply the batch's reports from ``start`` while none needs Python; the index of the first
-        one that does (or the count). :attr:`tally` counts what was applied (cleared by the caller)."""
+    def take(self, batch: ReportBatch, start: int, now_s: float) -> tuple[int, int, int, int]:
+        """Apply the batch's reports from ``start`` while none needs Python: the index of the first
+        one that does (or the count), and how many were handled, fresh (touched) and stale."""
         count = batch.masks.shape[0]
         while start < count:
             route = int(batch.routes[start])
             if route < 0:
-                return start
+                break
             following = self._apply(batch, start, route >> _GROUP_SHIFT, float(now_s), True)
             if following == start:
-                return start
+                break
             start = following
-        return start
+        tally = self._tally_view
+        taken = (start, tally[HANDLED], tally[TOUCHED], tally[STALE])
+        tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
+        return taken
 
     def apply_one(self, group: int, slot: int, report: SensorReport, now_s: float) -> int | None:
         """Apply one decoded report to ``slot`` of the ``group``-th group (the engine's own path, which
@@ -195,5 +198,5 @@ class ReportIntake:
     def _apply(self, batch: ReportBatch, start: int, group: int, now_s: float, stop_for_python: bool) -> int:
         target = self._groups[group]
         return int(apply_reports(batch.numbers, batch.masks, batch.routes, start, group, now_s,
-                                 self._low_battery_pct, stop_for_python, self._on_report, self.tally,
+                                 self._low_battery_pct, stop_for_python, self._on_report, self._tally,
                                  *target.intake()))

@@ -116,8 +116,12 @@ class Registry:
             if drone.mode in (Mode.LOST, Mode.DISCONNECTED):
                 continue
             if now_s - drone.last_seen_s > lost_after_s:
-                drone.mode_before_lost = drone.mode
-                drone.mode = next_mode(drone.mode, Event.TIMEOUT)
-                self.counters.lost += 1
+                self.lose(drone)
                 newly_lost.append(drone)
         return newly_lost
+
+    def lose(self, drone: DroneRecord) -> None:
+        """Declare a live drone lost (it stayed silent too long)."""
+        drone.mode_before_lost = drone.mode
+        drone.mode = next_mode(drone.mode, Event.TIMEOUT)
+        self.counters.lost += 1

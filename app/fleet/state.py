@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from app.fleet.modes import Mode
 from app.jit import kernel
 from protocol.link import SEQ_MODULUS
 from protocol.reportnumbers import SENSOR_COLUMNS, SENSOR_FIELDS
@@ -41,6 +42,8 @@ SENSOR_COUNT = len(SENSOR_FIELDS)
 #: RFC 6298's gains of the smoothed round trip and of its variation (``RttEstimator``'s defaults).
 RTT_ALPHA, RTT_BETA = 0.125, 0.25
 _HALF_SEQ = SEQ_MODULUS // 2
+#: The codes of the modes in which a drone is not live (its :data:`MODE` is the mode's index).
+_LOST, _GONE = list(Mode).index(Mode.LOST), list(Mode).index(Mode.DISCONNECTED)
 #: What :func:`observe_seq` tells of a sequence number.
 FRESH, STALE, DUPLICATE = 0, 1, 2
 
@@ -85,6 +88,17 @@ class FleetState:
         self.readings[slot] = math.nan
         self.reading_s[slot] = math.nan
         self.answer[slot] = False
+
+    def silent(self, attached: NDArray[np.bool_], now_s: float,
+               lost_after_s: float) -> tuple[list[int], float]:
+        """The slots of live drones (``attached``, neither lost nor gone) silent for longer than
+        ``lost_after_s``, and when the longest silent of the other live ones was heard (inf: none)."""
+        count = attached.shape[0]
+        modes, seen_s = self.ints[:count, MODE], self.floats[:count, LAST_SEEN_S]
+        live = attached & (modes != _LOST) & (modes != _GONE)
+        silent = live & (now_s - seen_s > lost_after_s)
+        heard_s = seen_s[live & ~silent]
+        return np.flatnonzero(silent).tolist(), float(heard_s.min()) if heard_s.size else math.inf
 
     def copy_row(self, source: FleetState, source_slot: int, slot: int) -> None:
         """Row ``slot`` becomes ``source``'s row ``source_slot`` (a record moving into a group's table)."""
