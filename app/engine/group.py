@@ -170,12 +170,6 @@ class ControlGroup:
             self.controller.reset(slot)
             self.last_tick_s[slot] = math.nan
 
-    def note_report(self, slot: int, delay_s: float, jitter_s: float) -> None:
-        """A report of ``slot`` reached the estimator: the slot has a state, is fresh, and its link's
-        round trip and jitter are these (the report intake's kernel writes the same)."""
-        self.has_state[slot] = self.fresh[slot] = True
-        self.delay_s[slot], self.jitter_s[slot] = delay_s, jitter_s
-
     @property
     def occupied(self) -> int:
         """Slots that hold a drone."""
