@@ -141,7 +141,7 @@ class ReportIntake:
 
     def __init__(self, groups: list[ControlGroup], low_battery_pct: float, on_report: bool) -> None:
         self._groups = groups
-        self._low_battery_pct = low_battery_pct
+        self._low_battery_pct = float(low_battery_pct)
         self._on_report = on_report
         #: Each registered drone's route (its group's index and its slot), by address.
         self._routes: dict[Address, int] = {}
