@@ -1,52 +1,31 @@
-"""Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
-the motor-command batch encoder (protocol/_motors.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
-whole cascade (app/control/_cascade.c), the estimator's inbox rows (app/control/_inbox.c), the 3D
-view's pass over the drone records (app/view/_gather.c), the engine's handling of a batch of sensor
-reports (app/engine/_ingest.c with ingest_commit.c), and the sendmmsg/recvmmsg shim (app/net/_mmsg.c).
-
-The shim is required (the install fails without a C compiler). The others are ``optional``: where
-no C compiler is found the install goes on without them, and the pure-Python and numpy paths give
-the same results, slower — the same bytes for the codec's two, the same doubles for the PID update
-and the inbox, the same state to within libm's rounding for the replay and the cascade (the rest
-of the metadata is in pyproject.toml).
+"""Build of the C modules: the sensor-report parser (protocol/_speedups.c, datagrams to numbers),
+the motor-command batch encoder (protocol/_motors.c) and the sendmmsg/recvmmsg shim
+(app/net/_mmsg.c). They touch no Python object internals and use no private CPython API; the
+pure-Python codec in protocol/ is the reference the tests hold the first two to. All three are
+required: the install needs a C compiler (the rest of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
 
+#: The pieces of the report grammar the parser shares with its tests' reference.
+REPORT_GRAMMAR = ["protocol/reportgrammar.h", "protocol/reportnumbers.h"]
 #: numpy's element rules in C, shared by the control modules.
 NPMATH = "app/control/npmath.h"
-#: One PID loop's update, shared by the bank update and the cascade.
 PIDCORE = "app/control/pidcore.h"
-#: The cascade's shared definitions and its mixer.
 CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
-#: The checks of a batch's slots, shared by the kernels that take slots.
 SLOTS = "app/control/slots.h"
-#: A sensor report's numbers and the parser the decoder lends the other modules (a capsule).
-REPORT_NUMBERS = "protocol/reportnumbers.h"
-#: Attribute access by slot, shared by the report intake and the 3D view's pass over the records.
-SLOT_ATTR = "app/slotattr.h"
-#: No fused multiply-adds (the default where the target has them, e.g. aarch64): the control
-#: modules must round each product as numpy does, or they would not give numpy's doubles.
 NUMPY_ROUNDING = ["-ffp-contract=off"]
 
 
 def control_module(name: str, *headers: str) -> Extension:
-    """One of the compiled control modules, ``app/control/<name>.c``, with the headers it includes."""
     return Extension(f"app.control.{name}", [f"app/control/{name}.c"], depends=[NPMATH, *headers],
                      libraries=["m"], extra_compile_args=NUMPY_ROUNDING, optional=True)
 
 
 setup(ext_modules=[
-    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=["protocol/reportgrammar.h", REPORT_NUMBERS],
-              optional=True),
-    Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
+    Extension("protocol._speedups", ["protocol/_speedups.c"], depends=REPORT_GRAMMAR),
+    Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"]),
+    Extension("app.net._mmsg", ["app/net/_mmsg.c"]),
     control_module("_pidstep", PIDCORE),
     control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
-    Extension("app.control._inbox", ["app/control/_inbox.c"], depends=[REPORT_NUMBERS], optional=True),
-    Extension("app.net._mmsg", ["app/net/_mmsg.c"]),
-    Extension("app.view._gather", ["app/view/_gather.c"], depends=[SLOT_ATTR, REPORT_NUMBERS], optional=True),
-    Extension("app.engine._ingest", ["app/engine/_ingest.c", "app/engine/ingest_commit.c"],
-              depends=["app/engine/ingest.h", SLOT_ATTR, REPORT_NUMBERS], libraries=["m"],
-              extra_compile_args=NUMPY_ROUNDING,
-              optional=True),
 ])

@@ -1,5 +1,10 @@
 """The decoder's fast path: canonical sensor reports and motor commands in a few C-level calls.
 
+Where the install built it, a canonical report is read by the C parser (``protocol/_speedups.c``,
+:func:`report_parser`) to its values, and its :class:`SensorReport` is built from them here
+(:func:`compiled_report_decoder`). The Python path below decodes the same reports, and is the
+reference the tests hold the parser to.
+
 A datagram the encoder could have written (fields in the canonical order) is recognised by its
 *skeleton*: the datagram with every digit, '.' and '-' deleted, e.g. ``Sq:e/:b:G//:T//:R//``.
 Each canonical skeleton gets, on first sight, a small decoder generated for it (as
@@ -260,61 +265,57 @@ def compiled_module(name: str) -> ModuleType | None:
 
 
 @functools.cache
-def _speedups() -> ModuleType | None:
-    """``protocol._speedups`` configured with this package's sensor table, limits and classes, or
-    ``None`` where the install could not build it (no C compiler) or it would not fit them."""
-    module = compiled_module("protocol._speedups")
-    if module is None:
+def report_parser() -> ModuleType | None:
+    """``protocol._speedups`` (the C report parser) configured with this package's sensor table and
+    limits, or ``None`` where the install could not build it (no C compiler)."""
+    if tuple(spec.field for spec in SENSORS) != _SENSOR_FIELDS:
+        return None  # _report_of writes these fields
+    try:
+        module = importlib.import_module("protocol._speedups")
+    except ImportError:
         return None
-    meta = ("seq", "echo", "battery_pct")
-    if set(SensorReport.__slots__) != {spec.field for spec in SENSORS} | set(meta):
-        return None  # it fills exactly these slots
-    if tuple(Echo.__slots__) != ("command_seq", "held_ms"):
-        return None
-    table = tuple(
-        (spec.letter, spec.field, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS
-    )
-    limits = (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT)
-    module.configure(table, limits, SensorReport, Echo)
+    table = tuple((spec.letter, spec.arities, spec.bounds, spec.arities == (1,)) for spec in SENSORS)
+    module.configure(table, (MAX_DATAGRAM_BYTES, MAX_SEQ, MAX_HELD_MS, MAX_BATTERY_PCT))
     return module
 
 
+#: The sensor fields in the table's order, as :func:`_report_of` writes them.
+_SENSOR_FIELDS = ("gyro_rad_s", "accel_m_s2", "baro_atm", "gps", "position_m", "rotation_rad")
+
+
+def _report_of(values: tuple[Any, ...]) -> SensorReport:
+    """The :class:`SensorReport` of the C parser's ``report_values`` (see :class:`_ReportDraft`)."""
+    seq, echo_seq, held_ms, battery_pct, gyro, accel, baro, gps, position, rotation = values
+    report: Any = _new(_ReportDraft)
+    report.gyro_rad_s, report.accel_m_s2, report.baro_atm = gyro, accel, baro
+    report.gps, report.position_m, report.rotation_rad = gps, position, rotation
+    report.seq, report.battery_pct, report.echo = seq, battery_pct, None
+    if echo_seq is not None:
+        echo: Any = _new(_EchoDraft)
+        echo.command_seq, echo.held_ms = echo_seq, held_ms
+        echo.__class__ = Echo
+        report.echo = echo
+    report.__class__ = SensorReport
+    return cast(SensorReport, report)
+
+
+_new = object.__new__
+
+
 def compiled_report_decoder() -> Callable[[bytes], SensorReport | None] | None:
-    """The compiled twin of :func:`decode_report_fast` (``protocol/_speedups.c``); ``None`` where it
-    was not built: the Python paths then decode the same reports, several times slower."""
-    module = _speedups()
-    return module.decode_report if module is not None else None
-
-
-@functools.cache
-def _sensor_index() -> dict[str, int]:
-    return {spec.field: index for index, spec in enumerate(SENSORS)}
-
-
-def report_field(data: bytes, name: str) -> float | tuple[float, ...] | None:
-    """Field ``name`` of the canonical report ``data`` (a datagram the compiled decoder decodes), as
-    its :class:`SensorReport` holds it — without building the report; None for a field it lacks or
-    one that is not a sensor's. Decoded in full where the module is not built."""
-    index = _sensor_index().get(name)
-    if index is None:
-        return None
-    module = _speedups()
+    """The report of a canonical datagram from the C parser's numbers (``protocol/_speedups.c``),
+    None for anything else; ``None`` where the parser was not built: the Python paths then decode
+    the same reports, slower."""
+    module = report_parser()
     if module is None:
-        return cast(float | tuple[float, ...] | None, getattr(as_report(data), name))
-    values: float | tuple[float, ...] | None = module.report_field(data, index)
-    return values
+        return None
+    values_of = module.report_values
 
+    def decode(data: bytes) -> SensorReport | None:
+        values = values_of(data)
+        return _report_of(values) if values is not None else None
 
-def as_report(kept: SensorReport | bytes) -> SensorReport:
-    """A report kept as it came — its datagram, a canonical report, as the engine's compiled intake
-    keeps them — or already decoded, as a :class:`SensorReport`."""
-    if not isinstance(kept, bytes):
-        return kept
-    compiled = compiled_report_decoder()
-    report = compiled(kept) if compiled is not None else decode_report_fast(kept)
-    if report is None:
-        raise ValueError("not a canonical sensor report")
-    return report
+    return decode
 
 
 #: ``(motors, seqs, rows, columns, tie_margin)``: C-contiguous float64 and int64 buffers.

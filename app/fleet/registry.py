@@ -54,12 +54,6 @@ class Registry:
     def by_address(self, address: Address) -> DroneRecord | None:
         return self._by_address.get(address)
 
-    @property
-    def address_index(self) -> dict[Address, DroneRecord]:
-        """The registered drones by address, the registry's own dict (to read only: the engine's
-        batch path looks its reports' senders up in it)."""
-        return self._by_address
-
     def by_id(self, drone_id: int) -> DroneRecord:
         try:
             return self._by_id[drone_id]
@@ -122,8 +116,12 @@ class Registry:
             if drone.mode in (Mode.LOST, Mode.DISCONNECTED):
                 continue
             if now_s - drone.last_seen_s > lost_after_s:
-                drone.mode_before_lost = drone.mode
-                drone.mode = next_mode(drone.mode, Event.TIMEOUT)
-                self.counters.lost += 1
+                self.lose(drone)
                 newly_lost.append(drone)
         return newly_lost
+
+    def lose(self, drone: DroneRecord) -> None:
+        """Declare a live drone lost (it stayed silent too long)."""
+        drone.mode_before_lost = drone.mode
+        drone.mode = next_mode(drone.mode, Event.TIMEOUT)
+        self.counters.lost += 1
