@@ -11,8 +11,8 @@ import web
 from app.api import drone_routes, network_routes, status_routes, ws
 from app.api.deps import AuthorizedDep
 from app.api.errors import install_error_handlers
-from app.api.frames import snapshot_frame, snapshot_frame_steps
 from app.api.hub import FleetHub
+from app.api.snapshot_frames import snapshot_frame, snapshot_frame_steps
 from app.api.static import ConsoleFiles
 from app.api.status_routes import runtime_stats
 from app.runtime import Runtime, start_runtime, stop_runtime

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 from sim.vehicles import VehicleParams
 
 AIR_DENSITY_KG_M3 = 1.225

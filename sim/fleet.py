@@ -17,9 +17,9 @@ import numpy as np
 from sim.battery import FleetBattery
 from sim.config import SimConfig
 from sim.firmware import Firmware, FirmwareMode
-from sim.frames import wire_euler_from_matrix
 from sim.motors import MotorBank
 from sim.physics import FleetPhysics, grid_spawn_m
+from sim.pybullet_frame import wire_euler_from_matrix
 from sim.sensors import SensorNoise, SensorSuite, TruthRows
 
 Vector3 = tuple[float, float, float]

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 from sim.vehicles import VehicleParams
 
 #: The ground-effect height is clipped here (in rotor radii) so the gain stays finite (≤ 4/3).

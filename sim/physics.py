@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pybullet
 
-from sim.frames import (
+from sim.pybullet_frame import (
     FloatArray,
     body_rates_wire,
     body_up_axis,

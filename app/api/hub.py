@@ -25,7 +25,7 @@ from app.engine.fleetevents import FleetEvent
 from app.ticktime import AfterTick
 
 #: A frame built in steps: each ``next`` does one, the last returns the frame (see
-#: :func:`app.api.frames.snapshot_frame_steps`).
+#: :func:`app.api.snapshot_frames.snapshot_frame_steps`).
 FrameSteps = Callable[[], Generator[None, None, str]]
 
 log = logging.getLogger(__name__)

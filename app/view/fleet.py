@@ -18,7 +18,7 @@ from app.fleet.drone import MODE_CODE, MODES, DroneRecord, TableRows, table_rows
 from app.fleet.modes import Mode
 from app.fleet.state import BATTERY_PCT, MODE
 from app.view.colours import MODE_INDEX, fleet_colours
-from app.view.frames import attitude_wxyz, wire_to_zup
+from app.view.viser_frame import attitude_wxyz, wire_to_zup
 from protocol.reportnumbers import SENSOR_FIELDS
 
 FloatArray = NDArray[np.float64]

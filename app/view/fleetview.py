@@ -28,10 +28,10 @@ from app.fleet.registry import UnknownDrone
 from app.ticktime import AfterTick
 from app.view.camera import FollowState
 from app.view.fleet import FleetArrays, empty_fleet, gather_fleet, nearest_to_ray
-from app.view.frames import attitude_wxyz, wire_to_zup
 from app.view.history import WatchHistory, sample_of
 from app.view.panel import ClientPanel, drone_option
 from app.view.scene import ClientOverlay, FleetScene
+from app.view.viser_frame import attitude_wxyz, wire_to_zup
 
 if TYPE_CHECKING:
     from app.engine.core import Engine

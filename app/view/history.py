@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.snapshot import DroneSnapshot
-from app.view.frames import wire_to_zup
+from app.view.viser_frame import wire_to_zup
 
 FloatArray = NDArray[np.float64]
 WINDOW_S = 10.0

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 from sim.sensors.noise import BiasedWhiteNoise, IntArray, NoiseParams
 
 SEA_LEVEL_PA = 101_325.0

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 from sim.sensors.noise import GaussMarkov, IntArray
 
 WGS84_A_M = 6_378_137.0

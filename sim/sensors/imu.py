@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 from sim.sensors.noise import BiasedWhiteNoise, IntArray, NoiseParams
 
 #: ~0.3 °/s white (vibration), ~0.6 °/s turn-on bias after calibration, slow bias instability.

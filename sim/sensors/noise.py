@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.frames import FloatArray
+from sim.pybullet_frame import FloatArray
 
 IntArray = np.ndarray
 

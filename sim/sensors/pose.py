@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from sim.frames import TWO_PI, FloatArray
+from sim.pybullet_frame import TWO_PI, FloatArray
 from sim.sensors.noise import BiasedWhiteNoise, IntArray, NoiseParams
 
 #: Centimetre-level fused position, ~0.1° fused attitude.

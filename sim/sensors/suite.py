@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocol import SENSOR_BY_LETTER
-from sim.frames import TWO_PI, FloatArray
+from sim.pybullet_frame import TWO_PI, FloatArray
 from sim.sensors.baro import BARO_NOISE_PA, Barometer
 from sim.sensors.gps import GeoOrigin, Gps, GpsNoise
 from sim.sensors.imu import ACCEL_NOISE, GYRO_NOISE, Accelerometer, Gyroscope

@@ -7,8 +7,8 @@ import re
 from pathlib import Path
 
 import web
-from app.api.frames import FleetColumns, SnapshotFrame
 from app.api.hub import event_message
+from app.api.snapshot_frames import FleetColumns, SnapshotFrame
 from app.client.models import TELEMETRY_FIELDS
 from app.engine.fleetevents import FleetEvent
 

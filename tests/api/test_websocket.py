@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from starlette.testclient import WebSocketTestSession
 
-from app.api.frames import FleetColumns
+from app.api.snapshot_frames import FleetColumns
 from tests.api.conftest import Harness
 
 

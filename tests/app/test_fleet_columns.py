@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from app.api.frames import NUMERIC_COLUMNS, fleet_columns
+from app.api.snapshot_frames import NUMERIC_COLUMNS, fleet_columns
 from app.bench.engine_bench import _Fleet
 from app.engine.snapshot import drone_snapshot
 from app.fleet.drone import DroneRecord

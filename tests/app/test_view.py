@@ -29,11 +29,11 @@ from app.view import FleetView, view_url
 from app.view.camera import DEFAULT_OFFSET_ZUP_M, FollowState, follow_pose
 from app.view.colours import LOW_BATTERY_RGB, MODE_INDEX, MODE_RGB, fleet_colours, mode_colour
 from app.view.fleet import gather_fleet, nearest_to_ray
-from app.view.frames import attitude_wxyz, quat_to_matrix, wire_to_zup, zup_to_wire
 from app.view.history import sample_of
 from app.view.mesh import quad_mesh
 from app.view.panel import FREE_CAMERA, SERVER_CHOICE, option_of, parse_option, status_markdown
 from app.view.scene import TRAIL_POINTS, trail_segments
+from app.view.viser_frame import attitude_wxyz, quat_to_matrix, wire_to_zup, zup_to_wire
 from protocol import Airframe, SensorReport, encode
 
 WIRE_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])

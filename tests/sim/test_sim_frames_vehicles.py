@@ -9,7 +9,7 @@ import pybullet
 import pytest
 
 from protocol import Airframe
-from sim.frames import (
+from sim.pybullet_frame import (
     body_rates_wire,
     body_up_axis,
     pb_to_wire,

@@ -7,8 +7,14 @@ import math
 
 import pytest
 
-from app.api.frames import FleetColumns, SnapshotFrame, fleet_columns, snapshot_frame, snapshot_frame_steps
 from app.api.schemas import DroneOut
+from app.api.snapshot_frames import (
+    FleetColumns,
+    SnapshotFrame,
+    fleet_columns,
+    snapshot_frame,
+    snapshot_frame_steps,
+)
 from app.engine.snapshot import drone_snapshot
 from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import Mode
