@@ -1,7 +1,6 @@
 """Build of the compiled modules: the sensor-report decoder's fast path (protocol/_speedups.c),
 the motor-command batch encoder (protocol/_motors.c), the latency predictor's replay loop
-(app/control/_replay.c), the PID bank's update (app/control/_pidstep.c), the fleet controller's
-whole cascade (app/control/_cascade.c), the estimator's inbox rows and fold (app/control/_inbox.c,
+(app/control/_replay.c), the estimator's inbox rows and fold (app/control/_inbox.c,
 app/control/_fold.c), the batch sender's sendmmsg call (app/net/_sendmany.c), the batch
 receiver's recvmmsg call (app/net/_recvmany.c), the 3D view's pass over the drone records
 (app/view/_gather.c), the outbound log's bookkeeping (app/fleet/_outbound.c),
@@ -10,18 +9,14 @@ the gathering of a report-driven step's inputs (app/engine/_stepinputs.c).
 
 ``optional``: where no C compiler is found the install goes on without them, and the pure-Python
 and numpy paths give the same results, slower — the same bytes for the codec's two, the same
-doubles for the PID update and the inbox, the same state to within libm's rounding for the replay,
-the fold and the cascade (the rest of the metadata is in pyproject.toml).
+doubles for the inbox, the same state to within libm's rounding for the replay and the fold
+(the rest of the metadata is in pyproject.toml).
 """
 
 from setuptools import Extension, setup
 
 #: numpy's element rules in C, shared by the control modules.
 NPMATH = "app/control/npmath.h"
-#: One PID loop's update, shared by the bank update and the cascade.
-PIDCORE = "app/control/pidcore.h"
-#: The cascade's shared definitions and its mixer.
-CASCADE = ["app/control/cascade.h", "app/control/mixcore.h"]
 #: The checks of a batch's slots, shared by the kernels that take slots.
 SLOTS = "app/control/slots.h"
 #: A sensor report's numbers and the parser the decoder lends the other modules (a capsule).
@@ -45,8 +40,6 @@ setup(ext_modules=[
     Extension("protocol._motors", ["protocol/_motors.c"], libraries=["m"], optional=True),
     control_module("_replay", SLOTS, "app/control/replaycore.h"),
     control_module("_fold"),
-    control_module("_pidstep", PIDCORE),
-    control_module("_cascade", PIDCORE, SLOTS, *CASCADE),
     Extension("app.control._inbox", ["app/control/_inbox.c"], depends=[REPORT_NUMBERS], optional=True),
     Extension("app.net._sendmany", ["app/net/_sendmany.c"], optional=True),
     Extension("app.net._recvmany", ["app/net/_recvmany.c"], optional=True),

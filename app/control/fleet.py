@@ -1,9 +1,12 @@
-"""The fleet controller the server engine calls: every drone of one airframe, one numpy pass.
+"""The fleet controller the server engine calls: every drone of one airframe, one compiled pass.
 
 Cascade (the dissertation's Figure 10, done as PX4 does): position (x, z, altitude) → velocity
 → acceleration → tilt and collective thrust → attitude P → body-rate PID → torques → mixer →
-motor percent. State lives in arrays indexed by *slot*; :meth:`FleetController.compute` takes
-the rows of the drones flown this tick. Pure: no clock; the caller gives ``dt_s`` per row.
+motor percent. State lives in arrays indexed by *slot*, which the stages configure
+(:mod:`app.control.position`, :mod:`~app.control.attitude`, :mod:`~app.control.rate`,
+:mod:`~app.control.mixer`) and the compiled cascade (:mod:`app.control.cascade`) updates in place;
+:meth:`FleetController.compute` takes the rows of the drones flown this tick. Pure: no clock; the
+caller gives ``dt_s`` per row.
 """
 
 from __future__ import annotations
@@ -17,18 +20,17 @@ from numpy.typing import NDArray
 
 from app.airframes import ControllerModel, Gains
 from app.control.attitude import AttitudeStage
-from app.control.fastcascade import TERM_COUNT, compiled_cascade
-from app.control.frames import Trig, c_floats, clamp, nan_to, rows_finite
-from app.control.mixer import THRUST, Mixer
-from app.control.pid import BankTerms
-from app.control.position import PositionOutput, PositionStage, TiltThrust, tilt_and_thrust
+from app.control.cascade import LOOP_COUNT, TERM_COUNT, control, gain_scales, reset_slot
+from app.control.frames import c_floats, c_slots
+from app.control.mixer import Mixer
+from app.control.position import PositionStage
 from app.control.rate import NO_GYRO_SCALE, RateStage
 
 FloatArray = NDArray[np.float64]
 _T = TypeVar("_T", bound=np.generic)
 
 #: The loops of :attr:`ControlOutput.loops`, in order: name, bank (0 position, 1 velocity,
-#: 2 attitude, 3 rate), axis. The compiled cascade gives its terms in this order too.
+#: 2 attitude, 3 rate), axis; the compiled cascade gives its terms in this order.
 LOOP_AXES: tuple[tuple[str, int, int], ...] = (
     ("x", 0, 0), ("z", 0, 2), ("altitude", 0, 1),
     ("yaw", 2, 0), ("pitch", 2, 1), ("roll", 2, 2),
@@ -80,41 +82,30 @@ class LoopTerms:
 class ControlOutput:
     motors_pct: FloatArray  # (n, motor_count), each in [0, 100]
     saturated: NDArray[np.bool_]  # (n,)
-    #: Every loop's terms: (name, terms) pairs, or the compiled cascade's (12, 5, n) array of them
-    #: (:attr:`loops` makes the pairs when asked: only the flight recorder reads them each tick).
-    loop_terms: tuple[tuple[str, LoopTerms], ...] | FloatArray
+    #: Every loop's terms, (12, 5, n): error, p, i, d, output of the loops of :data:`LOOP_AXES`
+    #: (:attr:`loops` makes them pairs of name and terms when asked: only the flight recorder reads
+    #: them each tick).
+    loop_terms: FloatArray
 
     @property
     def loops(self) -> tuple[tuple[str, LoopTerms], ...]:
         """Each loop's name and terms, in the order of :data:`LOOP_AXES`."""
-        terms = self.loop_terms
-        return terms if isinstance(terms, tuple) else _compiled_loops(terms)
-
-
-def _terms(bank: BankTerms, axis: int) -> LoopTerms:
-    return LoopTerms(
-        bank.error[:, axis], bank.p[:, axis], bank.i[:, axis], bank.d[:, axis], bank.output[:, axis]
-    )
+        rows = list(self.loop_terms.reshape(LOOP_COUNT * TERM_COUNT, self.loop_terms.shape[-1]))
+        loops = []
+        for index, (name, _, _) in enumerate(LOOP_AXES):
+            loop: Any = _LoopTermsDraft()
+            loop.error, loop.p, loop.i, loop.d, loop.output = rows[index * TERM_COUNT : (index + 1) * TERM_COUNT]
+            loop.__class__ = LoopTerms
+            loops.append((name, cast(LoopTerms, loop)))
+        return tuple(loops)
 
 
 class _LoopTermsDraft:
     """:class:`LoopTerms`' slots, not frozen: filled, then given its real class (as the drafts of
     :mod:`protocol.fastpath`; a frozen dataclass's ``__init__`` sets each field through
-    ``object.__setattr__``, twice the cost, and the compiled cascade makes a dozen a call)."""
+    ``object.__setattr__``, twice the cost, and :attr:`ControlOutput.loops` makes a dozen)."""
 
     __slots__ = LoopTerms.__slots__
-
-
-def _compiled_loops(terms: FloatArray) -> tuple[tuple[str, LoopTerms], ...]:
-    """The compiled cascade's terms (:mod:`app.control.fastcascade`) as :attr:`ControlOutput.loops`."""
-    rows = list(terms.reshape(len(LOOP_AXES) * TERM_COUNT, terms.shape[-1]))
-    loops = []
-    for index, (name, _, _) in enumerate(LOOP_AXES):
-        loop: Any = _LoopTermsDraft()
-        loop.error, loop.p, loop.i, loop.d, loop.output = rows[index * TERM_COUNT : (index + 1) * TERM_COUNT]
-        loop.__class__ = LoopTerms
-        loops.append((name, cast(LoopTerms, loop)))
-    return tuple(loops)
 
 
 class FleetController:
@@ -136,6 +127,7 @@ class FleetController:
         self._min_scale = np.zeros(0)
         self._mix_saturation = np.zeros((0, 4), dtype=np.int8)
         self._accel_saturation = np.zeros((0, 3), dtype=np.int8)
+        self._gather()
         self.grow(capacity)
 
     @property
@@ -158,14 +150,14 @@ class FleetController:
         self._gains.extend([self.model.gains] * (capacity - old))
         for slot in range(old, capacity):
             self._configure(slot, self.model.gains)
+        self._gather()
 
     def reset(self, slot: int) -> None:
         """Forget one slot's integrators, filters and saturation (landing, disarm, new drone)."""
-        self.position.reset(slot)
-        self.attitude.reset(slot)
-        self.rate.reset(slot)
-        self._mix_saturation[slot] = 0
-        self._accel_saturation[slot] = 0
+        if not 0 <= slot < self.capacity:
+            raise IndexError(f"slot {slot} is out of range")
+        banks, _, _, memory, flags, _, _ = self._arrays
+        reset_slot(banks, memory, flags, slot)
 
     def gains(self, slot: int) -> Gains:
         return self._gains[slot]
@@ -187,10 +179,9 @@ class FleetController:
 
     def gain_scale(self, slots: NDArray[np.intp], delay_s: FloatArray) -> FloatArray:
         """Bandwidth scale per row for a round-trip delay: 1 up to the knee, then knee/delay."""
-        knee = self._knee_s[slots]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.where(delay_s > knee, knee / delay_s, 1.0)
-        return clamp(nan_to(scale, 1.0), self._min_scale[slots], 1.0)
+        scale = np.empty(len(slots))
+        gain_scales(self._knee_s, self._min_scale, c_slots(slots), c_floats(delay_s), scale)
+        return scale
 
     def compute(
         self,
@@ -201,95 +192,43 @@ class FleetController:
         *,
         delay_s: FloatArray | None = None,
     ) -> ControlOutput:
-        """Motor commands for ``slots`` (n,) from their state and targets.
+        """Motor commands for ``slots`` (n,) from their state and targets, in one compiled call
+        (:mod:`app.control.cascade`).
 
         ``delay_s`` (n,), optional: each drone's round-trip delay, for gain scheduling.
-        Rows with ``motors_on`` False get zero motors and their slot's state reset. Compiled in one
-        call where the install built it and every row's motors are on
-        (:mod:`app.control.fastcascade`), else numpy; the same results, to within libm's rounding.
+        Rows with ``motors_on`` False get zero motors and their slot's state reset. A slot named
+        twice is flown twice, in row order (the second row starts from the state the first left).
         """
+        rows = c_slots(slots)
+        count = rows.size
         on = target.motors_on
-        all_on = on is None or bool(on.all())
-        compiled = compiled_cascade() if all_on else None
-        result = None if compiled is None else compiled(self, slots, state, target, dt_s, delay_s)
-        if result is not None:
-            return ControlOutput(*result)
-        if on is None:
-            on = np.ones(slots.size, dtype=bool)
-        if not all_on:
-            self._reset_slots(slots[~on])
-        dt = dt_s if all_on else np.where(on, dt_s, np.nan)
-        scale = None if delay_s is None else self.gain_scale(slots, delay_s)
-        trig = Trig.of(state.rotation_rad)
-        position, tilt, attitude_sp = self._outer(slots, state, target, dt, scale, trig)
-        attitude = self.attitude.update(
-            slots, state.rotation_rad, attitude_sp, state.rates_rad_s, dt, gain_scale=scale, trig=trig
-        )
-        rate = self.rate.update(
-            slots,
-            attitude.measured_rate_rad_s,
-            attitude.rate_setpoint_rad_s,
-            dt,
-            saturation=self._mix_saturation[slots, 1:],
-            gain_scale=self._inner_scale(state.rates_rad_s, scale),
-        )
-        wrench = np.concatenate((tilt.thrust_n[:, None], rate.torque_n_m), axis=1)
-        mix = self.mixer.mix(nan_to(wrench, 0.0))
-        self._mix_saturation[slots] = mix.saturation if all_on else np.where(on[:, None], mix.saturation, 0)
-        self._accel_saturation[slots] = np.where((on & target.hold_position)[:, None], tilt.saturation, 0)
-        motors = mix.motors_pct if all_on else np.where(on[:, None], mix.motors_pct, 0.0)
-        loops = self._loops(position.position, position.velocity, attitude.terms, rate.terms)
-        return ControlOutput(motors, mix.saturated if all_on else on & mix.saturated, loops)
+        batch = (rows, *state.c_arrays(), c_floats(target.position_m), c_floats(target.yaw_rad),
+                 c_floats(target.pitch_rad), c_floats(target.roll_rad),
+                 np.ascontiguousarray(target.hold_position, dtype=np.bool_),
+                 np.ones(count, dtype=np.bool_) if on is None else np.ascontiguousarray(on, dtype=np.bool_),
+                 c_floats(dt_s), c_floats(dt_s if delay_s is None else delay_s))
+        out = (np.empty((count, self.motor_count)), np.empty(count, dtype=np.bool_),
+               np.empty((LOOP_COUNT, TERM_COUNT, count)))
+        control(self._arrays, self._constants(), batch, delay_s is not None, out)
+        return ControlOutput(*out)
 
-    def _outer(
-        self,
-        slots: NDArray[np.intp],
-        state: StateBatch,
-        target: TargetBatch,
-        dt: FloatArray,
-        scale: FloatArray | None,
-        trig: Trig,
-    ) -> tuple[PositionOutput, TiltThrust, FloatArray]:
-        """Position stage → acceleration → tilt and collective; the attitude setpoint (n, 3) takes
-        the operator's pitch and roll for drones that do not hold a position."""
-        saturation = self._accel_saturation[slots]
-        saturation[:, 1] = self._mix_saturation[slots, THRUST]
-        position = self.position.update(slots, state.position_m, state.velocity_m_s, target.position_m,
-                                        target.hold_position, dt, saturation=saturation, gain_scale=scale)
-        rotation = state.rotation_rad
-        max_tilt = self._max_tilt[slots]
-        model = self.model
-        tilt = tilt_and_thrust(position.accel_m_s2, rotation[:, 0], rotation[:, 1], rotation[:, 2],
-                               model.mass_kg, model.gravity_m_s2, max_tilt, self._max_collective_n,
-                               trig=trig, tan_max_tilt=self._tan_max_tilt[slots])
-        hold = target.hold_position
-        pitch_sp = np.where(hold, tilt.pitch_rad, clamp(target.pitch_rad, -max_tilt, max_tilt))
-        roll_sp = np.where(hold, tilt.roll_rad, clamp(target.roll_rad, -max_tilt, max_tilt))
-        return position, tilt, np.stack((target.yaw_rad, pitch_sp, roll_sp), axis=1)
+    def _constants(self) -> tuple[float, ...]:
+        model, mixer = self.model, self.mixer
+        return (self.position.drag_per_kg, self.attitude.derivative.tau_s, model.mass_kg, model.gravity_m_s2,
+                self._max_collective_n, mixer.max_thrust_n, mixer.curve_k, NO_GYRO_SCALE)
 
-    @staticmethod
-    def _inner_scale(rates_rad_s: FloatArray, scale: FloatArray | None) -> FloatArray | None:
-        """The rate loops' gain scale: the delay schedule, times NO_GYRO_SCALE for drones without
-        a gyro (their rates are differenced attitudes, slower and later than a gyro's)."""
-        has_gyro = rows_finite(rates_rad_s)
-        if has_gyro.all():
-            return scale
-        base = np.ones(len(rates_rad_s)) if scale is None else scale
-        return np.where(has_gyro, base, base * NO_GYRO_SCALE)
-
-    def _reset_slots(self, slots: NDArray[np.intp]) -> None:
-        for slot in slots.tolist():
-            self.reset(slot)
-
-    @staticmethod
-    def _loops(
-        position: BankTerms,
-        velocity: BankTerms,
-        attitude: BankTerms,
-        rate: BankTerms,
-    ) -> tuple[tuple[str, LoopTerms], ...]:
-        banks = (position, velocity, attitude, rate)
-        return tuple((name, _terms(banks[bank], axis)) for name, bank, axis in LOOP_AXES)
+    def _gather(self) -> None:
+        """The controller's arrays as the compiled cascade takes them (after a grow replaced them)."""
+        position, attitude, rate = self.position, self.attitude, self.rate
+        derivative = attitude.derivative
+        bank_list = (position.position, position.velocity, attitude.bank, rate.bank)
+        banks = tuple(array for bank in bank_list for array in (bank._param_cells, bank._state_cells))
+        periods = np.stack([bank.periods for bank in bank_list])
+        limits = (position._max_speed, position._braking, attitude._braking, self._max_tilt, self._tan_max_tilt,
+                  self._knee_s, self._min_scale)
+        memory = (derivative._last, derivative._held_s, derivative._rate)
+        flags = (self._mix_saturation, self._accel_saturation)
+        self._arrays = (banks, periods, limits, memory, flags, self.mixer.mixing, rate._inertia)
 
 
 def _grown(array: NDArray[_T], capacity: int) -> NDArray[_T]:

@@ -1,31 +1,22 @@
 """Rate stage: body-rate error → angular acceleration (PID) → torque through the model's inertia.
 
 Axes in gyro order (yaw about body y, pitch about body z, roll about body x). The mixer's
-saturation flags freeze the integrators in the direction that could not be applied.
+saturation flags freeze the integrators in the direction that could not be applied. This module
+holds the gains and limits per slot; the compiled cascade (:mod:`app.control.cascade`) flies it.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel, Gains
-from app.control.pid import BankTerms, PidBank
+from app.control.pid import PidBank
 
 FloatArray = NDArray[np.float64]
 
 #: Rate-loop gain factor for drones that send no gyro.
 NO_GYRO_SCALE = 0.3
-
-
-@dataclass(frozen=True, slots=True)
-class RateOutput:
-    """(n, 3) torques (N·m) about (y, z, x) and the bank's terms (rad/s²)."""
-
-    torque_n_m: FloatArray
-    terms: BankTerms
 
 
 class RateStage:
@@ -47,21 +38,3 @@ class RateStage:
             (2, gains.roll_rate, limits.max_tilt_accel_rad_s2),
         ):
             self.bank.configure_loop(slot, axis, loop, -limit, limit)
-
-    def reset(self, slot: int) -> None:
-        self.bank.reset(slot)
-
-    def update(
-        self,
-        slots: NDArray[np.intp],
-        rate_rad_s: FloatArray,
-        setpoint_rad_s: FloatArray,
-        dt_s: FloatArray,
-        *,
-        saturation: NDArray[np.int8] | None = None,
-        gain_scale: FloatArray | None = None,
-    ) -> RateOutput:
-        terms = self.bank.update(
-            slots, rate_rad_s, setpoint_rad_s, dt_s, saturation=saturation, gain_scale=gain_scale
-        )
-        return RateOutput(terms.output * self._inertia, terms)
