@@ -72,17 +72,17 @@ def test_the_cli_compares_both_modes_and_writes_them(tmp_path: Path) -> None:
 
 def test_the_environment_switch_turns_every_compiled_path_off() -> None:
     probe = (
-        "from protocol import fastpath; from app.control import fastcascade, fastpid, fastreplay, inbox; "
+        "from protocol import fastpath; from app.control import fastreplay, inbox; "
         "from app.fleet import drone; from app.engine import stepinputs; "
         "print(fastpath.compiled_report_decoder(), fastpath.compiled_motor_encoder(), "
-        "fastpid.compiled_bank_step(), fastreplay.compiled_replay((0.05,) * 7, 0.02), "
+        "fastreplay.compiled_replay((0.05,) * 7, 0.02), "
         "inbox._compiled_inbox(), "
-        "inbox.compiled_fold(), fastcascade.compiled_cascade(), fastreplay.compiled_window(), "
+        "inbox.compiled_fold(), fastreplay.compiled_window(), "
         "fastpath.compiled_module('app.net._sendmany'), fastpath.compiled_module('app.net._recvmany'), "
         "stepinputs.compiled_step_inputs(), fastreplay.compiled_extrapolate(), "
         "drone._absent_sensors() is drone.absent_sensors_python)"
     )
-    nothing = " ".join(["None"] * 12 + ["True"])
+    nothing = " ".join(["None"] * 10 + ["True"])
     for value, expected in (("1", nothing), ("0", None)):
         environment = {**os.environ, NO_COMPILED_ENV: value}
         shown = subprocess.run([sys.executable, "-c", probe], env=environment, capture_output=True, text=True,

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from app.control.frames import slot_index
 from app.control.pid import Pid, PidBank, wrap_error
 
 TWO_PI = 2.0 * math.pi
@@ -205,56 +204,45 @@ def test_bank_gain_scale_scales_p_and_i_but_not_d() -> None:
     assert terms.d[:, 0] == pytest.approx([-5.0, -5.0])
 
 
-def test_bank_reset_where_grow_and_slot_index() -> None:
+def test_bank_reset_and_grow() -> None:
     bank = PidBank(2, 2)
     for slot in range(2):
         for axis in range(2):
             bank.configure(slot, axis, 0.0, ki=1.0)
     slots = np.arange(2, dtype=np.intp)
     bank.update(slots, np.zeros((2, 2)), np.ones((2, 2)), np.full(2, 1.0))
-    bank.reset_where(slots, np.array([[True, False], [False, False]]))
-    assert bank.integral(slots).tolist() == [[0.0, 1.0], [1.0, 1.0]]
+    assert bank.integral(slots).tolist() == [[1.0, 1.0], [1.0, 1.0]]
     bank.grow(4)
-    assert bank.capacity == 4 and bank.integral(slots).tolist() == [[0.0, 1.0], [1.0, 1.0]]
+    assert bank.capacity == 4 and bank.integral(slots).tolist() == [[1.0, 1.0], [1.0, 1.0]]
     bank.reset(np.array([1], dtype=np.intp))
-    assert bank.integral(slots).tolist() == [[0.0, 1.0], [0.0, 0.0]]
-    assert slot_index(np.array([2, 3, 4], dtype=np.intp)) == slice(2, 5)
-    odd = np.array([2, 4, 3, 5], dtype=np.intp)
-    assert slot_index(odd) is odd
+    assert bank.integral(slots).tolist() == [[1.0, 1.0], [0.0, 0.0]]
+    terms = bank.update(np.array([3], dtype=np.intp), np.zeros((1, 2)), np.ones((1, 2)), np.full(1, 1.0))
+    assert terms.output.tolist() == [[0.0, 0.0]]  # a grown slot has no gains
 
 
-def test_bank_knows_which_terms_any_loop_uses_as_gains_change() -> None:
-    """Configuring one loop keeps the bank's term flags what a scan of every loop gives, also when
-    the last loop with a gain turns it off (then the integral and derivative stop being computed)."""
-    bank = PidBank(6, 2)
-    rng = np.random.default_rng(5)
-    for _ in range(300):
-        slot = int(rng.integers(0, 6)) if rng.random() < 0.8 else slice(0, int(rng.integers(1, 7)))
-        ki, kd = (float(rng.choice([0.0, 0.5])) for _ in range(2))
-        bank.configure(slot, int(rng.integers(0, 2)), 1.0, ki, kd, d_cutoff_hz=float(rng.choice([0.0, 20.0])))
-        params = bank._params
-        scanned = (bool((params[1] != 0).any()), bool((params[2] != 0).any()), bool((params[3] > 0).any()))
-        assert bank._uses == scanned
-    for slot in range(6):
-        for axis in range(2):
-            bank.configure(slot, axis, 1.0)
-    assert bank._uses == (False, False, False) and not bank.uses_derivative
+def test_bank_refuses_a_slot_out_of_range() -> None:
+    bank = PidBank(2, 1)
+    with pytest.raises(IndexError, match="out of range"):
+        bank.update(np.array([2], dtype=np.intp), np.zeros((1, 1)), np.zeros((1, 1)), np.full(1, 0.02))
 
 
-def _twin_banks(rng: np.random.Generator, capacity: int, axes: int) -> list[PidBank]:
-    """Two banks with the same random gains, bounds, filters and wrapping axes."""
+def _random_bank(rng: np.random.Generator, capacity: int, axes: int) -> tuple[PidBank, list[list[Pid]]]:
+    """A bank with random gains, bounds, filters and wrapping axes, and its loops as scalar Pids."""
     periods = tuple(float(rng.choice([0.0, 2 * math.pi, 360.0])) for _ in range(axes))
-    banks = [PidBank(capacity, axes, wrap_periods=periods) for _ in range(2)]
+    bank = PidBank(capacity, axes, wrap_periods=periods)
+    scalars = []
     for slot in range(capacity):
+        row = []
         for axis in range(axes):
             low = float(rng.choice([-math.inf, -5.0, -1.0]))
             gains = dict(kp=float(rng.uniform(0, 3)), ki=float(rng.choice([0.0, rng.uniform(0, 2)])),
                          kd=float(rng.choice([0.0, rng.uniform(0, 1)])), output_min=low,
                          output_max=float(rng.choice([math.inf, 5.0, 1.0])),
                          i_limit=float(rng.choice([0.0, 0.5])), d_cutoff_hz=float(rng.choice([0.0, 15.0])))
-            for bank in banks:
-                bank.configure(slot, axis, **gains)
-    return banks
+            bank.configure(slot, axis, **gains)
+            row.append(Pid(**gains, wrap_period=periods[axis]))
+        scalars.append(row)
+    return bank, scalars
 
 
 def _random_inputs(rng: np.random.Generator, rows: int, axes: int) -> dict[str, np.ndarray | None]:
@@ -271,27 +259,37 @@ def _random_inputs(rng: np.random.Generator, rows: int, axes: int) -> dict[str, 
             "gain_scale": rng.uniform(0.3, 1.0, rows) if rng.random() < 0.5 else None}
 
 
-@pytest.mark.parametrize("axes", [1, 3])
-def test_the_compiled_and_numpy_bank_updates_give_the_same_doubles(
-    axes: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    from app.control import pid as pid_module
+def _scalar_step(pid: Pid, inputs: dict[str, np.ndarray | None], row: int, axis: int) -> None:
+    """``pid`` updated as the bank updates its loop from ``inputs``' row (the gain scale applied to
+    kp and ki for this step)."""
+    rate, saturation, scale = inputs["rate"], inputs["saturation"], inputs["gain_scale"]
+    kp, ki = pid.kp, pid.ki
+    factor = 1.0 if scale is None else float(scale[row])
+    pid.kp, pid.ki = kp * factor, ki * factor
+    pid.update(float(inputs["measurement"][row, axis]), float(inputs["setpoint"][row, axis]),  # type: ignore[index]
+               float(inputs["dt_s"][row]), rate=None if rate is None else float(rate[row, axis]),  # type: ignore[index]
+               saturation=0 if saturation is None else int(saturation[row, axis]))
+    pid.kp, pid.ki = kp, ki
 
-    compiled = pid_module.compiled_bank_step()
-    assert compiled is not None, "the install did not build app/control/_pidstep.c"
+
+@pytest.mark.parametrize("axes", [1, 3])
+def test_the_bank_follows_the_scalar_pid_with_scales_flags_and_bad_inputs(axes: int) -> None:
+    """Slots in any order, a slot named twice (stepped twice, in row order), every optional input."""
     rng = np.random.default_rng(axes)
     capacity = 40
-    fast, plain = _twin_banks(rng, capacity, axes)
+    bank, scalars = _random_bank(rng, capacity, axes)
     for _ in range(60):
         slots = rng.permutation(capacity)[: int(rng.integers(1, capacity))].astype(np.intp)
         if rng.random() < 0.3:
-            slots = np.arange(int(rng.integers(0, 10)), capacity, dtype=np.intp)  # a contiguous run
+            slots = np.concatenate([slots, slots[:3]])
         inputs = _random_inputs(rng, slots.size, axes)
-        with monkeypatch.context() as patch:
-            patch.setattr(pid_module, "compiled_bank_step", lambda: None)
-            expected = plain.update(slots, **inputs)  # type: ignore[arg-type]
-        got = fast.update(slots, **inputs)  # type: ignore[arg-type]
-        for name in ("error", "p", "i", "d", "output", "measured_rate"):
-            np.testing.assert_array_equal(getattr(got, name), getattr(expected, name), err_msg=name)
-        np.testing.assert_array_equal(fast._state, plain._state)
-    assert np.isfinite(fast._state).any() and (fast._state[0] != 0).any()  # integrals did build up
+        got = bank.update(slots, **inputs)  # type: ignore[arg-type]
+        for row, slot in enumerate(slots.tolist()):
+            for axis in range(axes):
+                pid = scalars[slot][axis]
+                _scalar_step(pid, inputs, row, axis)
+                expected = (pid.terms.error, pid.terms.p, pid.terms.i, pid.terms.d, pid.output, pid.measured_rate)
+                for name, value in zip(("error", "p", "i", "d", "output", "measured_rate"), expected, strict=True):
+                    assert getattr(got, name)[row, axis] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+    integrals = bank._state_cells[:, :, 0]
+    assert np.isfinite(integrals).all() and (integrals != 0).any()  # integrals did build up
