@@ -10,8 +10,9 @@ attitude; the braking limit; Euler rates to body rates); the rate loops, scaled 
 without a gyro, and the torques; the mixer with its desaturation (:mod:`app.control.desaturation`);
 and the saturation flags the next call's anti-windup reads. The PID loops are
 :mod:`app.control.pidloop`'s. A row whose motors are off gets zero motors and terms and its
-slot's state reset. State is updated in place as the rows go: a slot named twice is flown twice,
-in row order, the second step starting where the first left it.
+slot's state reset. The stages run one after the other over the whole batch; a batch that names a
+slot twice is flown row by row instead, so that slot is flown twice, in row order, the second
+step starting where the first left it.
 
 The controller's arrays come in tuples (see :class:`~app.control.fleet.FleetController`):
 ``banks`` the position, velocity, attitude and rate banks' parameters and state, ``periods`` (4, 3)
@@ -27,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.desaturation import THRUST, mix_row
-from app.control.pidloop import ERROR, OUTPUT, bound, np_maximum, np_minimum, reset_loop, step_loop
-from app.control.tilt import Attitude, attitude_trig, body_to_euler, euler_to_body, tilt_and_thrust
+from app.control.pidloop import ERROR, OUTPUT, bound, np_maximum, np_minimum, step_rows
+from app.control.tilt import Attitude, body_to_euler, euler_to_body, tilt_and_thrust, trig_of
 from app.jit import kernel
 
 FloatArray = NDArray[np.float64]
@@ -38,7 +39,11 @@ LOOP_COUNT, TERM_COUNT = 12, 5
 #: axis's place among its bank's loops (x, z, then altitude or vy).
 _POSITION_LOOPS, _ATTITUDE_LOOPS, _VELOCITY_LOOPS, _RATE_LOOPS = 0, 3, 6, 9
 _WORLD_LOOP = (0, 2, 1)
-_X, _Y, _Z = 0, 1, 2
+_Y = 1
+#: The batch-sized scratch vectors (n, 3) of a call, by use.
+_SPEED_SP, _ACCEL, _SETPOINT, _MEASURED, _EULER, _RATE_SP = range(6)
+#: The per-row numbers (n,): the gain scale, the rate loops' scale, the collective.
+_SCALE, _INNER_SCALE, _COLLECTIVE = range(3)
 
 
 @kernel
@@ -58,133 +63,10 @@ def gain_scales(knee_s: FloatArray, min_scale: FloatArray, slots: NDArray[np.int
 
 
 @kernel
-def _put_terms(terms: FloatArray, loop: int, row: int, state: FloatArray, output: float) -> None:
-    """A loop's error, p, i, d (from its state) and ``output`` into the terms block."""
-    for term in range(TERM_COUNT - 1):
-        terms[loop, term, row] = state[ERROR + term]
-    terms[loop, TERM_COUNT - 1, row] = output
-
-
-@kernel
-def _speed_setpoint(state: FloatArray, max_speed_m_s: float, braking: FloatArray, speed_sp: FloatArray) -> None:
-    """The velocity setpoint from the position loops' ``state`` (3, fields): the horizontal part's
-    norm at most the speed limit, every part at most sqrt(2·a·distance), from which braking at
-    ``a`` stops on the target."""
-    error_x, error_y, error_z = state[_X, ERROR], state[_Y, ERROR], state[_Z, ERROR]
-    out_x, out_y, out_z = state[_X, OUTPUT], state[_Y, OUTPUT], state[_Z, OUTPUT]
-    allowed = np_minimum(max_speed_m_s, np.sqrt(2.0 * braking[0] * np.hypot(error_x, error_z)))
-    speed = np.hypot(out_x, out_z)
-    scale = allowed / np_maximum(speed, 1e-12) if speed > allowed else 1.0
-    vertical = np.sqrt(2.0 * braking[1] * abs(error_y))
-    speed_sp[_X] = out_x * scale
-    speed_sp[_Y] = bound(out_y, -vertical, vertical)
-    speed_sp[_Z] = out_z * scale
-
-
-@kernel
-def _position_stage(banks: Any, periods: FloatArray, limits: Any, flags: Any, drag_per_kg: float, slot: int,
-                    row: int, batch: Any, dt_s: float, scale: float, terms: FloatArray,
-                    work: FloatArray) -> None:
-    """Position P → velocity setpoint → velocity PID → acceleration setpoint into ``work[0]``
-    (world axes); ``work[1]`` gets the velocity setpoint."""
-    _, positions, velocities, _, _, targets, _, _, _, holds, _, _, _ = batch
-    position, velocity, target, hold = positions[row], velocities[row], targets[row], holds[row]
-    pos_params, pos_state, vel_params, vel_state = banks[0][slot], banks[1][slot], banks[2][slot], banks[3][slot]
-    for axis in range(3):
-        if hold or axis == _Y:
-            step_loop(pos_params[axis], pos_state[axis], position[axis], target[axis], dt_s, velocity[axis], 0,
-                      scale, periods[0, axis])
-        else:
-            reset_loop(pos_state[axis])
-    accel, speed_sp = work[0], work[1]
-    _speed_setpoint(pos_state, limits[0][slot], limits[1][slot], speed_sp)
-    mix_flags, tilt_flags = flags[0][slot], flags[1][slot]
-    for axis in range(3):
-        loop = vel_state[axis]
-        if hold or axis == _Y:
-            saturation = mix_flags[THRUST] if axis == _Y else tilt_flags[axis]
-            step_loop(vel_params[axis], loop, velocity[axis], speed_sp[axis], dt_s, np.nan, saturation, scale,
-                      periods[1, axis])
-            accel[axis] = drag_per_kg * speed_sp[axis] + loop[OUTPUT]
-        else:
-            reset_loop(loop)
-            accel[axis] = 0.0
-        _put_terms(terms, _POSITION_LOOPS + _WORLD_LOOP[axis], row, pos_state[axis], pos_state[axis, OUTPUT])
-        _put_terms(terms, _VELOCITY_LOOPS + _WORLD_LOOP[axis], row, loop, loop[OUTPUT])
-
-
-@kernel
-def _derived_rates(memory: Any, slot: int, attitude_rad: FloatArray, dt_s: float, tau_s: float,
-                   rate: FloatArray) -> None:
-    """Rates of (yaw, pitch, roll) from successive attitudes, for a drone without a gyro: the
-    attitude is differenced only when it changes, over the time since it last changed, then
-    low-passed (``tau_s``)."""
-    last, rates = memory[0][slot], memory[2][slot]
-    dt = dt_s if np.isfinite(dt_s) and dt_s > 0.0 else 0.0
-    held = memory[1][slot] + dt
-    valid = np.isfinite(attitude_rad[0] + attitude_rad[1] + attitude_rad[2])
-    seen = np.isfinite(last[0] + last[1] + last[2])
-    differ = attitude_rad[0] != last[0] or attitude_rad[1] != last[1] or attitude_rad[2] != last[2]
-    changed = valid and seen and differ and held > 0.0
-    alpha = dt / (dt + tau_s)
-    for axis in range(3):
-        delta = attitude_rad[axis] - last[axis]
-        if axis == 0:
-            delta = (delta + np.pi) % (2.0 * np.pi) - np.pi
-        target = delta / held if changed else rates[axis]
-        rates[axis] = rates[axis] + alpha * (target - rates[axis])
-        rate[axis] = rates[axis]
-    memory[1][slot] = 0.0 if changed or not seen else held
-    if valid and (changed or not seen):
-        last[:] = attitude_rad
-
-
-@kernel
-def _attitude_stage(banks: Any, periods: FloatArray, limits: Any, memory: Any, tau_s: float, slot: int,
-                    row: int, batch: Any, trig: Attitude, dt_s: float, scale: float, has_gyro: bool,
-                    terms: FloatArray, work: FloatArray) -> None:
-    """Attitude P → body-rate setpoint into ``work[4]``, from the attitude setpoint ``work[2]``; the
-    measured body rates (gyro order) into ``work[3]``."""
-    rotation, gyro = batch[3][row], batch[4][row]
-    setpoint, measured, rate_sp, euler = work[2], work[3], work[4], work[5]
-    if has_gyro:
-        measured[:] = gyro
-    else:
-        _derived_rates(memory, slot, rotation, dt_s, tau_s, euler)
-        euler_to_body(trig, euler, measured)
-        for axis in range(3):
-            measured[axis] = 0.0 if np.isnan(measured[axis]) else measured[axis]
-    body_to_euler(trig, measured, euler)
-    params, state, braking = banks[4][slot], banks[5][slot], limits[2][slot]
-    for axis in range(3):
-        loop = state[axis]
-        step_loop(params[axis], loop, rotation[axis], setpoint[axis], dt_s, euler[axis], 0, scale,
-                  periods[2, axis])
-        room = np.sqrt(abs(loop[ERROR]) * (2.0 * braking[axis]))
-        euler[axis] = bound(loop[OUTPUT], -room, room)
-        _put_terms(terms, _ATTITUDE_LOOPS + axis, row, loop, euler[axis])
-    euler_to_body(trig, euler, rate_sp)
-
-
-@kernel
-def _rate_stage(banks: Any, periods: FloatArray, flags: Any, inertia: FloatArray, slot: int, row: int,
-                dt_s: float, scale: float, terms: FloatArray, work: FloatArray, wrench: FloatArray) -> None:
-    """Body-rate PID → torques about (y, z, x) into ``wrench[1:]``, frozen by the mixer's flags."""
-    measured, rate_sp, params, state = work[3], work[4], banks[6][slot], banks[7][slot]
-    for axis in range(3):
-        loop = state[axis]
-        step_loop(params[axis], loop, measured[axis], rate_sp[axis], dt_s, np.nan, flags[0][slot, 1 + axis],
-                  scale, periods[3, axis])
-        wrench[1 + axis] = loop[OUTPUT] * inertia[axis]
-        _put_terms(terms, _RATE_LOOPS + axis, row, loop, loop[OUTPUT])
-
-
-@kernel
 def reset_slot(banks: Any, memory: Any, flags: Any, slot: int) -> None:
     """Forget one slot's integrators, filters, attitude history and saturation flags."""
     for bank in range(1, 8, 2):
-        for axis in range(3):
-            reset_loop(banks[bank][slot, axis])
+        banks[bank][slot] = 0.0
     memory[0][slot] = np.nan
     memory[1][slot] = 0.0
     memory[2][slot] = 0.0
@@ -193,13 +75,232 @@ def reset_slot(banks: Any, memory: Any, flags: Any, slot: int) -> None:
 
 
 @kernel
-def _check(capacity: int, batch: Any, motors: FloatArray, terms: FloatArray) -> None:
-    """Raise unless every slot is in range and every array of the batch has its rows."""
+def _trig_at(trig: FloatArray, row: int) -> Attitude:
+    return trig[row, 0], trig[row, 1], trig[row, 2], trig[row, 3], trig[row, 4], trig[row, 5]
+
+
+@kernel
+def _prepare(arrays: Any, batch: Any, has_delay: bool, no_gyro_scale: float, scratch: Any, start: int,
+             stop: int) -> None:
+    """Per row: which loops fly (motors on; x and z also holding a position), the slot reset where
+    the motors are off, the gain scales, the attitude's trig."""
+    banks, _, limits, memory, flags, _, _ = arrays
+    slots, _, _, rotation, rates, _, _, _, _, hold, on, _, delay_s = batch
+    _, numbers, trig, _, masks, _ = scratch
+    for row in range(start, stop):
+        slot = slots[row]
+        masks[0, row], masks[1, row] = on[row], on[row] and hold[row]
+        if not on[row]:
+            reset_slot(banks, memory, flags, slot)
+        scale = gain_scale(limits[5][slot], limits[6][slot], delay_s[row]) if has_delay else 1.0
+        numbers[_SCALE, row] = scale
+        has_gyro = np.isfinite(rates[row, 0] + rates[row, 1] + rates[row, 2])
+        numbers[_INNER_SCALE, row] = scale if has_gyro else scale * no_gyro_scale
+        trig[row] = trig_of(rotation[row, 0], rotation[row, 1], rotation[row, 2])
+
+
+@kernel
+def _speed_setpoint(error_x: float, error_y: float, error_z: float, out_x: float, out_y: float, out_z: float,
+                    max_speed_m_s: float, horizontal_braking: float,
+                    vertical_braking: float) -> tuple[float, float, float]:
+    """The velocity setpoint from the position loops' errors and outputs: the horizontal part's
+    norm at most the speed limit, every part at most sqrt(2·a·distance), from which braking at
+    ``a`` stops on the target."""
+    allowed = np_minimum(max_speed_m_s, np.sqrt(2.0 * horizontal_braking * np.hypot(error_x, error_z)))
+    speed = np.hypot(out_x, out_z)
+    scale = allowed / np_maximum(speed, 1e-12) if speed > allowed else 1.0
+    vertical = np.sqrt(2.0 * vertical_braking * abs(error_y))
+    return out_x * scale, bound(out_y, -vertical, vertical), out_z * scale
+
+
+@kernel
+def _position(arrays: Any, drag_per_kg: float, batch: Any, scratch: Any, terms: FloatArray, start: int,
+              stop: int) -> None:
+    """Position P → velocity setpoint → velocity PID (frozen by the tilt's and the collective's
+    flags) → acceleration setpoint, with the drag feed-forward; x and z only where held."""
+    banks, periods, limits, _, flags, _, _ = arrays
+    slots, position, velocity, _, _, target, _, _, _, _, _, dt_s, _ = batch
+    vectors, numbers, _, row_flags, masks, no_rate = scratch
+    for axis in range(3):
+        step_rows(banks[0], banks[1], periods[0, axis], slots, start, stop, axis, position[:, axis],
+                  target[:, axis], dt_s, velocity[:, axis], row_flags[0, :, axis], numbers[_SCALE],
+                  masks[0] if axis == _Y else masks[1], terms, _POSITION_LOOPS + _WORLD_LOOP[axis])
+    state, speed_sp = banks[1], vectors[_SPEED_SP]
+    for row in range(start, stop):
+        slot = slots[row]
+        loops = state[slot]
+        speed_sp[row] = _speed_setpoint(loops[0, ERROR], loops[1, ERROR], loops[2, ERROR], loops[0, OUTPUT],
+                                        loops[1, OUTPUT], loops[2, OUTPUT], limits[0][slot], limits[1][slot, 0],
+                                        limits[1][slot, 1])
+        row_flags[1, row, 0], row_flags[1, row, 2] = flags[1][slot, 0], flags[1][slot, 2]
+        row_flags[1, row, 1] = flags[0][slot, THRUST]
+    accel = vectors[_ACCEL]
+    for axis in range(3):
+        active = masks[0] if axis == _Y else masks[1]
+        loop = _VELOCITY_LOOPS + _WORLD_LOOP[axis]
+        step_rows(banks[2], banks[3], periods[1, axis], slots, start, stop, axis, velocity[:, axis],
+                  speed_sp[:, axis], dt_s, no_rate, row_flags[1, :, axis], numbers[_SCALE], active, terms, loop)
+        for row in range(start, stop):
+            accel[row, axis] = drag_per_kg * speed_sp[row, axis] + terms[loop, 4, row] if active[row] else 0.0
+
+
+@kernel
+def _tilt(arrays: Any, constants: Any, batch: Any, scratch: Any, start: int, stop: int) -> None:
+    """Tilt and collective from the acceleration; the attitude setpoint (the operator's pitch and
+    roll, within the tilt limit, for drones that do not hold a position); the tilt's flags."""
+    _, _, limits, _, flags, _, _ = arrays
+    _, _, mass_kg, gravity_m_s2, max_collective_n, _, _, _ = constants
+    slots, _, _, _, _, _, yaw, pitch, roll, hold, on, _, _ = batch
+    vectors, numbers, trig, _, _, _ = scratch
+    accel, setpoint = vectors[_ACCEL], vectors[_SETPOINT]
+    for row in range(start, stop):
+        slot = slots[row]
+        if not on[row]:
+            continue
+        pitch_sp, roll_sp, thrust_n, flag_x, flag_z = tilt_and_thrust(
+            accel[row, 0], accel[row, 1], accel[row, 2], _trig_at(trig, row), limits[4][slot], mass_kg, gravity_m_s2,
+            max_collective_n)
+        max_tilt = limits[3][slot]
+        setpoint[row, 0] = yaw[row]
+        setpoint[row, 1] = pitch_sp if hold[row] else bound(pitch[row], -max_tilt, max_tilt)
+        setpoint[row, 2] = roll_sp if hold[row] else bound(roll[row], -max_tilt, max_tilt)
+        numbers[_COLLECTIVE, row] = thrust_n
+        flags[1][slot, 0], flags[1][slot, 1], flags[1][slot, 2] = (flag_x, 0, flag_z) if hold[row] else (0, 0, 0)
+
+
+@kernel
+def _derivative_step(last: Attitude, held_s: float, rates: tuple[float, float, float],
+                     attitude: tuple[float, float, float], dt_s: float,
+                     tau_s: float) -> tuple[float, float, float, float, bool]:
+    """Rates of (yaw, pitch, roll) from successive attitudes, for a drone without a gyro: the
+    attitude is differenced only when it changes, over the time since it last changed, then
+    low-passed (``tau_s``). ``last`` holds the attitude last kept (NaN: none) in its first three.
+    Returns the new rates, the new held time, and whether ``attitude`` is the one to keep."""
+    dt = dt_s if np.isfinite(dt_s) and dt_s > 0.0 else 0.0
+    held = held_s + dt
+    valid = np.isfinite(attitude[0] + attitude[1] + attitude[2])
+    seen = np.isfinite(last[0] + last[1] + last[2])
+    differ = attitude[0] != last[0] or attitude[1] != last[1] or attitude[2] != last[2]
+    changed = valid and seen and differ and held > 0.0
+    alpha = dt / (dt + tau_s)
+    yaw_delta = (attitude[0] - last[0] + np.pi) % (2.0 * np.pi) - np.pi
+    deltas = (yaw_delta, attitude[1] - last[1], attitude[2] - last[2])
+    new = [0.0, 0.0, 0.0]
+    for axis in range(3):
+        aim = deltas[axis] / held if changed else rates[axis]
+        new[axis] = rates[axis] + alpha * (aim - rates[axis])
+    return new[0], new[1], new[2], 0.0 if changed or not seen else held, bool(valid and (changed or not seen))
+
+
+@kernel
+def _measured_rates(memory: Any, tau_s: float, batch: Any, scratch: Any, start: int, stop: int) -> None:
+    """The body rates the rate loops measure (the gyro, or for drones without one the derivative
+    of the attitude) into the measured vectors, and their Euler rates for the attitude loops."""
+    last, held, stored = memory
+    slots, _, _, rotation, rates, _, _, _, _, _, on, dt_s, _ = batch
+    vectors, _, trig, _, _, _ = scratch
+    measured, euler = vectors[_MEASURED], vectors[_EULER]
+    for row in range(start, stop):
+        slot = slots[row]
+        if not on[row]:
+            continue
+        measured[row] = rates[row]
+        if not np.isfinite(rates[row, 0] + rates[row, 1] + rates[row, 2]):
+            attitude = (rotation[row, 0], rotation[row, 1], rotation[row, 2])
+            yaw_dot, pitch_dot, roll_dot, held[slot], keep = _derivative_step(
+                (last[slot, 0], last[slot, 1], last[slot, 2], 0.0, 0.0, 0.0), held[slot],
+                (stored[slot, 0], stored[slot, 1], stored[slot, 2]), attitude, dt_s[row], tau_s)
+            stored[slot] = (yaw_dot, pitch_dot, roll_dot)
+            if keep:
+                last[slot] = attitude
+            body = euler_to_body(_trig_at(trig, row), yaw_dot, pitch_dot, roll_dot)
+            for axis in range(3):
+                measured[row, axis] = 0.0 if np.isnan(body[axis]) else body[axis]
+        euler[row] = body_to_euler(_trig_at(trig, row), measured[row, 0], measured[row, 1], measured[row, 2])
+
+
+@kernel
+def _attitude(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int, stop: int) -> None:
+    """Attitude P → Euler-rate setpoint, limited to sqrt(2·a·|error|) (braking at ``a`` stops on
+    the setpoint) → body-rate setpoint."""
+    banks, periods, limits, _, _, _, _ = arrays
+    slots, _, _, rotation, _, _, _, _, _, _, on, dt_s, _ = batch
+    vectors, numbers, trig, row_flags, masks, _ = scratch
+    for axis in range(3):
+        step_rows(banks[4], banks[5], periods[2, axis], slots, start, stop, axis, rotation[:, axis],
+                  vectors[_SETPOINT, :, axis], dt_s, vectors[_EULER, :, axis], row_flags[0, :, axis],
+                  numbers[_SCALE], masks[0], terms, _ATTITUDE_LOOPS + axis)
+    limited, rate_sp = vectors[_EULER], vectors[_RATE_SP]
+    for row in range(start, stop):
+        if not on[row]:
+            continue
+        for axis in range(3):
+            loop = _ATTITUDE_LOOPS + axis
+            room = np.sqrt(abs(terms[loop, 0, row]) * (2.0 * limits[2][slots[row], axis]))
+            limited[row, axis] = bound(terms[loop, 4, row], -room, room)
+            terms[loop, 4, row] = limited[row, axis]
+        rate_sp[row] = euler_to_body(_trig_at(trig, row), limited[row, 0], limited[row, 1], limited[row, 2])
+
+
+@kernel
+def _rates(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int, stop: int) -> None:
+    """Body-rate PID loops, frozen by the mixer's flags, scaled down for drones without a gyro."""
+    banks, periods, _, _, flags, _, _ = arrays
+    slots, _, _, _, _, _, _, _, _, _, _, dt_s, _ = batch
+    vectors, numbers, _, row_flags, masks, no_rate = scratch
+    for row in range(start, stop):
+        for axis in range(3):
+            row_flags[1, row, axis] = flags[0][slots[row], 1 + axis]
+    for axis in range(3):
+        step_rows(banks[6], banks[7], periods[3, axis], slots, start, stop, axis, vectors[_MEASURED, :, axis],
+                  vectors[_RATE_SP, :, axis], dt_s, no_rate, row_flags[1, :, axis], numbers[_INNER_SCALE],
+                  masks[0], terms, _RATE_LOOPS + axis)
+
+
+@kernel
+def _mix(arrays: Any, constants: Any, batch: Any, scratch: Any, out: Any, start: int, stop: int) -> None:
+    """The wrench (collective, and torques through the inertia) → motors, saturation flags."""
+    _, _, _, _, flags, mixing, inertia = arrays
+    _, _, _, _, _, max_thrust_n, curve_k, _ = constants
+    slots, on = batch[0], batch[10]
+    numbers = scratch[1]
+    motors, saturated, terms = out
+    wrench, motor_work = np.empty(4), np.empty((3, mixing.shape[0]))
+    for row in range(start, stop):
+        if not on[row]:
+            motors[row] = 0.0
+            saturated[row] = False
+            continue
+        wrench[0] = numbers[_COLLECTIVE, row]
+        for axis in range(3):
+            wrench[1 + axis] = terms[_RATE_LOOPS + axis, 4, row] * inertia[axis]
+        for axis in range(4):
+            wrench[axis] = 0.0 if np.isnan(wrench[axis]) else wrench[axis]
+        saturated[row] = mix_row(mixing, wrench, max_thrust_n, curve_k, motor_work[0], motor_work[1],
+                                 motor_work[2], motors[row], flags[0][slots[row]])
+
+
+@kernel
+def _stages(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any, scratch: Any, start: int,
+            stop: int) -> None:
+    """Every stage, one after the other, over rows [start, stop)."""
+    drag_per_kg, tau_s, _, _, _, _, _, no_gyro_scale = constants
+    terms = out[2]
+    _prepare(arrays, batch, has_delay, no_gyro_scale, scratch, start, stop)
+    _position(arrays, drag_per_kg, batch, scratch, terms, start, stop)
+    _tilt(arrays, constants, batch, scratch, start, stop)
+    _measured_rates(arrays[3], tau_s, batch, scratch, start, stop)
+    _attitude(arrays, batch, scratch, terms, start, stop)
+    _rates(arrays, batch, scratch, terms, start, stop)
+    _mix(arrays, constants, batch, scratch, out, start, stop)
+
+
+@kernel
+def _check(capacity: int, batch: Any, motors: FloatArray, terms: FloatArray) -> bool:
+    """Raise unless every slot is in range and every array of the batch has its rows; whether
+    the slots are distinct."""
     slots, position, velocity, rotation, rates, target, yaw, pitch, roll, hold, on, dt_s, delay_s = batch
     count = slots.size
-    for row in range(count):
-        if slots[row] < 0 or slots[row] >= capacity:
-            raise IndexError("a slot is out of range")
     for table in (position, velocity, rotation, rates, target):
         if table.shape[0] != count or table.shape[1] != 3:
             raise ValueError("a state or target array does not fit the rows")
@@ -208,64 +309,31 @@ def _check(capacity: int, batch: Any, motors: FloatArray, terms: FloatArray) -> 
             raise ValueError("a per-row array does not fit the rows")
     if hold.size != count or on.size != count or motors.shape[0] != count or terms.shape[2] != count:
         raise ValueError("a per-row array does not fit the rows")
-
-
-@kernel
-def _attitude_setpoint(batch: Any, row: int, max_tilt_rad: float, pitch_rad: float, roll_rad: float,
-                       setpoint: FloatArray) -> None:
-    """The attitude setpoint: the target's yaw; the tilt's pitch and roll for a drone that holds a
-    position, else the operator's, within the tilt limit."""
-    _, _, _, _, _, _, yaw, pitch, roll, hold, _, _, _ = batch
-    setpoint[0] = yaw[row]
-    setpoint[1] = pitch_rad if hold[row] else bound(pitch[row], -max_tilt_rad, max_tilt_rad)
-    setpoint[2] = roll_rad if hold[row] else bound(roll[row], -max_tilt_rad, max_tilt_rad)
-
-
-@kernel
-def _control_row(arrays: Any, constants: Any, batch: Any, row: int, has_delay: bool, out: Any,
-                 work: FloatArray, wrench: FloatArray, motor_work: FloatArray) -> None:
-    """The cascade for one row of the batch (see the module)."""
-    banks, periods, limits, memory, flags, mixing, inertia = arrays
-    drag_per_kg, tau_s, mass_kg, gravity_m_s2, max_collective_n, max_thrust_n, curve_k, no_gyro_scale = constants
-    slots, _, _, rotation, rates, _, _, _, _, hold, on, dt, delay_s = batch
-    motors, saturated, terms = out
-    slot, dt_s = slots[row], dt[row]
-    if not on[row]:
-        reset_slot(banks, memory, flags, slot)
-        motors[row] = 0.0
-        saturated[row] = False
-        terms[:, :, row] = 0.0
-        return
-    scale = gain_scale(limits[5][slot], limits[6][slot], delay_s[row]) if has_delay else 1.0
-    trig = attitude_trig(rotation[row])
-    _position_stage(banks, periods, limits, flags, drag_per_kg, slot, row, batch, dt_s, scale, terms, work)
-    pitch_sp, roll_sp, thrust_n, flag_x, flag_z = tilt_and_thrust(work[0], trig, limits[4][slot], mass_kg,
-                                                                  gravity_m_s2, max_collective_n)
-    _attitude_setpoint(batch, row, limits[3][slot], pitch_sp, roll_sp, work[2])
-    gyro = rates[row]
-    has_gyro = bool(np.isfinite(gyro[0] + gyro[1] + gyro[2]))
-    _attitude_stage(banks, periods, limits, memory, tau_s, slot, row, batch, trig, dt_s, scale, has_gyro, terms,
-                    work)
-    _rate_stage(banks, periods, flags, inertia, slot, row, dt_s, scale if has_gyro else scale * no_gyro_scale,
-                terms, work, wrench)
-    wrench[THRUST] = thrust_n
-    for axis in range(4):
-        wrench[axis] = 0.0 if np.isnan(wrench[axis]) else wrench[axis]
-    saturated[row] = mix_row(mixing, wrench, max_thrust_n, curve_k, motor_work[0], motor_work[1], motor_work[2],
-                             motors[row], flags[0][slot])
-    tilt_flags = flags[1][slot]
-    tilt_flags[0], tilt_flags[1], tilt_flags[2] = (flag_x, 0, flag_z) if hold[row] else (0, 0, 0)
+    seen = np.zeros(capacity, dtype=np.bool_)
+    distinct = True
+    for row in range(count):
+        slot = slots[row]
+        if slot < 0 or slot >= capacity:
+            raise IndexError("a slot is out of range")
+        distinct = distinct and not seen[slot]
+        seen[slot] = True
+    return distinct
 
 
 @kernel
 def control(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any) -> None:
-    """The cascade for every row of ``batch``, in row order (see the module). ``arrays`` are the
-    controller's (banks, periods, limits, memory, flags, mixing, inertia); ``constants`` (drag per
-    kg, the attitude derivative's tau, mass, gravity, max collective, max thrust per motor, the
-    thrust curve's k, the rate loops' scale without a gyro); ``batch`` (slots, position, velocity,
+    """The cascade for every row of ``batch`` (see the module). ``arrays`` are the controller's
+    (banks, periods, limits, memory, flags, mixing, inertia); ``constants`` (drag per kg, the
+    attitude derivative's tau, mass, gravity, max collective, max thrust per motor, the thrust
+    curve's k, the rate loops' scale without a gyro); ``batch`` (slots, position, velocity,
     rotation, rates, target position, yaw, pitch, roll, hold, motors on, dt, delay); ``out``
     (motors (n, m), saturated (n,), terms (12, 5, n)) is written."""
-    _check(arrays[0][0].shape[0], batch, out[0], out[2])
-    work, wrench, motor_work = np.empty((6, 3)), np.empty(4), np.empty((3, arrays[5].shape[0]))
-    for row in range(batch[0].size):
-        _control_row(arrays, constants, batch, row, has_delay, out, work, wrench, motor_work)
+    count = batch[0].size
+    distinct = _check(arrays[0][0].shape[0], batch, out[0], out[2])
+    scratch = (np.zeros((6, count, 3)), np.zeros((3, count)), np.empty((count, 6)),
+               np.zeros((2, count, 3), dtype=np.int8), np.empty((2, count), dtype=np.bool_), np.full(count, np.nan))
+    if distinct:
+        _stages(arrays, constants, batch, has_delay, out, scratch, 0, count)
+    else:
+        for row in range(count):
+            _stages(arrays, constants, batch, has_delay, out, scratch, row, row + 1)

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.pidloop import INTEGRAL, PARAMS, STATES, D, ERROR, I, OUTPUT, P, RATE, update_rows
+from app.control.pidloop import INTEGRAL, PARAMS, STATES, update_rows
 
 if TYPE_CHECKING:
     from app.airframes.gains import LoopGains
@@ -251,14 +251,15 @@ class PidBank:
         rows = np.ascontiguousarray(slots, dtype=np.intp)
         count, axes = rows.size, self.axes
         shape = (count, axes)
-        terms = np.empty((STATES, count, axes))
+        terms = np.empty((axes, 6, count))
         update_rows(self._param_cells, self._state_cells, self._period, rows, _table(measurement, shape),
                     _table(setpoint, shape), _table(dt_s, (count,)),
                     _table(np.nan if rate is None else rate, shape),
                     np.ascontiguousarray(np.broadcast_to(0 if saturation is None else saturation, shape),
                                          dtype=np.int8),
                     _table(1.0 if gain_scale is None else gain_scale, (count,)), terms)
-        return BankTerms(terms[ERROR], terms[P], terms[I], terms[D], terms[OUTPUT], terms[RATE])
+        error, p, i, d, output, rate_used = (terms[:, term].T for term in range(6))
+        return BankTerms(error, p, i, d, output, rate_used)
 
 
 def _parameters(kp: float, ki: float, kd: float, tau_s: float, output_min: float, output_max: float,

@@ -65,68 +65,63 @@ def usable(measurement: float, setpoint: float, dt_s: float) -> bool:
 
 
 @kernel
-def _measured_rate(par: FloatArray, old: FloatArray, measurement: float, dt_s: float, rate: float,
-                   period: float) -> float:
-    """The D term's rate: ``rate`` where finite, else the (wrapped) difference over dt (0 without a
-    previous measurement); low-passed where the loop has a filter and a previous rate."""
-    has_previous = old[HAS_PREVIOUS] > 0.0
+def pid_step(par: tuple[float, float, float, float, float, float, float, float], integral: float,
+             previous: float, has_previous: bool, old_rate: float, measurement: float, setpoint: float,
+             dt_s: float, rate: float, saturation: int, scale: float,
+             period: float) -> tuple[float, float, float, float, float, float]:
+    """One loop's step from usable inputs (see :func:`usable`): ``par`` its :data:`PARAMS`
+    fields, then its old state; ``rate`` NaN for none, ``scale`` multiplies kp and ki. Returns
+    (integral, measured rate, error, p, d, output)."""
+    kp, ki, kd, tau, out_min, out_max, i_min, i_max = par
+    error = wrapped(setpoint - measurement, period)
     if np.isfinite(rate):
         raw = rate
     elif has_previous:
-        raw = wrapped(measurement - old[PREVIOUS], period) / dt_s
+        raw = wrapped(measurement - previous, period) / dt_s
     else:
         raw = 0.0
-    tau = par[TAU]
-    if not (has_previous and tau > 0.0):
-        return raw
-    alpha = dt_s / (dt_s + tau)
-    return old[RATE] + alpha * (raw - old[RATE])
-
-
-@kernel
-def _integrated(par: FloatArray, integral: float, error: float, unbounded: float, ki: float, dt_s: float,
-                saturation: int) -> float:
-    """The integral after one step: frozen while growing would push further into a saturation (the
-    output's bounds, or ``saturation``: +1 could not go higher, −1 lower), within its bounds."""
+    measured = old_rate + dt_s / (dt_s + tau) * (raw - old_rate) if has_previous and tau > 0.0 else raw
+    p_term = kp * scale * error
+    d_term = -(kd * measured)
+    ki_scaled = ki * scale
     grow = 0
-    if ki > 0.0 and error > 0.0:
+    if ki_scaled > 0.0 and error > 0.0:
         grow = 1
-    elif ki > 0.0 and error < 0.0:
+    elif ki_scaled > 0.0 and error < 0.0:
         grow = -1
-    frozen = grow != 0 and (grow == saturation or (grow > 0 and unbounded >= par[OUT_MAX])
-                            or (grow < 0 and unbounded <= par[OUT_MIN]))
-    grown = integral if frozen else integral + ki * error * dt_s
-    return bound(grown, par[I_MIN], par[I_MAX])
+    unbounded = p_term + integral + d_term
+    frozen = grow != 0 and (grow == saturation or (grow > 0 and unbounded >= out_max)
+                            or (grow < 0 and unbounded <= out_min))
+    if not frozen:
+        integral = integral + ki_scaled * error * dt_s
+    integral = bound(integral, i_min, i_max)
+    return integral, measured, error, p_term, d_term, bound(p_term + integral + d_term, out_min, out_max)
 
 
 @kernel
-def step_loop(par: FloatArray, state: FloatArray, measurement: float, setpoint: float, dt_s: float,
-              rate: float, saturation: int, scale: float, period: float) -> None:
-    """One loop's update in place: ``par`` and ``state`` are its fields; ``rate`` NaN for none,
-    ``scale`` multiplies kp and ki. Unusable inputs (see :func:`usable`) leave the state as it is."""
-    if not usable(measurement, setpoint, dt_s):
-        return
-    error = wrapped(setpoint - measurement, period)
-    measured = _measured_rate(par, state, measurement, dt_s, rate, period)
-    p_term = par[KP] * scale * error
-    d_term = -(par[KD] * measured)
-    integral = _integrated(par, state[INTEGRAL], error, p_term + state[INTEGRAL] + d_term, par[KI] * scale,
-                           dt_s, saturation)
-    state[INTEGRAL] = integral
-    state[PREVIOUS] = measurement
-    state[HAS_PREVIOUS] = 1.0
-    state[RATE] = measured
-    state[ERROR] = error
-    state[P] = p_term
-    state[I] = integral
-    state[D] = d_term
-    state[OUTPUT] = bound(p_term + integral + d_term, par[OUT_MIN], par[OUT_MAX])
-
-
-@kernel
-def reset_loop(state: FloatArray) -> None:
-    """Forget a loop's integral, previous measurement, filter and terms."""
-    state[:] = 0.0
+def step_rows(params: FloatArray, state: FloatArray, period: float, slots: NDArray[np.intp], start: int, stop: int,
+              axis: int, measurement: FloatArray, setpoint: FloatArray, dt_s: FloatArray, rate: FloatArray,
+              saturation: NDArray[np.int8], scale: FloatArray, active: NDArray[np.bool_], terms: FloatArray,
+              loop: int) -> None:
+    """Step loop ``axis`` of the slots of rows [start, stop), in row order: measurement, setpoint,
+    rate (NaN: none), saturation, dt and gain scale per row; a row not ``active`` resets its loop
+    instead. Unusable inputs (see :func:`usable`) leave a loop as it is. ``terms[loop, :, row]``
+    gets error, p, i, d, output and, where ``terms`` has a sixth term, the measured rate."""
+    for row in range(start, stop):
+        cell = state[slots[row], axis]
+        if not active[row]:
+            cell[:] = 0.0
+        elif usable(measurement[row], setpoint[row], dt_s[row]):
+            par = params[slots[row], axis]
+            new = pid_step((par[KP], par[KI], par[KD], par[TAU], par[OUT_MIN], par[OUT_MAX], par[I_MIN], par[I_MAX]),
+                           cell[INTEGRAL], cell[PREVIOUS], cell[HAS_PREVIOUS] > 0.0, cell[RATE], measurement[row],
+                           setpoint[row], dt_s[row], rate[row], saturation[row], scale[row], period)
+            cell[INTEGRAL], cell[RATE], cell[ERROR], cell[P], cell[D], cell[OUTPUT] = new
+            cell[I], cell[PREVIOUS], cell[HAS_PREVIOUS] = new[0], measurement[row], 1.0
+        terms[loop, 0, row], terms[loop, 1, row], terms[loop, 2, row] = cell[ERROR], cell[P], cell[I]
+        terms[loop, 3, row], terms[loop, 4, row] = cell[D], cell[OUTPUT]
+        if terms.shape[1] > 5:
+            terms[loop, 5, row] = cell[RATE]
 
 
 @kernel
@@ -142,15 +137,10 @@ def update_rows(params: FloatArray, state: FloatArray, periods: FloatArray, slot
                 measurement: FloatArray, setpoint: FloatArray, dt_s: FloatArray, rate: FloatArray,
                 saturation: NDArray[np.int8], gain_scale: FloatArray, terms: FloatArray) -> None:
     """Step the loops of ``slots`` (n,) in row order: measurement, setpoint, rate (NaN: none),
-    saturation (n, axes), dt and gain scale (n,); ``terms`` (states, n, axes) gets each row's state
-    after its step."""
+    saturation (n, axes), dt and gain scale (n,); ``terms`` (axes, 6, n) gets each row's error, p,
+    i, d, output and measured rate after its step."""
     check_slots(slots, params.shape[0])
-    axes = periods.size
-    for row in range(slots.size):
-        slot = slots[row]
-        for axis in range(axes):
-            loop = state[slot, axis]
-            step_loop(params[slot, axis], loop, measurement[row, axis], setpoint[row, axis], dt_s[row],
-                      rate[row, axis], saturation[row, axis], gain_scale[row], periods[axis])
-            for field in range(STATES):
-                terms[field, row, axis] = loop[field]
+    active = np.ones(slots.size, dtype=np.bool_)
+    for axis in range(periods.size):
+        step_rows(params, state, periods[axis], slots, 0, slots.size, axis, measurement[:, axis], setpoint[:, axis],
+                  dt_s, rate[:, axis], saturation[:, axis], gain_scale, active, terms, axis)

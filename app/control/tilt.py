@@ -23,40 +23,35 @@ MIN_TILT_COS = 0.5
 
 
 @kernel
-def attitude_trig(attitude_rad: FloatArray) -> Attitude:
+def trig_of(yaw: float, pitch: float, roll: float) -> Attitude:
     """The cosines and sines of one (yaw, pitch, roll)."""
-    yaw, pitch, roll = attitude_rad[0], attitude_rad[1], attitude_rad[2]
     return np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
 
 
 @kernel
-def euler_to_body(trig: Attitude, euler: FloatArray, body: FloatArray) -> None:
+def euler_to_body(trig: Attitude, yaw_dot: float, pitch_dot: float, roll_dot: float) -> tuple[float, float, float]:
     """Rates of (yaw, pitch, roll) → body rates in gyro order."""
     _, _, cp, sp, cr, sr = trig
-    body[0] = cr * cp * euler[0] + sr * euler[1]
-    body[1] = cr * euler[1] - sr * cp * euler[0]
-    body[2] = euler[2] + sp * euler[0]
+    return cr * cp * yaw_dot + sr * pitch_dot, cr * pitch_dot - sr * cp * yaw_dot, roll_dot + sp * yaw_dot
 
 
 @kernel
-def body_to_euler(trig: Attitude, body: FloatArray, euler: FloatArray) -> None:
+def body_to_euler(trig: Attitude, about_y: float, about_z: float, about_x: float) -> tuple[float, float, float]:
     """Body rates in gyro order → rates of (yaw, pitch, roll); pitch is kept off ±90°."""
     _, _, cp, sp, cr, sr = trig
-    euler[0] = (cr * body[0] - sr * body[1]) / np_maximum(cp, 1e-3)
-    euler[1] = sr * body[0] + cr * body[1]
-    euler[2] = body[2] - sp * euler[0]
+    yaw_dot = (cr * about_y - sr * about_z) / np_maximum(cp, 1e-3)
+    return yaw_dot, sr * about_y + cr * about_z, about_x - sp * yaw_dot
 
 
 @kernel
-def tilt_and_thrust(accel_m_s2: FloatArray, trig: Attitude, tan_max_tilt: float, mass_kg: float,
-                    gravity_m_s2: float, max_thrust_n: float) -> tuple[float, float, float, int, int]:
+def tilt_and_thrust(accel_x: float, accel_y: float, accel_z: float, trig: Attitude, tan_max_tilt: float,
+                    mass_kg: float, gravity_m_s2: float, max_thrust_n: float) -> tuple[float, float, float, int, int]:
     """Pitch and roll setpoints from the horizontal acceleration (world x, y, z) rotated into the
     yaw frame, the tilt clamped to atan(``tan_max_tilt``); the collective, hover feed-forward
     m·(g + a_y) over cos(pitch)·cos(roll) of the *measured* attitude (so a tilted drone keeps its
     altitude), within [0, max]; and per horizontal world axis (x, z) which way the acceleration
     could not be given because of the tilt limit (for the velocity loops' anti-windup)."""
     cy, sy, cp, _, cr, _ = trig
-    accel_x, accel_y, accel_z = accel_m_s2[0], accel_m_s2[1], accel_m_s2[2]
     up = np_maximum(gravity_m_s2 + accel_y, 0.1 * gravity_m_s2)
     horizontal = np.hypot(accel_x, accel_z)
     allowed = up * tan_max_tilt
@@ -83,7 +78,7 @@ def tilts_and_thrusts(accel_m_s2: FloatArray, attitude_rad: FloatArray, tan_max_
     ``saturation`` (n, 3) the flags (x, 0, z)."""
     for row in range(accel_m_s2.shape[0]):
         pitch, roll, thrust, flag_x, flag_z = tilt_and_thrust(
-            accel_m_s2[row], attitude_trig(attitude_rad[row]), tan_max_tilt[row], mass_kg, gravity_m_s2,
-            max_thrust_n)
+            accel_m_s2[row, 0], accel_m_s2[row, 1], accel_m_s2[row, 2], trig_of(attitude_rad[row, 0], attitude_rad[row, 1], attitude_rad[row, 2]),
+            tan_max_tilt[row], mass_kg, gravity_m_s2, max_thrust_n)
         out[row, 0], out[row, 1], out[row, 2] = pitch, roll, thrust
         saturation[row, 0], saturation[row, 1], saturation[row, 2] = flag_x, 0, flag_z
