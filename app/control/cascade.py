@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.desaturation import THRUST, mix_row
+from app.control.desaturation import THRUST, mix_rows
 from app.control.pidloop import ERROR, OUTPUT, bound, np_maximum, np_minimum, step_rows
 from app.control.tilt import Attitude, body_to_euler, euler_to_body, tilt_and_thrust, trig_of
 from app.jit import kernel
@@ -86,7 +86,7 @@ def _prepare(arrays: Any, batch: Any, has_delay: bool, no_gyro_scale: float, scr
     the motors are off, the gain scales, the attitude's trig."""
     banks, _, limits, memory, flags, _, _ = arrays
     slots, _, _, rotation, rates, _, _, _, _, hold, on, _, delay_s = batch
-    _, numbers, trig, _, masks, _ = scratch
+    _, numbers, trig, _, masks, _, _, _ = scratch
     for row in range(start, stop):
         slot = slots[row]
         masks[0, row], masks[1, row] = on[row], on[row] and hold[row]
@@ -120,7 +120,7 @@ def _position(arrays: Any, drag_per_kg: float, batch: Any, scratch: Any, terms: 
     flags) → acceleration setpoint, with the drag feed-forward; x and z only where held."""
     banks, periods, limits, _, flags, _, _ = arrays
     slots, position, velocity, _, _, target, _, _, _, _, _, dt_s, _ = batch
-    vectors, numbers, _, row_flags, masks, no_rate = scratch
+    vectors, numbers, _, row_flags, masks, no_rate, _, _ = scratch
     for axis in range(3):
         step_rows(banks[0], banks[1], periods[0, axis], slots, start, stop, axis, position[:, axis],
                   target[:, axis], dt_s, velocity[:, axis], row_flags[0, :, axis], numbers[_SCALE],
@@ -151,7 +151,7 @@ def _tilt(arrays: Any, constants: Any, batch: Any, scratch: Any, start: int, sto
     _, _, limits, _, flags, _, _ = arrays
     _, _, mass_kg, gravity_m_s2, max_collective_n, _, _, _ = constants
     slots, _, _, _, _, _, yaw, pitch, roll, hold, on, _, _ = batch
-    vectors, numbers, trig, _, _, _ = scratch
+    vectors, numbers, trig, _, _, _, _, _ = scratch
     accel, setpoint = vectors[_ACCEL], vectors[_SETPOINT]
     for row in range(start, stop):
         slot = slots[row]
@@ -198,7 +198,7 @@ def _measured_rates(memory: Any, tau_s: float, batch: Any, scratch: Any, start: 
     of the attitude) into the measured vectors, and their Euler rates for the attitude loops."""
     last, held, stored = memory
     slots, _, _, rotation, rates, _, _, _, _, _, on, dt_s, _ = batch
-    vectors, _, trig, _, _, _ = scratch
+    vectors, _, trig, _, _, _, _, _ = scratch
     measured, euler = vectors[_MEASURED], vectors[_EULER]
     for row in range(start, stop):
         slot = slots[row]
@@ -225,7 +225,7 @@ def _attitude(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: i
     the setpoint) → body-rate setpoint."""
     banks, periods, limits, _, _, _, _ = arrays
     slots, _, _, rotation, _, _, _, _, _, _, on, dt_s, _ = batch
-    vectors, numbers, trig, row_flags, masks, _ = scratch
+    vectors, numbers, trig, row_flags, masks, _, _, _ = scratch
     for axis in range(3):
         step_rows(banks[4], banks[5], periods[2, axis], slots, start, stop, axis, rotation[:, axis],
                   vectors[_SETPOINT, :, axis], dt_s, vectors[_EULER, :, axis], row_flags[0, :, axis],
@@ -247,7 +247,7 @@ def _rates(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int,
     """Body-rate PID loops, frozen by the mixer's flags, scaled down for drones without a gyro."""
     banks, periods, _, _, flags, _, _ = arrays
     slots, _, _, _, _, _, _, _, _, _, _, dt_s, _ = batch
-    vectors, numbers, _, row_flags, masks, no_rate = scratch
+    vectors, numbers, _, row_flags, masks, no_rate, _, _ = scratch
     for row in range(start, stop):
         for axis in range(3):
             row_flags[1, row, axis] = flags[0][slots[row], 1 + axis]
@@ -259,25 +259,23 @@ def _rates(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int,
 
 @kernel
 def _mix(arrays: Any, constants: Any, batch: Any, scratch: Any, out: Any, start: int, stop: int) -> None:
-    """The wrench (collective, and torques through the inertia) → motors, saturation flags."""
+    """The wrench (collective, and torques through the inertia; NaN: 0) → motors, and the mixer's
+    saturation flags."""
     _, _, _, _, flags, mixing, inertia = arrays
     _, _, _, _, _, max_thrust_n, curve_k, _ = constants
     slots, on = batch[0], batch[10]
-    numbers = scratch[1]
+    numbers, wrench = scratch[1], scratch[6]
     motors, saturated, terms = out
-    wrench, motor_work = np.empty(4), np.empty((3, mixing.shape[0]))
     for row in range(start, stop):
-        if not on[row]:
-            motors[row] = 0.0
-            saturated[row] = False
-            continue
-        wrench[0] = numbers[_COLLECTIVE, row]
+        wrench[row, 0] = _zero_nan(numbers[_COLLECTIVE, row])
         for axis in range(3):
-            wrench[1 + axis] = terms[_RATE_LOOPS + axis, 4, row] * inertia[axis]
-        for axis in range(4):
-            wrench[axis] = 0.0 if np.isnan(wrench[axis]) else wrench[axis]
-        saturated[row] = mix_row(mixing, wrench, max_thrust_n, curve_k, motor_work[0], motor_work[1],
-                                 motor_work[2], motors[row], flags[0][slots[row]])
+            wrench[row, 1 + axis] = _zero_nan(terms[_RATE_LOOPS + axis, 4, row] * inertia[axis])
+    mix_rows(mixing, wrench, max_thrust_n, curve_k, start, stop, on, slots, scratch[7], motors, flags[0], saturated)
+
+
+@kernel
+def _zero_nan(value: float) -> float:
+    return 0.0 if np.isnan(value) else value
 
 
 @kernel
@@ -330,8 +328,10 @@ def control(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any) 
     (motors (n, m), saturated (n,), terms (12, 5, n)) is written."""
     count = batch[0].size
     distinct = _check(arrays[0][0].shape[0], batch, out[0], out[2])
+    motors = arrays[5].shape[0]
     scratch = (np.zeros((6, count, 3)), np.zeros((3, count)), np.empty((count, 6)),
-               np.zeros((2, count, 3), dtype=np.int8), np.empty((2, count), dtype=np.bool_), np.full(count, np.nan))
+               np.zeros((2, count, 3), dtype=np.int8), np.empty((2, count), dtype=np.bool_), np.full(count, np.nan),
+               np.empty((count, 4)), np.empty((count, motors)))
     if distinct:
         _stages(arrays, constants, batch, has_delay, out, scratch, 0, count)
     else:

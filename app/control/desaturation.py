@@ -1,6 +1,6 @@
 """The mixer's work, compiled: wrench → per-motor thrust with desaturation → motor percent.
 
-:func:`mix_row` mixes one drone (the cascade, :mod:`app.control.cascade`, calls it per row;
+:func:`mix_one` mixes one drone (the cascade, :mod:`app.control.cascade`, calls it per row;
 :meth:`app.control.mixer.Mixer.mix` through :func:`mix_rows`). ``mixing`` is the allocation's
 pseudo-inverse (motors, 4), columns (collective, yaw, pitch, roll). Desaturation, PX4-style: the
 tilt (pitch and roll) is scaled only if it cannot fit at any collective; the collective is
@@ -76,68 +76,64 @@ def _yaw_room(tilt: FloatArray, yaw: FloatArray, top_n: float) -> float:
 
 
 @kernel
-def _fit(wanted_n: float, tilt: FloatArray, yaw: FloatArray, top_n: float) -> tuple[float, float]:
-    """Collective per motor and yaw scale: the collective nearest ``wanted_n`` at which tilt and
-    yaw fit; if there is none, the largest yaw scale at which some collective fits and the
-    collective nearest ``wanted_n`` there."""
-    lowest, highest = _span(tilt, yaw, 1.0)
-    low, high = -lowest, top_n - highest
-    if low <= high:
-        return bound(wanted_n, low, high), 1.0
-    yaw_scale = _yaw_room(tilt, yaw, top_n)
-    lowest, highest = _span(tilt, yaw, yaw_scale)
-    low, high = -lowest, top_n - highest
-    return bound(wanted_n, low, np_maximum(low, high)), yaw_scale
-
-
-@kernel
-def _tilt(mixing: FloatArray, pitch_n_m: float, roll_n_m: float, top_n: float, tilt: FloatArray) -> bool:
-    """Each motor's share of the pitch and roll torques into ``tilt``, scaled down where their
-    spread exceeds a motor's range; whether it was."""
-    for k in range(tilt.size):
-        tilt[k] = mixing[k, PITCH] * pitch_n_m + mixing[k, ROLL] * roll_n_m
-    lowest = highest = tilt[0]
-    for k in range(1, tilt.size):
-        lowest, highest = np_minimum(lowest, tilt[k]), np_maximum(highest, tilt[k])
-    spread = highest - lowest
-    if not spread > top_n:
-        return False
-    tilt_scale = top_n / np_maximum(spread, EPS_N)
-    for k in range(tilt.size):
-        tilt[k] *= tilt_scale
-    return tilt_scale < 1.0
-
-
-@kernel
-def mix_row(mixing: FloatArray, wrench: FloatArray, max_thrust_n: float, curve_k: float, tilt: FloatArray,
-            yaw: FloatArray, thrust_n: FloatArray, motors_pct: FloatArray,
-            saturation: NDArray[np.int8]) -> bool:
-    """One drone's ``wrench`` (4,) → ``thrust_n`` and ``motors_pct`` (motors,) and ``saturation``
-    (4,); ``tilt`` and ``yaw`` (motors,) are scratch. Returns whether any axis saturated."""
-    limited = _tilt(mixing, wrench[PITCH], wrench[ROLL], max_thrust_n, tilt)
-    for k in range(yaw.size):
-        yaw[k] = mixing[k, YAW] * wrench[YAW]
-    wanted = wrench[THRUST] / yaw.size
-    collective, yaw_scale = _fit(wanted, tilt, yaw, max_thrust_n)
-    for k in range(yaw.size):
-        thrust = collective + tilt[k]
-        thrust += yaw_scale * yaw[k]
-        thrust_n[k] = bound(thrust, 0.0, max_thrust_n)
-        motors_pct[k] = thrust_to_pct(thrust_n[k], max_thrust_n, curve_k)
-    shift = collective - wanted
-    saturation[THRUST] = (1 if shift < -EPS_N else 0) - (1 if shift > EPS_N else 0)
-    saturation[YAW] = sign_flag(wrench[YAW]) if yaw_scale < 1.0 - 1e-9 else 0
-    saturation[PITCH] = sign_flag(wrench[PITCH]) if limited else 0
-    saturation[ROLL] = sign_flag(wrench[ROLL]) if limited else 0
-    return bool(saturation[THRUST] != 0 or saturation[YAW] != 0 or limited)
-
-
-@kernel
-def mix_rows(mixing: FloatArray, wrench: FloatArray, max_thrust_n: float, curve_k: float, thrust_n: FloatArray,
-             motors_pct: FloatArray, saturation: NDArray[np.int8], saturated: NDArray[np.bool_]) -> None:
-    """:func:`mix_row` for each row of ``wrench`` (n, 4)."""
-    motors = mixing.shape[0]
+def mix_rows(mixing: FloatArray, wrench: FloatArray, max_thrust_n: float, curve_k: float, start: int, stop: int,
+             on: NDArray[np.bool_], slots: NDArray[np.intp], thrust_n: FloatArray, motors_pct: FloatArray,
+             saturation: NDArray[np.int8], saturated: NDArray[np.bool_]) -> None:
+    """Rows [start, stop) of ``wrench`` (n, 4), the wanted (collective, yaw, pitch, roll), whose
+    motors are ``on`` → ``thrust_n`` and ``motors_pct`` (n, motors), ``saturated`` (n,) and the
+    flags of row ``slots[row]`` of ``saturation`` (k, 4); rows off get zero motors, no flags.
+    (The steps are closures, which numba inlines: a kernel given arrays it does not.)"""
+    top, motors = max_thrust_n, mixing.shape[0]
     tilt, yaw = np.empty(motors), np.empty(motors)
-    for row in range(wrench.shape[0]):
-        saturated[row] = mix_row(mixing, wrench[row], max_thrust_n, curve_k, tilt, yaw, thrust_n[row],
-                                 motors_pct[row], saturation[row])
+
+    def span(yaw_scale: float) -> tuple[float, float]:
+        low = high = tilt[0] + yaw_scale * yaw[0]
+        for k in range(1, motors):
+            value = tilt[k] + yaw_scale * yaw[k]
+            low, high = np_minimum(low, value), np_maximum(high, value)
+        return low, high
+
+    def shares(row: int) -> bool:
+        """Each motor's tilt (scaled only if it cannot fit at any collective) and yaw."""
+        for k in range(motors):
+            tilt[k] = mixing[k, PITCH] * wrench[row, PITCH] + mixing[k, ROLL] * wrench[row, ROLL]
+            yaw[k] = mixing[k, YAW] * wrench[row, YAW]
+        low = high = tilt[0]
+        for k in range(1, motors):
+            low, high = np_minimum(low, tilt[k]), np_maximum(high, tilt[k])
+        if not high - low > top:
+            return False
+        tilt_scale = top / np_maximum(high - low, EPS_N)
+        for k in range(motors):
+            tilt[k] *= tilt_scale
+        return bool(tilt_scale < 1.0)
+
+    def fit(wanted: float) -> tuple[float, float]:
+        """The collective nearest ``wanted`` at which all fits; if none, the most yaw that fits
+        at some collective, and the collective nearest ``wanted`` there."""
+        lowest, highest = span(1.0)
+        if -lowest <= top - highest:
+            return bound(wanted, -lowest, top - highest), 1.0
+        yaw_scale = _yaw_room(tilt, yaw, top)
+        lowest, highest = span(yaw_scale)
+        return bound(wanted, -lowest, np_maximum(-lowest, top - highest)), yaw_scale
+
+    for row in range(start, stop):
+        if not on[row]:
+            motors_pct[row] = 0.0
+            saturated[row] = False
+            continue
+        limited = shares(row)
+        wanted = wrench[row, THRUST] / motors
+        collective, yaw_scale = fit(wanted)
+        for k in range(motors):
+            thrust = collective + tilt[k]
+            thrust += yaw_scale * yaw[k]
+            thrust_n[row, k] = bound(thrust, 0.0, top)
+            motors_pct[row, k] = thrust_to_pct(thrust_n[row, k], top, curve_k)
+        at, shift = slots[row], collective - wanted
+        saturation[at, THRUST] = (1 if shift < -EPS_N else 0) - (1 if shift > EPS_N else 0)
+        saturation[at, YAW] = sign_flag(wrench[row, YAW]) if yaw_scale < 1.0 - 1e-9 else 0
+        saturation[at, PITCH] = sign_flag(wrench[row, PITCH]) if limited else 0
+        saturation[at, ROLL] = sign_flag(wrench[row, ROLL]) if limited else 0
+        saturated[row] = saturation[at, THRUST] != 0 or saturation[at, YAW] != 0 or limited

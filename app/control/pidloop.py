@@ -108,20 +108,26 @@ def step_rows(params: FloatArray, state: FloatArray, period: float, slots: NDArr
     instead. Unusable inputs (see :func:`usable`) leave a loop as it is. ``terms[loop, :, row]``
     gets error, p, i, d, output and, where ``terms`` has a sixth term, the measured rate."""
     for row in range(start, stop):
-        cell = state[slots[row], axis]
+        slot = slots[row]
         if not active[row]:
-            cell[:] = 0.0
+            for field in range(STATES):
+                state[slot, axis, field] = 0.0
         elif usable(measurement[row], setpoint[row], dt_s[row]):
-            par = params[slots[row], axis]
-            new = pid_step((par[KP], par[KI], par[KD], par[TAU], par[OUT_MIN], par[OUT_MAX], par[I_MIN], par[I_MAX]),
-                           cell[INTEGRAL], cell[PREVIOUS], cell[HAS_PREVIOUS] > 0.0, cell[RATE], measurement[row],
-                           setpoint[row], dt_s[row], rate[row], saturation[row], scale[row], period)
-            cell[INTEGRAL], cell[RATE], cell[ERROR], cell[P], cell[D], cell[OUTPUT] = new
-            cell[I], cell[PREVIOUS], cell[HAS_PREVIOUS] = new[0], measurement[row], 1.0
-        terms[loop, 0, row], terms[loop, 1, row], terms[loop, 2, row] = cell[ERROR], cell[P], cell[I]
-        terms[loop, 3, row], terms[loop, 4, row] = cell[D], cell[OUTPUT]
+            integral, measured, error, p_term, d_term, output = pid_step(
+                (params[slot, axis, KP], params[slot, axis, KI], params[slot, axis, KD], params[slot, axis, TAU],
+                 params[slot, axis, OUT_MIN], params[slot, axis, OUT_MAX], params[slot, axis, I_MIN],
+                 params[slot, axis, I_MAX]),
+                state[slot, axis, INTEGRAL], state[slot, axis, PREVIOUS], state[slot, axis, HAS_PREVIOUS] > 0.0,
+                state[slot, axis, RATE], measurement[row], setpoint[row], dt_s[row], rate[row], saturation[row],
+                scale[row], period)
+            state[slot, axis, INTEGRAL], state[slot, axis, PREVIOUS] = integral, measurement[row]
+            state[slot, axis, HAS_PREVIOUS], state[slot, axis, RATE] = 1.0, measured
+            state[slot, axis, ERROR], state[slot, axis, P], state[slot, axis, I] = error, p_term, integral
+            state[slot, axis, D], state[slot, axis, OUTPUT] = d_term, output
+        for term in range(5):
+            terms[loop, term, row] = state[slot, axis, ERROR + term]
         if terms.shape[1] > 5:
-            terms[loop, 5, row] = cell[RATE]
+            terms[loop, 5, row] = state[slot, axis, RATE]
 
 
 @kernel
