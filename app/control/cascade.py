@@ -80,19 +80,20 @@ def _trig_at(trig: FloatArray, row: int) -> Attitude:
 
 
 @kernel
-def _prepare(arrays: Any, batch: Any, has_delay: bool, no_gyro_scale: float, scratch: Any, start: int,
-             stop: int) -> None:
-    """Per row: which loops fly (motors on; x and z also holding a position), the slot reset where
-    the motors are off, the gain scales, the attitude's trig."""
-    banks, _, limits, memory, flags, _, _ = arrays
+def _zero_nan(value: float) -> float:
+    return 0.0 if np.isnan(value) else value
+
+
+@kernel
+def _prepare(knee_s: FloatArray, min_scale: FloatArray, no_gyro_scale: float, batch: Any, has_delay: bool,
+             numbers: FloatArray, trig: FloatArray, masks: NDArray[np.bool_], start: int, stop: int) -> None:
+    """Per row: which loops fly (motors on; x and z also holding a position), the gain scales, the
+    attitude's trig."""
     slots, _, _, rotation, rates, _, _, _, _, hold, on, _, delay_s = batch
-    _, numbers, trig, _, masks, _, _, _ = scratch
     for row in range(start, stop):
         slot = slots[row]
         masks[0, row], masks[1, row] = on[row], on[row] and hold[row]
-        if not on[row]:
-            reset_slot(banks, memory, flags, slot)
-        scale = gain_scale(limits[5][slot], limits[6][slot], delay_s[row]) if has_delay else 1.0
+        scale = gain_scale(knee_s[slot], min_scale[slot], delay_s[row]) if has_delay else 1.0
         numbers[_SCALE, row] = scale
         has_gyro = np.isfinite(rates[row, 0] + rates[row, 1] + rates[row, 2])
         numbers[_INNER_SCALE, row] = scale if has_gyro else scale * no_gyro_scale
@@ -114,68 +115,68 @@ def _speed_setpoint(error_x: float, error_y: float, error_z: float, out_x: float
 
 
 @kernel
-def _position(arrays: Any, drag_per_kg: float, batch: Any, scratch: Any, terms: FloatArray, start: int,
-              stop: int) -> None:
+def _position(banks: Any, periods: FloatArray, max_speed: FloatArray, braking: FloatArray, flags: Any,
+              drag_per_kg: float, batch: Any, work: Any, terms: FloatArray, start: int, stop: int) -> None:
     """Position P → velocity setpoint → velocity PID (frozen by the tilt's and the collective's
     flags) → acceleration setpoint, with the drag feed-forward; x and z only where held."""
-    banks, periods, limits, _, flags, _, _ = arrays
+    pos_params, pos_state, vel_params, vel_state = banks
     slots, position, velocity, _, _, target, _, _, _, _, _, dt_s, _ = batch
-    vectors, numbers, _, row_flags, masks, no_rate, _, _ = scratch
+    speed_sp, accel, scale, row_flags, masks, no_rate = work
+    mix_flags, tilt_flags = flags
     for axis in range(3):
-        step_rows(banks[0], banks[1], periods[0, axis], slots, start, stop, axis, position[:, axis],
-                  target[:, axis], dt_s, velocity[:, axis], row_flags[0, :, axis], numbers[_SCALE],
+        step_rows(pos_params, pos_state, periods[0, axis], slots, start, stop, axis, position[:, axis],
+                  target[:, axis], dt_s, velocity[:, axis], row_flags[0, :, axis], scale,
                   masks[0] if axis == _Y else masks[1], terms, _POSITION_LOOPS + _WORLD_LOOP[axis])
-    state, speed_sp = banks[1], vectors[_SPEED_SP]
     for row in range(start, stop):
         slot = slots[row]
-        loops = state[slot]
-        speed_sp[row] = _speed_setpoint(loops[0, ERROR], loops[1, ERROR], loops[2, ERROR], loops[0, OUTPUT],
-                                        loops[1, OUTPUT], loops[2, OUTPUT], limits[0][slot], limits[1][slot, 0],
-                                        limits[1][slot, 1])
-        row_flags[1, row, 0], row_flags[1, row, 2] = flags[1][slot, 0], flags[1][slot, 2]
-        row_flags[1, row, 1] = flags[0][slot, THRUST]
-    accel = vectors[_ACCEL]
+        speed_sp[row] = _speed_setpoint(
+            pos_state[slot, 0, ERROR], pos_state[slot, 1, ERROR], pos_state[slot, 2, ERROR],
+            pos_state[slot, 0, OUTPUT], pos_state[slot, 1, OUTPUT], pos_state[slot, 2, OUTPUT],
+            max_speed[slot],
+            braking[slot, 0], braking[slot, 1])
+        row_flags[1, row, 0], row_flags[1, row, 2] = tilt_flags[slot, 0], tilt_flags[slot, 2]
+        row_flags[1, row, 1] = mix_flags[slot, THRUST]
     for axis in range(3):
         active = masks[0] if axis == _Y else masks[1]
         loop = _VELOCITY_LOOPS + _WORLD_LOOP[axis]
-        step_rows(banks[2], banks[3], periods[1, axis], slots, start, stop, axis, velocity[:, axis],
-                  speed_sp[:, axis], dt_s, no_rate, row_flags[1, :, axis], numbers[_SCALE], active, terms, loop)
+        step_rows(vel_params, vel_state, periods[1, axis], slots, start, stop, axis, velocity[:, axis],
+                  speed_sp[:, axis], dt_s, no_rate, row_flags[1, :, axis], scale, active, terms, loop)
         for row in range(start, stop):
             accel[row, axis] = drag_per_kg * speed_sp[row, axis] + terms[loop, 4, row] if active[row] else 0.0
 
 
 @kernel
-def _tilt(arrays: Any, constants: Any, batch: Any, scratch: Any, start: int, stop: int) -> None:
+def _tilt(limits: Any, tilt_flags: NDArray[np.int8], constants: Any, batch: Any, work: Any, start: int,
+          stop: int) -> None:
     """Tilt and collective from the acceleration; the attitude setpoint (the operator's pitch and
     roll, within the tilt limit, for drones that do not hold a position); the tilt's flags."""
-    _, _, limits, _, flags, _, _ = arrays
+    max_tilt, tan_max_tilt = limits
     _, _, mass_kg, gravity_m_s2, max_collective_n, _, _, _ = constants
     slots, _, _, _, _, _, yaw, pitch, roll, hold, on, _, _ = batch
-    vectors, numbers, trig, _, _, _, _, _ = scratch
-    accel, setpoint = vectors[_ACCEL], vectors[_SETPOINT]
+    accel, setpoint, numbers, trig = work
     for row in range(start, stop):
         slot = slots[row]
         if not on[row]:
             continue
         pitch_sp, roll_sp, thrust_n, flag_x, flag_z = tilt_and_thrust(
-            accel[row, 0], accel[row, 1], accel[row, 2], _trig_at(trig, row), limits[4][slot], mass_kg, gravity_m_s2,
-            max_collective_n)
-        max_tilt = limits[3][slot]
+            accel[row, 0], accel[row, 1], accel[row, 2], _trig_at(trig, row), tan_max_tilt[slot], mass_kg,
+            gravity_m_s2, max_collective_n)
         setpoint[row, 0] = yaw[row]
-        setpoint[row, 1] = pitch_sp if hold[row] else bound(pitch[row], -max_tilt, max_tilt)
-        setpoint[row, 2] = roll_sp if hold[row] else bound(roll[row], -max_tilt, max_tilt)
+        setpoint[row, 1] = pitch_sp if hold[row] else bound(pitch[row], -max_tilt[slot], max_tilt[slot])
+        setpoint[row, 2] = roll_sp if hold[row] else bound(roll[row], -max_tilt[slot], max_tilt[slot])
         numbers[_COLLECTIVE, row] = thrust_n
-        flags[1][slot, 0], flags[1][slot, 1], flags[1][slot, 2] = (flag_x, 0, flag_z) if hold[row] else (0, 0, 0)
+        flags = (flag_x, 0, flag_z) if hold[row] else (0, 0, 0)
+        tilt_flags[slot, 0], tilt_flags[slot, 1], tilt_flags[slot, 2] = flags
 
 
 @kernel
-def _derivative_step(last: Attitude, held_s: float, rates: tuple[float, float, float],
+def _derivative_step(last: tuple[float, float, float], held_s: float, rates: tuple[float, float, float],
                      attitude: tuple[float, float, float], dt_s: float,
                      tau_s: float) -> tuple[float, float, float, float, bool]:
     """Rates of (yaw, pitch, roll) from successive attitudes, for a drone without a gyro: the
     attitude is differenced only when it changes, over the time since it last changed, then
-    low-passed (``tau_s``). ``last`` holds the attitude last kept (NaN: none) in its first three.
-    Returns the new rates, the new held time, and whether ``attitude`` is the one to keep."""
+    low-passed (``tau_s``). ``last`` is the attitude last kept (NaN: none). Returns the new rates,
+    the new held time, and whether ``attitude`` is the one to keep."""
     dt = dt_s if np.isfinite(dt_s) and dt_s > 0.0 else 0.0
     held = held_s + dt
     valid = np.isfinite(attitude[0] + attitude[1] + attitude[2])
@@ -193,13 +194,12 @@ def _derivative_step(last: Attitude, held_s: float, rates: tuple[float, float, f
 
 
 @kernel
-def _measured_rates(memory: Any, tau_s: float, batch: Any, scratch: Any, start: int, stop: int) -> None:
+def _measured_rates(memory: Any, tau_s: float, batch: Any, work: Any, start: int, stop: int) -> None:
     """The body rates the rate loops measure (the gyro, or for drones without one the derivative
-    of the attitude) into the measured vectors, and their Euler rates for the attitude loops."""
+    of the attitude), and their Euler rates for the attitude loops."""
     last, held, stored = memory
     slots, _, _, rotation, rates, _, _, _, _, _, on, dt_s, _ = batch
-    vectors, _, trig, _, _, _, _, _ = scratch
-    measured, euler = vectors[_MEASURED], vectors[_EULER]
+    measured, euler, trig = work
     for row in range(start, stop):
         slot = slots[row]
         if not on[row]:
@@ -208,7 +208,7 @@ def _measured_rates(memory: Any, tau_s: float, batch: Any, scratch: Any, start: 
         if not np.isfinite(rates[row, 0] + rates[row, 1] + rates[row, 2]):
             attitude = (rotation[row, 0], rotation[row, 1], rotation[row, 2])
             yaw_dot, pitch_dot, roll_dot, held[slot], keep = _derivative_step(
-                (last[slot, 0], last[slot, 1], last[slot, 2], 0.0, 0.0, 0.0), held[slot],
+                (last[slot, 0], last[slot, 1], last[slot, 2]), held[slot],
                 (stored[slot, 0], stored[slot, 1], stored[slot, 2]), attitude, dt_s[row], tau_s)
             stored[slot] = (yaw_dot, pitch_dot, roll_dot)
             if keep:
@@ -220,77 +220,86 @@ def _measured_rates(memory: Any, tau_s: float, batch: Any, scratch: Any, start: 
 
 
 @kernel
-def _attitude(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int, stop: int) -> None:
+def _attitude(params: FloatArray, state: FloatArray, periods: FloatArray, braking: FloatArray, batch: Any,
+              work: Any, terms: FloatArray, start: int, stop: int) -> None:
     """Attitude P → Euler-rate setpoint, limited to sqrt(2·a·|error|) (braking at ``a`` stops on
     the setpoint) → body-rate setpoint."""
-    banks, periods, limits, _, _, _, _ = arrays
     slots, _, _, rotation, _, _, _, _, _, _, on, dt_s, _ = batch
-    vectors, numbers, trig, row_flags, masks, _, _, _ = scratch
+    setpoint, euler, rate_sp, scale, trig, no_flags, active = work
     for axis in range(3):
-        step_rows(banks[4], banks[5], periods[2, axis], slots, start, stop, axis, rotation[:, axis],
-                  vectors[_SETPOINT, :, axis], dt_s, vectors[_EULER, :, axis], row_flags[0, :, axis],
-                  numbers[_SCALE], masks[0], terms, _ATTITUDE_LOOPS + axis)
-    limited, rate_sp = vectors[_EULER], vectors[_RATE_SP]
+        step_rows(params, state, periods[2, axis], slots, start, stop, axis, rotation[:, axis],
+                  setpoint[:, axis], dt_s, euler[:, axis], no_flags[:, axis], scale, active, terms,
+                  _ATTITUDE_LOOPS + axis)
     for row in range(start, stop):
         if not on[row]:
             continue
         for axis in range(3):
             loop = _ATTITUDE_LOOPS + axis
-            room = np.sqrt(abs(terms[loop, 0, row]) * (2.0 * limits[2][slots[row], axis]))
-            limited[row, axis] = bound(terms[loop, 4, row], -room, room)
-            terms[loop, 4, row] = limited[row, axis]
-        rate_sp[row] = euler_to_body(_trig_at(trig, row), limited[row, 0], limited[row, 1], limited[row, 2])
+            room = np.sqrt(abs(terms[loop, 0, row]) * (2.0 * braking[slots[row], axis]))
+            euler[row, axis] = bound(terms[loop, 4, row], -room, room)
+            terms[loop, 4, row] = euler[row, axis]
+        rate_sp[row] = euler_to_body(_trig_at(trig, row), euler[row, 0], euler[row, 1], euler[row, 2])
 
 
 @kernel
-def _rates(arrays: Any, batch: Any, scratch: Any, terms: FloatArray, start: int, stop: int) -> None:
+def _rates(params: FloatArray, state: FloatArray, periods: FloatArray, mix_flags: NDArray[np.int8],
+           batch: Any,
+           work: Any, terms: FloatArray, start: int, stop: int) -> None:
     """Body-rate PID loops, frozen by the mixer's flags, scaled down for drones without a gyro."""
-    banks, periods, _, _, flags, _, _ = arrays
-    slots, _, _, _, _, _, _, _, _, _, _, dt_s, _ = batch
-    vectors, numbers, _, row_flags, masks, no_rate, _, _ = scratch
+    slots, dt_s = batch[0], batch[11]
+    measured, rate_sp, scale, row_flags, active, no_rate = work
     for row in range(start, stop):
         for axis in range(3):
-            row_flags[1, row, axis] = flags[0][slots[row], 1 + axis]
+            row_flags[row, axis] = mix_flags[slots[row], 1 + axis]
     for axis in range(3):
-        step_rows(banks[6], banks[7], periods[3, axis], slots, start, stop, axis, vectors[_MEASURED, :, axis],
-                  vectors[_RATE_SP, :, axis], dt_s, no_rate, row_flags[1, :, axis], numbers[_INNER_SCALE],
-                  masks[0], terms, _RATE_LOOPS + axis)
+        step_rows(params, state, periods[3, axis], slots, start, stop, axis, measured[:, axis],
+                  rate_sp[:, axis], dt_s, no_rate, row_flags[:, axis], scale, active, terms,
+                  _RATE_LOOPS + axis)
 
 
 @kernel
-def _mix(arrays: Any, constants: Any, batch: Any, scratch: Any, out: Any, start: int, stop: int) -> None:
+def _mix(mixing: FloatArray, inertia: FloatArray, mix_flags: NDArray[np.int8], constants: Any, batch: Any,
+         work: Any, out: Any, start: int, stop: int) -> None:
     """The wrench (collective, and torques through the inertia; NaN: 0) → motors, and the mixer's
     saturation flags."""
-    _, _, _, _, flags, mixing, inertia = arrays
     _, _, _, _, _, max_thrust_n, curve_k, _ = constants
     slots, on = batch[0], batch[10]
-    numbers, wrench = scratch[1], scratch[6]
+    numbers, wrench, thrust = work
     motors, saturated, terms = out
     for row in range(start, stop):
         wrench[row, 0] = _zero_nan(numbers[_COLLECTIVE, row])
         for axis in range(3):
             wrench[row, 1 + axis] = _zero_nan(terms[_RATE_LOOPS + axis, 4, row] * inertia[axis])
-    mix_rows(mixing, wrench, max_thrust_n, curve_k, start, stop, on, slots, scratch[7], motors, flags[0], saturated)
-
-
-@kernel
-def _zero_nan(value: float) -> float:
-    return 0.0 if np.isnan(value) else value
+    mix_rows(mixing, wrench, max_thrust_n, curve_k, start, stop, on, slots, thrust, motors, mix_flags,
+             saturated)
 
 
 @kernel
 def _stages(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any, scratch: Any, start: int,
             stop: int) -> None:
     """Every stage, one after the other, over rows [start, stop)."""
+    banks, periods, limits, memory, flags, mixing, inertia = arrays
     drag_per_kg, tau_s, _, _, _, _, _, no_gyro_scale = constants
+    vectors, numbers, trig, row_flags, masks, no_rate, wrench, thrust = scratch
     terms = out[2]
-    _prepare(arrays, batch, has_delay, no_gyro_scale, scratch, start, stop)
-    _position(arrays, drag_per_kg, batch, scratch, terms, start, stop)
-    _tilt(arrays, constants, batch, scratch, start, stop)
-    _measured_rates(arrays[3], tau_s, batch, scratch, start, stop)
-    _attitude(arrays, batch, scratch, terms, start, stop)
-    _rates(arrays, batch, scratch, terms, start, stop)
-    _mix(arrays, constants, batch, scratch, out, start, stop)
+    slots, on = batch[0], batch[10]
+    for row in range(start, stop):
+        if not on[row]:
+            reset_slot(banks, memory, flags, slots[row])
+    _prepare(limits[5], limits[6], no_gyro_scale, batch, has_delay, numbers, trig, masks, start, stop)
+    _position(banks[:4], periods, limits[0], limits[1], flags, drag_per_kg, batch,
+              (vectors[_SPEED_SP], vectors[_ACCEL], numbers[_SCALE], row_flags, masks, no_rate), terms, start,
+              stop)
+    _tilt((limits[3], limits[4]), flags[1], constants, batch,
+          (vectors[_ACCEL], vectors[_SETPOINT], numbers, trig), start, stop)
+    _measured_rates(memory, tau_s, batch, (vectors[_MEASURED], vectors[_EULER], trig), start, stop)
+    attitude_work = (vectors[_SETPOINT], vectors[_EULER], vectors[_RATE_SP], numbers[_SCALE], trig,
+                     row_flags[0], masks[0])
+    _attitude(banks[4], banks[5], periods, limits[2], batch, attitude_work, terms, start, stop)
+    rate_work = (vectors[_MEASURED], vectors[_RATE_SP], numbers[_INNER_SCALE], row_flags[1], masks[0],
+                 no_rate)
+    _rates(banks[6], banks[7], periods, flags[0], batch, rate_work, terms, start, stop)
+    _mix(mixing, inertia, flags[0], constants, batch, (numbers, wrench, thrust), out, start, stop)
 
 
 @kernel
@@ -326,12 +335,17 @@ def control(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any) 
     curve's k, the rate loops' scale without a gyro); ``batch`` (slots, position, velocity,
     rotation, rates, target position, yaw, pitch, roll, hold, motors on, dt, delay); ``out``
     (motors (n, m), saturated (n,), terms (12, 5, n)) is written."""
-    count = batch[0].size
+    count, motors = batch[0].size, arrays[5].shape[0]
     distinct = _check(arrays[0][0].shape[0], batch, out[0], out[2])
-    motors = arrays[5].shape[0]
-    scratch = (np.zeros((6, count, 3)), np.zeros((3, count)), np.empty((count, 6)),
-               np.zeros((2, count, 3), dtype=np.int8), np.empty((2, count), dtype=np.bool_), np.full(count, np.nan),
-               np.empty((count, 4)), np.empty((count, motors)))
+    floats = np.empty(count * (18 + 3 + 6 + 1 + 4 + motors))
+    vectors = floats[: 18 * count].reshape((6, count, 3))
+    numbers = floats[18 * count : 21 * count].reshape((3, count))
+    trig, no_rate = floats[21 * count : 27 * count].reshape((count, 6)), floats[27 * count : 28 * count]
+    wrench = floats[28 * count : 32 * count].reshape((count, 4))
+    thrust = floats[32 * count :].reshape((count, motors))
+    no_rate[:] = np.nan
+    row_flags, masks = np.zeros((2, count, 3), dtype=np.int8), np.empty((2, count), dtype=np.bool_)
+    scratch = (vectors, numbers, trig, row_flags, masks, no_rate, wrench, thrust)
     if distinct:
         _stages(arrays, constants, batch, has_delay, out, scratch, 0, count)
     else:

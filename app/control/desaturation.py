@@ -76,7 +76,8 @@ def _yaw_room(tilt: FloatArray, yaw: FloatArray, top_n: float) -> float:
 
 
 @kernel
-def mix_rows(mixing: FloatArray, wrench: FloatArray, max_thrust_n: float, curve_k: float, start: int, stop: int,
+def mix_rows(mixing: FloatArray, wrench: FloatArray, max_thrust_n: float, curve_k: float, start: int,
+             stop: int,
              on: NDArray[np.bool_], slots: NDArray[np.intp], thrust_n: FloatArray, motors_pct: FloatArray,
              saturation: NDArray[np.int8], saturated: NDArray[np.bool_]) -> None:
     """Rows [start, stop) of ``wrench`` (n, 4), the wanted (collective, yaw, pitch, roll), whose

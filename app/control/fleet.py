@@ -94,7 +94,8 @@ class ControlOutput:
         loops = []
         for index, (name, _, _) in enumerate(LOOP_AXES):
             loop: Any = _LoopTermsDraft()
-            loop.error, loop.p, loop.i, loop.d, loop.output = rows[index * TERM_COUNT : (index + 1) * TERM_COUNT]
+            first = index * TERM_COUNT
+            loop.error, loop.p, loop.i, loop.d, loop.output = rows[first : first + TERM_COUNT]
             loop.__class__ = LoopTerms
             loops.append((name, cast(LoopTerms, loop)))
         return tuple(loops)
@@ -224,7 +225,8 @@ class FleetController:
         bank_list = (position.position, position.velocity, attitude.bank, rate.bank)
         banks = tuple(array for bank in bank_list for array in (bank._param_cells, bank._state_cells))
         periods = np.stack([bank.periods for bank in bank_list])
-        limits = (position._max_speed, position._braking, attitude._braking, self._max_tilt, self._tan_max_tilt,
+        limits = (position._max_speed, position._braking, attitude._braking, self._max_tilt,
+                  self._tan_max_tilt,
                   self._knee_s, self._min_scale)
         memory = (derivative._last, derivative._held_s, derivative._rate)
         flags = (self._mix_saturation, self._accel_saturation)

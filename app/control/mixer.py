@@ -70,9 +70,9 @@ class Mixer:
         count = wrench.shape[0]
         thrust, motors = np.empty((count, self.motor_count)), np.empty((count, self.motor_count))
         saturation, saturated = np.empty((count, 4), dtype=np.int8), np.empty(count, dtype=np.bool_)
-        rows = np.arange(count, dtype=np.intp)
-        mix_rows(self.mixing, wrench, self.max_thrust_n, self.curve_k, 0, count, np.ones(count, dtype=np.bool_), rows,
-                 thrust, motors, saturation, saturated)
+        rows, every = np.arange(count, dtype=np.intp), np.ones(count, dtype=np.bool_)
+        mix_rows(self.mixing, wrench, self.max_thrust_n, self.curve_k, 0, count, every, rows, thrust, motors,
+                 saturation, saturated)
         return MixResult(motors, thrust, thrust @ self.allocation.T, saturation, saturated)
 
     def thrust_to_pct(self, thrust_n: FloatArray) -> FloatArray:

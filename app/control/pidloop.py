@@ -23,24 +23,20 @@ FloatArray = NDArray[np.float64]
 KP, KI, KD, TAU, OUT_MIN, OUT_MAX, I_MIN, I_MAX = range(8)
 #: State fields of a loop: the integral, the previous measurement (and whether there is one), the
 #: measured rate the D term used, and the last update's terms.
-INTEGRAL, PREVIOUS, HAS_PREVIOUS, RATE, ERROR, P, I, D, OUTPUT = range(9)
+INTEGRAL, PREVIOUS, HAS_PREVIOUS, RATE, ERROR, P_TERM, I_TERM, D_TERM, OUTPUT = range(9)
 PARAMS, STATES = 8, 9
 
 
 @kernel
 def np_maximum(a: float, b: float) -> float:
     """``np.maximum`` of two doubles: a NaN on either side gives NaN."""
-    if np.isnan(a) or np.isnan(b):
-        return np.nan
-    return a if a > b else b
+    return a if a >= b or a != a else b
 
 
 @kernel
 def np_minimum(a: float, b: float) -> float:
     """``np.minimum`` of two doubles: a NaN on either side gives NaN."""
-    if np.isnan(a) or np.isnan(b):
-        return np.nan
-    return a if a < b else b
+    return a if a <= b or a != a else b
 
 
 @kernel
@@ -99,7 +95,8 @@ def pid_step(par: tuple[float, float, float, float, float, float, float, float],
 
 
 @kernel
-def step_rows(params: FloatArray, state: FloatArray, period: float, slots: NDArray[np.intp], start: int, stop: int,
+def step_rows(params: FloatArray, state: FloatArray, period: float, slots: NDArray[np.intp], start: int,
+              stop: int,
               axis: int, measurement: FloatArray, setpoint: FloatArray, dt_s: FloatArray, rate: FloatArray,
               saturation: NDArray[np.int8], scale: FloatArray, active: NDArray[np.bool_], terms: FloatArray,
               loop: int) -> None:
@@ -114,16 +111,20 @@ def step_rows(params: FloatArray, state: FloatArray, period: float, slots: NDArr
                 state[slot, axis, field] = 0.0
         elif usable(measurement[row], setpoint[row], dt_s[row]):
             integral, measured, error, p_term, d_term, output = pid_step(
-                (params[slot, axis, KP], params[slot, axis, KI], params[slot, axis, KD], params[slot, axis, TAU],
+                (params[slot, axis, KP], params[slot, axis, KI], params[slot, axis, KD], params[slot, axis,
+                                                                                                TAU],
                  params[slot, axis, OUT_MIN], params[slot, axis, OUT_MAX], params[slot, axis, I_MIN],
                  params[slot, axis, I_MAX]),
-                state[slot, axis, INTEGRAL], state[slot, axis, PREVIOUS], state[slot, axis, HAS_PREVIOUS] > 0.0,
-                state[slot, axis, RATE], measurement[row], setpoint[row], dt_s[row], rate[row], saturation[row],
+                state[slot, axis, INTEGRAL], state[slot, axis, PREVIOUS], state[slot, axis,
+                                                                                HAS_PREVIOUS] > 0.0,
+                state[slot, axis,
+                      RATE], measurement[row], setpoint[row], dt_s[row], rate[row], saturation[row],
                 scale[row], period)
             state[slot, axis, INTEGRAL], state[slot, axis, PREVIOUS] = integral, measurement[row]
             state[slot, axis, HAS_PREVIOUS], state[slot, axis, RATE] = 1.0, measured
-            state[slot, axis, ERROR], state[slot, axis, P], state[slot, axis, I] = error, p_term, integral
-            state[slot, axis, D], state[slot, axis, OUTPUT] = d_term, output
+            state[slot, axis, ERROR], state[slot, axis, P_TERM] = error, p_term
+            state[slot, axis, I_TERM] = integral
+            state[slot, axis, D_TERM], state[slot, axis, OUTPUT] = d_term, output
         for term in range(5):
             terms[loop, term, row] = state[slot, axis, ERROR + term]
         if terms.shape[1] > 5:
@@ -148,5 +149,6 @@ def update_rows(params: FloatArray, state: FloatArray, periods: FloatArray, slot
     check_slots(slots, params.shape[0])
     active = np.ones(slots.size, dtype=np.bool_)
     for axis in range(periods.size):
-        step_rows(params, state, periods[axis], slots, 0, slots.size, axis, measurement[:, axis], setpoint[:, axis],
+        step_rows(params, state, periods[axis], slots, 0, slots.size, axis, measurement[:, axis], setpoint[:,
+                                                                                                           axis],
                   dt_s, rate[:, axis], saturation[:, axis], gain_scale, active, terms, axis)

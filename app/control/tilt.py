@@ -29,14 +29,16 @@ def trig_of(yaw: float, pitch: float, roll: float) -> Attitude:
 
 
 @kernel
-def euler_to_body(trig: Attitude, yaw_dot: float, pitch_dot: float, roll_dot: float) -> tuple[float, float, float]:
+def euler_to_body(trig: Attitude, yaw_dot: float, pitch_dot: float, roll_dot: float) -> tuple[float, float,
+                                                                                              float]:
     """Rates of (yaw, pitch, roll) → body rates in gyro order."""
     _, _, cp, sp, cr, sr = trig
     return cr * cp * yaw_dot + sr * pitch_dot, cr * pitch_dot - sr * cp * yaw_dot, roll_dot + sp * yaw_dot
 
 
 @kernel
-def body_to_euler(trig: Attitude, about_y: float, about_z: float, about_x: float) -> tuple[float, float, float]:
+def body_to_euler(trig: Attitude, about_y: float, about_z: float, about_x: float) -> tuple[float, float,
+                                                                                           float]:
     """Body rates in gyro order → rates of (yaw, pitch, roll); pitch is kept off ±90°."""
     _, _, cp, sp, cr, sr = trig
     yaw_dot = (cr * about_y - sr * about_z) / np_maximum(cp, 1e-3)
@@ -45,7 +47,8 @@ def body_to_euler(trig: Attitude, about_y: float, about_z: float, about_x: float
 
 @kernel
 def tilt_and_thrust(accel_x: float, accel_y: float, accel_z: float, trig: Attitude, tan_max_tilt: float,
-                    mass_kg: float, gravity_m_s2: float, max_thrust_n: float) -> tuple[float, float, float, int, int]:
+                    mass_kg: float, gravity_m_s2: float, max_thrust_n: float) -> tuple[float, float, float,
+                                                                                       int, int]:
     """Pitch and roll setpoints from the horizontal acceleration (world x, y, z) rotated into the
     yaw frame, the tilt clamped to atan(``tan_max_tilt``); the collective, hover feed-forward
     m·(g + a_y) over cos(pitch)·cos(roll) of the *measured* attitude (so a tilted drone keeps its
@@ -77,8 +80,9 @@ def tilts_and_thrusts(accel_m_s2: FloatArray, attitude_rad: FloatArray, tan_max_
     """:func:`tilt_and_thrust` of each row: ``out`` (n, 3) gets pitch, roll and thrust,
     ``saturation`` (n, 3) the flags (x, 0, z)."""
     for row in range(accel_m_s2.shape[0]):
+        trig = trig_of(attitude_rad[row, 0], attitude_rad[row, 1], attitude_rad[row, 2])
         pitch, roll, thrust, flag_x, flag_z = tilt_and_thrust(
-            accel_m_s2[row, 0], accel_m_s2[row, 1], accel_m_s2[row, 2], trig_of(attitude_rad[row, 0], attitude_rad[row, 1], attitude_rad[row, 2]),
-            tan_max_tilt[row], mass_kg, gravity_m_s2, max_thrust_n)
+            accel_m_s2[row, 0], accel_m_s2[row, 1], accel_m_s2[row, 2], trig, tan_max_tilt[row], mass_kg,
+            gravity_m_s2, max_thrust_n)
         out[row, 0], out[row, 1], out[row, 2] = pitch, roll, thrust
         saturation[row, 0], saturation[row, 1], saturation[row, 2] = flag_x, 0, flag_z

@@ -50,7 +50,8 @@ class Drone:
         self.attitude = [_pid(gains.yaw, -lim.max_yaw_rate_rad_s, lim.max_yaw_rate_rad_s, 2 * math.pi),
                          _pid(gains.pitch, -tilt_rate, tilt_rate), _pid(gains.roll, -tilt_rate, tilt_rate)]
         self.rate = [_pid(gains.yaw_rate, -lim.max_yaw_accel_rad_s2, lim.max_yaw_accel_rad_s2),
-                     _pid(gains.pitch_rate, -tilt_accel, tilt_accel), _pid(gains.roll_rate, -tilt_accel, tilt_accel)]
+                     _pid(gains.pitch_rate, -tilt_accel, tilt_accel),
+                     _pid(gains.roll_rate, -tilt_accel, tilt_accel)]
         self.reset()
 
     def reset(self) -> None:
@@ -60,8 +61,8 @@ class Drone:
         self.mix_flags, self.tilt_flags = [0] * 4, [0] * 3
 
 
-def _step(pid: Pid, measurement: float, setpoint: float, dt: float, scale: float, *, rate: float | None = None,
-          saturation: int = 0) -> float:
+def _step(pid: Pid, measurement: float, setpoint: float, dt: float, scale: float, *,
+          rate: float | None = None, saturation: int = 0) -> float:
     kp, ki = pid.kp, pid.ki
     pid.kp, pid.ki = kp * scale, ki * scale
     pid.update(measurement, setpoint, dt, rate=rate, saturation=saturation)
@@ -83,7 +84,8 @@ class ReferenceController:
     def compute(self, slots: np.ndarray, state: StateBatch, target: TargetBatch, dt_s: np.ndarray,
                 delay_s: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = slots.size
-        motors, saturated, terms = np.zeros((n, self.model.motor_count)), np.zeros(n, bool), np.zeros((12, 5, n))
+        motors, saturated = np.zeros((n, self.model.motor_count)), np.zeros(n, bool)
+        terms = np.zeros((12, 5, n))
         for row, slot in enumerate(slots.tolist()):
             drone = self.drones[slot]
             if target.motors_on is not None and not target.motors_on[row]:
@@ -113,10 +115,12 @@ class ReferenceController:
         forward = accel[0] * k * cy - accel[2] * k * sy
         right = accel[0] * k * sy + accel[2] * k * cy
         tilt_cos = max(1.0 if math.isnan(cp * cr) else cp * cr, 0.5)
-        thrust = _bound(model.mass_kg * (g + accel[1]) / tilt_cos, 0.0, model.max_thrust_per_motor_n * model.motor_count)
+        thrust = _bound(model.mass_kg * (g + accel[1]) / tilt_cos, 0.0,
+                        model.max_thrust_per_motor_n * model.motor_count)
         max_tilt = gains.limits.max_tilt_rad
         setpoint = [float(target.yaw_rad[row]),
-                    math.atan2(-forward, up) if hold else _bound(float(target.pitch_rad[row]), -max_tilt, max_tilt),
+                    math.atan2(-forward, up) if hold else _bound(float(target.pitch_rad[row]), -max_tilt,
+                                                                 max_tilt),
                     math.atan2(right, math.hypot(forward, up)) if hold else
                     _bound(float(target.roll_rad[row]), -max_tilt, max_tilt)]
         gyro = [float(v) for v in state.rates_rad_s[row]]
@@ -142,11 +146,12 @@ class ReferenceController:
             _put(terms, 9 + axis, row, pid, out)
         mix = self.mixer.mix(np.nan_to_num(np.array([wrench]), nan=0.0, posinf=np.inf, neginf=-np.inf))
         drone.mix_flags = mix.saturation[0].tolist()
-        drone.tilt_flags = [_sign(accel[0]) if limited and hold else 0, 0, _sign(accel[2]) if limited and hold else 0]
+        drone.tilt_flags = [_sign(accel[0]) if limited and hold else 0, 0,
+                            _sign(accel[2]) if limited and hold else 0]
         return mix.motors_pct[0], bool(mix.saturated[0])
 
-    def _position(self, drone: Drone, row: int, state: StateBatch, target: TargetBatch, dt: float, scale: float,
-                  hold: bool, terms: np.ndarray) -> list[float]:
+    def _position(self, drone: Drone, row: int, state: StateBatch, target: TargetBatch, dt: float,
+                  scale: float, hold: bool, terms: np.ndarray) -> list[float]:
         limits = drone.gains.limits
         active = [hold, True, hold]
         for axis, pid in enumerate(drone.position):
@@ -157,7 +162,8 @@ class ReferenceController:
                       rate=float(state.velocity_m_s[row, axis]))
         pos = drone.position
         allowed = min(limits.max_horizontal_speed_m_s,
-                      math.sqrt(2.0 * limits.horizontal_braking_m_s2 * math.hypot(pos[0].terms.error, pos[2].terms.error)))
+                      math.sqrt(2.0 * limits.horizontal_braking_m_s2 * math.hypot(pos[0].terms.error,
+                                                                                  pos[2].terms.error)))
         speed = math.hypot(pos[0].output, pos[2].output)
         k = allowed / max(speed, 1e-12) if speed > allowed else 1.0
         vertical = math.sqrt(2.0 * limits.vertical_braking_m_s2 * abs(pos[1].terms.error))
@@ -168,7 +174,8 @@ class ReferenceController:
                 pid.reset()
             else:
                 flag = drone.mix_flags[0] if axis == 1 else drone.tilt_flags[axis]
-                out = _step(pid, float(state.velocity_m_s[row, axis]), speed_sp[axis], dt, scale, saturation=flag)
+                out = _step(pid, float(state.velocity_m_s[row, axis]), speed_sp[axis], dt, scale,
+                            saturation=flag)
                 accel[axis] = self.model.drag_n_s_m / self.model.mass_kg * speed_sp[axis] + out
             loop = (0, 2, 1)[axis]
             _put(terms, loop, row, pos[axis], pos[axis].output)

@@ -121,7 +121,7 @@ def test_the_cascade_flies_as_the_plain_reference_step_after_step(airframe: str,
         saturated += int(expected[1].sum())
         limited += int((controller._accel_saturation != 0).sum())
         off += int((~target.motors_on).sum())
-    assert saturated > 50 and limited > 20 and off > 20  # the mixer and the tilt limit saturated, motors went off
+    assert saturated > 50 and limited > 20 and off > 20  # mixer and tilt limit saturated, motors went off
     assert (controller.attitude.derivative._rate != 0).any()  # drones without a gyro were differenced
 
 
@@ -131,7 +131,8 @@ def test_rows_whose_motors_are_off_get_zeros_and_a_fresh_slot() -> None:
     slots = np.arange(CAPACITY, dtype=np.intp)
     attitude = np.zeros((CAPACITY, 3))
     for _ in range(5):
-        controller.compute(slots, _state(rng, attitude, slots), _target(rng, CAPACITY), np.full(CAPACITY, 0.02))
+        controller.compute(slots, _state(rng, attitude, slots), _target(rng, CAPACITY), np.full(CAPACITY,
+                                                                                                0.02))
     target = _target(rng, CAPACITY)
     target.motors_on[:] = False
     out = controller.compute(slots, _state(rng, attitude, slots), target, np.full(CAPACITY, 0.02))
@@ -169,7 +170,8 @@ def test_a_slot_named_twice_is_flown_twice_in_row_order() -> None:
                                delay_s=None if delay_s is None else delay_s[rows])
                  for rows in (np.arange(4), np.arange(4, 6))]
         np.testing.assert_array_equal(both.motors_pct, np.concatenate([part.motors_pct for part in parts]))
-        np.testing.assert_array_equal(both.loop_terms, np.concatenate([part.loop_terms for part in parts], axis=2))
+        np.testing.assert_array_equal(both.loop_terms, np.concatenate([part.loop_terms for part in parts],
+                                                                      axis=2))
     for ours, theirs in zip(_stored(twice), _stored(apart), strict=True):
         np.testing.assert_array_equal(ours, theirs)
 
@@ -181,7 +183,8 @@ def _rows(state: StateBatch, rows: np.ndarray) -> StateBatch:
 
 def _target_rows(target: TargetBatch, rows: np.ndarray) -> TargetBatch:
     assert target.motors_on is not None
-    return TargetBatch(target.position_m[rows], target.yaw_rad[rows], target.pitch_rad[rows], target.roll_rad[rows],
+    return TargetBatch(target.position_m[rows], target.yaw_rad[rows], target.pitch_rad[rows],
+                       target.roll_rad[rows],
                        target.hold_position[rows], target.motors_on[rows])
 
 

@@ -266,8 +266,10 @@ def _scalar_step(pid: Pid, inputs: dict[str, np.ndarray | None], row: int, axis:
     kp, ki = pid.kp, pid.ki
     factor = 1.0 if scale is None else float(scale[row])
     pid.kp, pid.ki = kp * factor, ki * factor
-    pid.update(float(inputs["measurement"][row, axis]), float(inputs["setpoint"][row, axis]),  # type: ignore[index]
-               float(inputs["dt_s"][row]), rate=None if rate is None else float(rate[row, axis]),  # type: ignore[index]
+    pid.update(float(inputs["measurement"][row, axis]), float(inputs["setpoint"][row, axis]),
+                # type: ignore[index]
+               float(inputs["dt_s"][row]), rate=None if rate is None else float(rate[row,
+                                                                                     axis]),  # type: ignore[index]
                saturation=0 if saturation is None else int(saturation[row, axis]))
     pid.kp, pid.ki = kp, ki
 
@@ -288,8 +290,10 @@ def test_the_bank_follows_the_scalar_pid_with_scales_flags_and_bad_inputs(axes: 
             for axis in range(axes):
                 pid = scalars[slot][axis]
                 _scalar_step(pid, inputs, row, axis)
-                expected = (pid.terms.error, pid.terms.p, pid.terms.i, pid.terms.d, pid.output, pid.measured_rate)
-                for name, value in zip(("error", "p", "i", "d", "output", "measured_rate"), expected, strict=True):
+                expected = (pid.terms.error, pid.terms.p, pid.terms.i, pid.terms.d, pid.output,
+                            pid.measured_rate)
+                for name, value in zip(("error", "p", "i", "d", "output", "measured_rate"), expected,
+                                       strict=True):
                     assert getattr(got, name)[row, axis] == pytest.approx(value, rel=1e-9, abs=1e-9), name
     integrals = bank._state_cells[:, :, 0]
     assert np.isfinite(integrals).all() and (integrals != 0).any()  # integrals did build up
