@@ -29,19 +29,15 @@ class AttitudeStage:
 
     def __init__(self, capacity: int) -> None:
         self.bank = PidBank(capacity, 3, wrap_periods=(2.0 * math.pi, 0.0, 0.0))
-        self._braking = np.zeros((0, 3))
         self.derivative = AttitudeDerivative(capacity)
         self.grow(capacity)
 
     def grow(self, capacity: int) -> None:
         self.bank.grow(capacity)
         self.derivative.grow(capacity)
-        if capacity > self._braking.shape[0]:
-            braking = np.full((capacity, 3), np.inf)
-            braking[: self._braking.shape[0]] = self._braking
-            self._braking = braking
 
     def configure(self, slot: int, gains: Gains) -> None:
+        """The loops' gains and bounds (the braking is the controller's limits)."""
         limits = gains.limits
         self.grow(slot + 1)
         for axis, loop, limit in (
@@ -50,11 +46,6 @@ class AttitudeStage:
             (2, gains.roll, limits.max_tilt_rate_rad_s),
         ):
             self.bank.configure_loop(slot, axis, loop, -limit, limit)
-        self._braking[slot] = (
-            limits.yaw_braking_rad_s2,
-            limits.tilt_braking_rad_s2,
-            limits.tilt_braking_rad_s2,
-        )
 
 
 class AttitudeDerivative:
@@ -63,21 +54,20 @@ class AttitudeDerivative:
     The attitude only changes when a new report arrives (reports are slower than the control
     rate), so it is differenced only when it changes, over the time since it last changed, and
     then low-passed (``tau_s``): a staircase of true average rates, not spikes and zeros. This
-    holds, per slot, the attitude last differenced (NaN: none yet), the time since it changed and
-    the rates.
+    holds, per slot, ``memory`` (capacity, 7): the attitude last differenced (NaN: none yet), the
+    time since it changed and the rates.
     """
 
     def __init__(self, capacity: int, tau_s: float = 0.03) -> None:
         self.tau_s = tau_s
-        self._last = np.full((0, 3), np.nan)
-        self._held_s = np.zeros(0)
-        self._rate = np.zeros((0, 3))
+        self.memory = np.zeros((0, 7))
         self.grow(capacity)
 
     def grow(self, capacity: int) -> None:
-        old = self._held_s.shape[0]
+        old = self.memory.shape[0]
         if capacity <= old:
             return
-        last, held, rate = np.full((capacity, 3), np.nan), np.zeros(capacity), np.zeros((capacity, 3))
-        last[:old], held[:old], rate[:old] = self._last, self._held_s, self._rate
-        self._last, self._held_s, self._rate = last, held, rate
+        memory = np.zeros((capacity, 7))
+        memory[:, :3] = np.nan
+        memory[:old] = self.memory
+        self.memory = memory

@@ -14,10 +14,10 @@ slot's state reset. The stages run one after the other over the whole batch; a b
 slot twice is flown row by row instead, so that slot is flown twice, in row order, the second
 step starting where the first left it.
 
-The controller's arrays come in tuples (see :class:`~app.control.fleet.FleetController`):
-``banks`` the position, velocity, attitude and rate banks' parameters and state, ``periods`` (4, 3)
-their wrapping periods, ``limits`` and ``memory`` the per-slot limits and what the attitude
-derivative keeps, ``flags`` the saturation flags (int8).
+The controller's arrays (see :class:`~app.control.fleet.FleetController`): ``banks`` the
+position, velocity, attitude and rate banks' parameters and state, ``periods`` (4, 3) their
+wrapping periods, ``limits``, ``memory`` and ``flags`` per slot (see :data:`LIMITS`). Few arrays,
+each with many columns: every array a kernel is given costs its call time.
 """
 
 from __future__ import annotations
@@ -44,6 +44,16 @@ _Y = 1
 _SPEED_SP, _ACCEL, _SETPOINT, _MEASURED, _EULER, _RATE_SP = range(6)
 #: The per-row numbers (n,): the gain scale, the rate loops' scale, the collective.
 _SCALE, _INNER_SCALE, _COLLECTIVE = range(3)
+#: The columns of the controller's per-slot limits (capacity, 10): the speed limit, the position
+#: loops' braking (horizontal, vertical), the attitude loops' (yaw, pitch, roll), the tilt limit and
+#: its tangent, the gain schedule's knee and least scale.
+(MAX_SPEED, H_BRAKING, V_BRAKING, YAW_BRAKING, PITCH_BRAKING, ROLL_BRAKING, MAX_TILT, TAN_MAX_TILT, KNEE,
+ MIN_SCALE) = range(10)
+LIMITS = 10
+#: The attitude derivative's memory per slot (capacity, 7): the attitude last kept (NaN: none),
+#: the time since it changed, the rates; the saturation flags per slot (capacity, 7), int8: the
+#: mixer's (collective, yaw, pitch, roll), then the tilt's (x, y, z).
+MEMORY, FLAGS = 7, 7
 
 
 @kernel
@@ -63,15 +73,13 @@ def gain_scales(knee_s: FloatArray, min_scale: FloatArray, slots: NDArray[np.int
 
 
 @kernel
-def reset_slot(banks: Any, memory: Any, flags: Any, slot: int) -> None:
+def reset_slot(banks: Any, memory: FloatArray, flags: NDArray[np.int8], slot: int) -> None:
     """Forget one slot's integrators, filters, attitude history and saturation flags."""
     for bank in range(1, 8, 2):
         banks[bank][slot] = 0.0
-    memory[0][slot] = np.nan
-    memory[1][slot] = 0.0
-    memory[2][slot] = 0.0
-    flags[0][slot] = 0
-    flags[1][slot] = 0
+    memory[slot, :3] = np.nan
+    memory[slot, 3:] = 0.0
+    flags[slot] = 0
 
 
 @kernel
@@ -151,7 +159,7 @@ def _tilt(limits: Any, tilt_flags: NDArray[np.int8], constants: Any, batch: Any,
     """Tilt and collective from the acceleration; the attitude setpoint (the operator's pitch and
     roll, within the tilt limit, for drones that do not hold a position); the tilt's flags."""
     max_tilt, tan_max_tilt = limits
-    _, _, mass_kg, gravity_m_s2, max_collective_n, _, _, _ = constants
+    mass_kg, gravity_m_s2, max_collective_n = constants[2], constants[3], constants[4]
     slots, _, _, _, _, _, yaw, pitch, roll, hold, on, _, _ = batch
     accel, setpoint, numbers, trig = work
     for row in range(start, stop):
@@ -258,11 +266,11 @@ def _rates(params: FloatArray, state: FloatArray, periods: FloatArray, mix_flags
 
 
 @kernel
-def _mix(mixing: FloatArray, inertia: FloatArray, mix_flags: NDArray[np.int8], constants: Any, batch: Any,
-         work: Any, out: Any, start: int, stop: int) -> None:
+def _mix(mixing: FloatArray, mix_flags: NDArray[np.int8], constants: Any, batch: Any, work: Any, out: Any,
+         start: int, stop: int) -> None:
     """The wrench (collective, and torques through the inertia; NaN: 0) → motors, and the mixer's
     saturation flags."""
-    _, _, _, _, _, max_thrust_n, curve_k, _ = constants
+    max_thrust_n, curve_k, inertia = constants[5], constants[6], constants[8:]
     slots, on = batch[0], batch[10]
     numbers, wrench, thrust = work
     motors, saturated, terms = out
@@ -278,28 +286,32 @@ def _mix(mixing: FloatArray, inertia: FloatArray, mix_flags: NDArray[np.int8], c
 def _stages(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any, scratch: Any, start: int,
             stop: int) -> None:
     """Every stage, one after the other, over rows [start, stop)."""
-    banks, periods, limits, memory, flags, mixing, inertia = arrays
-    drag_per_kg, tau_s, _, _, _, _, _, no_gyro_scale = constants
+    banks, periods, limits, memory, flags, mixing = arrays
+    drag_per_kg, tau_s, no_gyro_scale = constants[0], constants[1], constants[7]
     vectors, numbers, trig, row_flags, masks, no_rate, wrench, thrust = scratch
     terms = out[2]
     slots, on = batch[0], batch[10]
     for row in range(start, stop):
         if not on[row]:
             reset_slot(banks, memory, flags, slots[row])
-    _prepare(limits[5], limits[6], no_gyro_scale, batch, has_delay, numbers, trig, masks, start, stop)
-    _position(banks[:4], periods, limits[0], limits[1], flags, drag_per_kg, batch,
-              (vectors[_SPEED_SP], vectors[_ACCEL], numbers[_SCALE], row_flags, masks, no_rate), terms, start,
-              stop)
-    _tilt((limits[3], limits[4]), flags[1], constants, batch,
+    _prepare(limits[:, KNEE], limits[:, MIN_SCALE], no_gyro_scale, batch, has_delay, numbers, trig, masks,
+             start, stop)
+    mix_flags, tilt_flags = flags[:, :4], flags[:, 4:]
+    position_work = (vectors[_SPEED_SP], vectors[_ACCEL], numbers[_SCALE], row_flags, masks, no_rate)
+    _position(banks[:4], periods, limits[:, MAX_SPEED], limits[:, H_BRAKING : V_BRAKING + 1],
+              (mix_flags, tilt_flags), drag_per_kg, batch, position_work, terms, start, stop)
+    _tilt((limits[:, MAX_TILT], limits[:, TAN_MAX_TILT]), tilt_flags, constants, batch,
           (vectors[_ACCEL], vectors[_SETPOINT], numbers, trig), start, stop)
-    _measured_rates(memory, tau_s, batch, (vectors[_MEASURED], vectors[_EULER], trig), start, stop)
+    _measured_rates((memory[:, :3], memory[:, 3], memory[:, 4:]), tau_s, batch,
+                    (vectors[_MEASURED], vectors[_EULER], trig), start, stop)
     attitude_work = (vectors[_SETPOINT], vectors[_EULER], vectors[_RATE_SP], numbers[_SCALE], trig,
                      row_flags[0], masks[0])
-    _attitude(banks[4], banks[5], periods, limits[2], batch, attitude_work, terms, start, stop)
+    braking = limits[:, YAW_BRAKING : ROLL_BRAKING + 1]
+    _attitude(banks[4], banks[5], periods, braking, batch, attitude_work, terms, start, stop)
     rate_work = (vectors[_MEASURED], vectors[_RATE_SP], numbers[_INNER_SCALE], row_flags[1], masks[0],
                  no_rate)
-    _rates(banks[6], banks[7], periods, flags[0], batch, rate_work, terms, start, stop)
-    _mix(mixing, inertia, flags[0], constants, batch, (numbers, wrench, thrust), out, start, stop)
+    _rates(banks[6], banks[7], periods, mix_flags, batch, rate_work, terms, start, stop)
+    _mix(mixing, mix_flags, constants, batch, (numbers, wrench, thrust), out, start, stop)
 
 
 @kernel
@@ -330,9 +342,9 @@ def _check(capacity: int, batch: Any, motors: FloatArray, terms: FloatArray) -> 
 @kernel
 def control(arrays: Any, constants: Any, batch: Any, has_delay: bool, out: Any) -> None:
     """The cascade for every row of ``batch`` (see the module). ``arrays`` are the controller's
-    (banks, periods, limits, memory, flags, mixing, inertia); ``constants`` (drag per kg, the
-    attitude derivative's tau, mass, gravity, max collective, max thrust per motor, the thrust
-    curve's k, the rate loops' scale without a gyro); ``batch`` (slots, position, velocity,
+    (banks, periods, limits, memory, flags, mixing); ``constants`` (drag per kg, the attitude
+    derivative's tau, mass, gravity, max collective, max thrust per motor, the thrust curve's k,
+    the rate loops' scale without a gyro, the inertia about y, z, x); ``batch`` (slots, position, velocity,
     rotation, rates, target position, yaw, pitch, roll, hold, motors on, dt, delay); ``out``
     (motors (n, m), saturated (n,), terms (12, 5, n)) is written."""
     count, motors = batch[0].size, arrays[5].shape[0]

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.airframes import ControllerModel, Gains
+from app.control import cascade
 from app.control.attitude import AttitudeStage
 from app.control.cascade import LOOP_COUNT, TERM_COUNT, control, gain_scales, reset_slot
 from app.control.frames import c_floats, c_slots
@@ -121,13 +122,12 @@ class FleetController:
         self.position.drag_per_kg = model.drag_n_s_m / model.mass_kg
         self.attitude = AttitudeStage(0)
         self.rate = RateStage(model, 0)
+        self._inertia = tuple(float(value) for value in self.rate._inertia)
         self._gains: list[Gains] = []
-        self._max_tilt = np.zeros(0)
-        self._tan_max_tilt = np.zeros(0)
-        self._knee_s = np.zeros(0)
-        self._min_scale = np.zeros(0)
-        self._mix_saturation = np.zeros((0, 4), dtype=np.int8)
-        self._accel_saturation = np.zeros((0, 3), dtype=np.int8)
+        #: Per slot, as the cascade reads them (:data:`app.control.cascade.LIMITS`): the limits, and
+        #: the saturation flags, the mixer's (collective, yaw, pitch, roll) then the tilt's (x, y, z).
+        self._limits = np.zeros((0, cascade.LIMITS))
+        self._flags = np.zeros((0, cascade.FLAGS), dtype=np.int8)
         self._gather()
         self.grow(capacity)
 
@@ -142,12 +142,8 @@ class FleetController:
             return
         for stage in (self.position, self.attitude, self.rate):
             stage.grow(capacity)
-        self._max_tilt = _grown(self._max_tilt, capacity)
-        self._tan_max_tilt = _grown(self._tan_max_tilt, capacity)
-        self._knee_s = _grown(self._knee_s, capacity)
-        self._min_scale = _grown(self._min_scale, capacity)
-        self._mix_saturation = _grown(self._mix_saturation, capacity)
-        self._accel_saturation = _grown(self._accel_saturation, capacity)
+        self._limits = _grown(self._limits, capacity)
+        self._flags = _grown(self._flags, capacity)
         self._gains.extend([self.model.gains] * (capacity - old))
         for slot in range(old, capacity):
             self._configure(slot, self.model.gains)
@@ -157,7 +153,7 @@ class FleetController:
         """Forget one slot's integrators, filters and saturation (landing, disarm, new drone)."""
         if not 0 <= slot < self.capacity:
             raise IndexError(f"slot {slot} is out of range")
-        banks, _, _, memory, flags, _, _ = self._arrays
+        banks, _, _, memory, flags, _ = self._arrays
         reset_slot(banks, memory, flags, slot)
 
     def gains(self, slot: int) -> Gains:
@@ -173,15 +169,18 @@ class FleetController:
         self.position.configure(slot, gains, self.model.gravity_m_s2)
         self.attitude.configure(slot, gains)
         self.rate.configure(slot, gains)
-        self._max_tilt[slot] = gains.limits.max_tilt_rad
-        self._tan_max_tilt[slot] = math.tan(gains.limits.max_tilt_rad)
-        self._knee_s[slot] = gains.latency.knee_s
-        self._min_scale[slot] = gains.latency.min_scale
+        limits = gains.limits
+        tilt = limits.tilt_braking_rad_s2
+        self._limits[slot] = (limits.max_horizontal_speed_m_s, limits.horizontal_braking_m_s2,
+                              limits.vertical_braking_m_s2, limits.yaw_braking_rad_s2, tilt, tilt,
+                              limits.max_tilt_rad, math.tan(limits.max_tilt_rad), gains.latency.knee_s,
+                              gains.latency.min_scale)
 
     def gain_scale(self, slots: NDArray[np.intp], delay_s: FloatArray) -> FloatArray:
         """Bandwidth scale per row for a round-trip delay: 1 up to the knee, then knee/delay."""
         scale = np.empty(len(slots))
-        gain_scales(self._knee_s, self._min_scale, c_slots(slots), c_floats(delay_s), scale)
+        gain_scales(self._limits[:, cascade.KNEE], self._limits[:, cascade.MIN_SCALE], c_slots(slots),
+                    c_floats(delay_s), scale)
         return scale
 
     def compute(
@@ -214,23 +213,18 @@ class FleetController:
         return ControlOutput(*out)
 
     def _constants(self) -> tuple[float, ...]:
+        """The numbers the cascade takes (see :func:`app.control.cascade.control`)."""
         model, mixer = self.model, self.mixer
         return (self.position.drag_per_kg, self.attitude.derivative.tau_s, model.mass_kg, model.gravity_m_s2,
-                self._max_collective_n, mixer.max_thrust_n, mixer.curve_k, NO_GYRO_SCALE)
+                self._max_collective_n, mixer.max_thrust_n, mixer.curve_k, NO_GYRO_SCALE, *self._inertia)
 
     def _gather(self) -> None:
         """The controller's arrays as the compiled cascade takes them (after a grow replaced them)."""
-        position, attitude, rate = self.position, self.attitude, self.rate
-        derivative = attitude.derivative
-        bank_list = (position.position, position.velocity, attitude.bank, rate.bank)
+        bank_list = (self.position.position, self.position.velocity, self.attitude.bank, self.rate.bank)
         banks = tuple(array for bank in bank_list for array in (bank._param_cells, bank._state_cells))
         periods = np.stack([bank.periods for bank in bank_list])
-        limits = (position._max_speed, position._braking, attitude._braking, self._max_tilt,
-                  self._tan_max_tilt,
-                  self._knee_s, self._min_scale)
-        memory = (derivative._last, derivative._held_s, derivative._rate)
-        flags = (self._mix_saturation, self._accel_saturation)
-        self._arrays = (banks, periods, limits, memory, flags, self.mixer.mixing, rate._inertia)
+        self._arrays = (banks, periods, self._limits, self.attitude.derivative.memory, self._flags,
+                        self.mixer.mixing)
 
 
 def _grown(array: NDArray[_T], capacity: int) -> NDArray[_T]:

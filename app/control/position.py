@@ -31,25 +31,17 @@ class PositionStage:
     def __init__(self, capacity: int) -> None:
         self.position = PidBank(capacity, 3)
         self.velocity = PidBank(capacity, 3)
-        self._max_speed = np.zeros(0)
-        self._braking = np.zeros((0, 2))
         self.drag_per_kg = 0.0
 
     def grow(self, capacity: int) -> None:
         self.position.grow(capacity)
         self.velocity.grow(capacity)
-        old = self._max_speed.shape[0]
-        if capacity > old:
-            speed, braking = np.zeros(capacity), np.full((capacity, 2), np.inf)
-            speed[:old], braking[:old] = self._max_speed, self._braking
-            self._max_speed, self._braking = speed, braking
 
     def configure(self, slot: int, gains: Gains, gravity_m_s2: float) -> None:
+        """The loops' gains and bounds (the speed limit and braking are the controller's limits)."""
         limits = gains.limits
         speed = limits.max_horizontal_speed_m_s
         self.grow(slot + 1)
-        self._max_speed[slot] = speed
-        self._braking[slot] = (limits.horizontal_braking_m_s2, limits.vertical_braking_m_s2)
         for axis, loop in ((0, gains.position_xz), (1, gains.altitude), (2, gains.position_xz)):
             low, high = (-limits.max_descent_m_s, limits.max_climb_m_s) if axis == 1 else (-speed, speed)
             self.position.configure_loop(slot, axis, loop, low, high)

@@ -119,10 +119,10 @@ def test_the_cascade_flies_as_the_plain_reference_step_after_step(airframe: str,
         got = controller.compute(slots, state, target, dt_s, delay_s=delay_s)
         _assert_same(got, expected)
         saturated += int(expected[1].sum())
-        limited += int((controller._accel_saturation != 0).sum())
+        limited += int((controller._flags[:, 4:] != 0).sum())
         off += int((~target.motors_on).sum())
     assert saturated > 50 and limited > 20 and off > 20  # mixer and tilt limit saturated, motors went off
-    assert (controller.attitude.derivative._rate != 0).any()  # drones without a gyro were differenced
+    assert (controller.attitude.derivative.memory[:, 4:] != 0).any()  # drones without a gyro were differenced
 
 
 def test_rows_whose_motors_are_off_get_zeros_and_a_fresh_slot() -> None:
@@ -192,9 +192,7 @@ def _stored(controller: FleetController) -> list[np.ndarray]:
     """Every array the cascade keeps between calls."""
     banks = (controller.position.position, controller.position.velocity, controller.attitude.bank,
              controller.rate.bank)
-    derivative = controller.attitude.derivative
-    return [*(bank._state_cells for bank in banks), derivative._last, derivative._held_s, derivative._rate,
-            controller._mix_saturation, controller._accel_saturation]
+    return [*(bank._state_cells for bank in banks), controller.attitude.derivative.memory, controller._flags]
 
 
 def test_a_slot_out_of_range_is_refused() -> None:
