@@ -1,4 +1,4 @@
-"""The fleet controller's cascade, compiled: one call does a batch, drone by drone.
+"""The fleet controller's cascade, compiled: one call flies a batch of drones.
 
 For each row: the gain schedule's scale from the round-trip delay; the position stage (position
 P with the velocity as its rate, the speed limit with braking, the velocity PID frozen by the
@@ -16,8 +16,9 @@ step starting where the first left it.
 
 The controller's arrays (see :class:`~app.control.fleet.FleetController`): ``banks`` the
 position, velocity, attitude and rate banks' parameters and state, ``periods`` (4, 3) their
-wrapping periods, ``limits``, ``memory`` and ``flags`` per slot (see :data:`LIMITS`). Few arrays,
-each with many columns: every array a kernel is given costs its call time.
+wrapping periods, ``limits``, ``memory`` and ``flags`` per slot (see :data:`LIMITS`): few arrays
+of many columns, as each array a kernel is handed is unpacked and reference-counted per call (and
+why the stages loop over the rows themselves, rather than a kernel being called per row).
 """
 
 from __future__ import annotations
