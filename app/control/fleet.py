@@ -128,6 +128,7 @@ class FleetController:
         #: the saturation flags, the mixer's (collective, yaw, pitch, roll) then the tilt's (x, y, z).
         self._limits = np.zeros((0, cascade.LIMITS))
         self._flags = np.zeros((0, cascade.FLAGS), dtype=np.int8)
+        self._every = np.ones(0, dtype=np.bool_)
         self._gather()
         self.grow(capacity)
 
@@ -205,12 +206,20 @@ class FleetController:
         batch = (rows, *state.c_arrays(), c_floats(target.position_m), c_floats(target.yaw_rad),
                  c_floats(target.pitch_rad), c_floats(target.roll_rad),
                  np.ascontiguousarray(target.hold_position, dtype=np.bool_),
-                 np.ones(count, dtype=np.bool_) if on is None else np.ascontiguousarray(on, dtype=np.bool_),
+                 self._every_row(count) if on is None else np.ascontiguousarray(on, dtype=np.bool_),
                  c_floats(dt_s), c_floats(dt_s if delay_s is None else delay_s))
         out = (np.empty((count, self.motor_count)), np.empty(count, dtype=np.bool_),
                np.empty((LOOP_COUNT, TERM_COUNT, count)))
         control(self._arrays, self._constants(), batch, delay_s is not None, out)
         return ControlOutput(*out)
+
+    def _every_row(self, count: int) -> NDArray[np.bool_]:
+        """``count`` True values (motors on in every row): a slice of a kept array, not a new one
+        each call (a report-driven step controls a few drones, and ``np.ones`` is not cheap)."""
+        if count > self._every.size:
+            self._every = np.ones(max(count, self.capacity), dtype=np.bool_)
+        every: NDArray[np.bool_] = self._every[:count]
+        return every
 
     def _constants(self) -> tuple[float, ...]:
         """The numbers the cascade takes (see :func:`app.control.cascade.control`)."""
