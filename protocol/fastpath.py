@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import functools
 import importlib
-import os
 import re
 from collections.abc import Callable
 from types import ModuleType
@@ -241,29 +240,6 @@ def decode_motors_fast(data: bytes) -> MotorCommand | None:
     return cast(MotorCommand, command)
 
 
-#: Set (to anything but empty or 0) in the environment, every compiled fast path of the project
-#: stays unused: the Python and numpy paths, which give the same results, run instead.
-NO_COMPILED_ENV = "DUMBDRONE_NO_COMPILED"
-
-
-def compiled_allowed() -> bool:
-    """Whether compiled fast paths may be used (see :data:`NO_COMPILED_ENV`)."""
-    return os.environ.get(NO_COMPILED_ENV, "") in ("", "0")
-
-
-@functools.cache
-def compiled_module(name: str) -> ModuleType | None:
-    """The project's compiled module ``name`` (e.g. ``"app.control._fold"``), or ``None`` where the
-    install could not build it or compiled paths are off (:data:`NO_COMPILED_ENV`). Every compiled
-    fast path is looked up here."""
-    if not compiled_allowed():
-        return None
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        return None
-
-
 @functools.cache
 def report_parser() -> ModuleType | None:
     """``protocol._speedups`` (the C report parser) configured with this package's sensor table and
@@ -329,8 +305,9 @@ def compiled_motor_encoder() -> MotorRowsEncoder | None:
     for a row with a value outside [0, 100] or within ``tie_margin`` of a rounding tie at four
     decimals, or a sequence number the wire cannot carry — the caller encodes those with the codec.
     ``None`` where the install could not build ``protocol/_motors.c``."""
-    module = compiled_module("protocol._motors")
-    if module is None:
+    try:
+        module = importlib.import_module("protocol._motors")
+    except ImportError:
         return None
     encode_motor_rows = cast(Callable[..., list[bytes | None]], module.encode_motor_rows)
 

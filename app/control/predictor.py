@@ -21,10 +21,10 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel
 from app.control.commandlog import CommandLog
 from app.control.fleet import StateBatch
-from app.control.frames import euler_rates_to_body, rows_differ, rows_finite
 from app.control.mixer import Mixer
 from app.control.rateobserver import RateBlend, RateObserver
 from app.control.replay import all_finite, extrapolate_states, horizons, model_constants, replay_batch
+from app.control.wire_frame import euler_rates_to_body, rows_differ, rows_finite
 
 FloatArray = NDArray[np.float64]
 Slots = NDArray[np.intp]

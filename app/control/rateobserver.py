@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from app.control.frames import clamp, rows_finite
+from app.control.wire_frame import clamp, rows_finite
 
 FloatArray = NDArray[np.float64]
 #: ``carry(slots, rates, from_s, to_s)``: body rates (n, 3) at ``to_s`` (n,) of drones whose rates

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.bench.engine_bench import _Fleet
-from app.control.frames import body_to_euler_rates, rows_finite, wrap_angle
+from app.control.wire_frame import body_to_euler_rates, rows_finite, wrap_angle
 from app.engine.group import (
     DEFAULT_DT_S,
     JITTER_MARGIN,

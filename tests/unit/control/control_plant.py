@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, TargetBatch
-from app.control.frames import euler_to_matrix, matrix_to_euler
 from app.control.predictor import Predictor
+from app.control.wire_frame import euler_to_matrix, matrix_to_euler
 from protocol import SensorReport
 
 FloatArray = NDArray[np.float64]

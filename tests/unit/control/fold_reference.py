@@ -12,7 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.control.estimator import EstimatorSettings
-from app.control.frames import (
+from app.control.inbox import IN_ACCEL, IN_GYRO, IN_POSITION, IN_ROTATION, IN_SEQ, IN_TIME
+from app.control.wire_frame import (
     TWO_PI,
     body_to_euler_rates,
     clamp,
@@ -20,7 +21,6 @@ from app.control.frames import (
     rows_finite,
     wrap_angle,
 )
-from app.control.inbox import IN_ACCEL, IN_GYRO, IN_POSITION, IN_ROTATION, IN_SEQ, IN_TIME
 
 FloatArray = NDArray[np.float64]
 _POSITION, _VELOCITY, _ROTATION, _RATES, _READ_AT = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12

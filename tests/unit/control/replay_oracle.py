@@ -16,9 +16,9 @@ from numpy.typing import NDArray
 from app.airframes import ControllerModel
 from app.control.commandlog import LAG_WARMUP
 from app.control.fleet import StateBatch
-from app.control.frames import body_to_euler_rates, clamp, rows_finite, wrap_angle
 from app.control.mixer import Mixer
 from app.control.replay import MAX_STEP_S
+from app.control.wire_frame import body_to_euler_rates, clamp, rows_finite, wrap_angle
 
 FloatArray = NDArray[np.float64]
 

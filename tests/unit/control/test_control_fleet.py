@@ -9,7 +9,8 @@ import pytest
 
 from app.airframes import Gains, GainsError, hexa_model, quad_model
 from app.control.fleet import FleetController, StateBatch, TargetBatch
-from app.control.frames import (
+from app.control.position import tilt_and_thrust
+from app.control.wire_frame import (
     body_to_euler_rates,
     euler_rates_to_body,
     euler_to_matrix,
@@ -17,7 +18,6 @@ from app.control.frames import (
     matrix_to_euler,
     wrap_angle,
 )
-from app.control.position import tilt_and_thrust
 
 
 def _state(n: int, position: np.ndarray | None = None, yaw: np.ndarray | None = None) -> StateBatch:
