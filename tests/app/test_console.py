@@ -9,7 +9,7 @@ from app.engine.core import Engine
 from app.fleet.modes import Mode
 from app.settings import ServerSettings
 from protocol import SensorReport, encode
-from tests.app.test_engine import DRONE, OTHER, FakeTransport
+from tests.engine.test_engine import DRONE, OTHER, FakeTransport
 
 
 def _console() -> tuple[OperatorConsole, Engine, io.StringIO, io.StringIO, list[str]]:

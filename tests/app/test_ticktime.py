@@ -8,7 +8,7 @@ from collections.abc import Generator
 from app.api.hub import FleetHub
 from app.ticktime import TickPulse
 from app.view import FleetView
-from tests.app.test_view import _connect, _fleet_engine, _until
+from tests.view.test_view import _connect, _fleet_engine, _until
 
 
 def test_every_waiter_wakes_on_a_pulse_and_each_wait_needs_its_own() -> None:

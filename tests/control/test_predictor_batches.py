@@ -4,11 +4,11 @@ windows, spans, gyros and horizons of its batch-mates."""
 from __future__ import annotations
 
 import numpy as np
-from replay_oracle import ReplayOracle
 
 from app.airframes import quad_model
 from app.control.fleet import StateBatch
 from app.control.predictor import Predictor
+from tests.control.replay_oracle import ReplayOracle
 
 STATE_FIELDS = ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s")
 COUNT = 60

@@ -6,14 +6,14 @@ import math
 
 import numpy as np
 import pytest
-from control_plant import Plant
-from replay_oracle import ReplayOracle
-from replay_oracle import predict_state as oracle_predict_state
 
 from app.airframes import quad_model
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
 from app.control.predictor import Predictor, predict_state
+from tests.control.control_plant import Plant
+from tests.control.replay_oracle import ReplayOracle
+from tests.control.replay_oracle import predict_state as oracle_predict_state
 
 ONE = np.zeros(1, dtype=np.intp)
 STATE_FIELDS = ("position_m", "velocity_m_s", "rotation_rad", "rates_rad_s")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from control_plant import FlightLoop, Link, Plant, hover_target
 
 from app.airframes import ControllerModel, hexa_model, octo_model, quad_model
+from tests.control.control_plant import FlightLoop, Link, Plant, hover_target
 
 
 def _settle_time(time_s: np.ndarray, error: np.ndarray, band: float) -> float:

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from cascade_reference import ReferenceController
 
 from app.airframes import Gains, LatencySchedule, Limits, LoopGains, hexa_model, octo_model, quad_model
 from app.airframes.model import ControllerModel
 from app.control.fleet import ControlOutput, FleetController, LoopTerms, StateBatch, TargetBatch
+from tests.control.cascade_reference import ReferenceController
 
 CAPACITY = 24
 TOLERANCE = {"rtol": 1e-9, "atol": 1e-9}

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 
-import fold_reference
 import numpy as np
 import pytest
 
 from app.control.estimator import EstimatorSettings, FleetEstimator, GeoOrigin, baro_altitude_m
 from protocol import SensorReport
+from tests.control import fold_reference
 
 VELOCITY = np.array([1.0, -0.5, 2.0])
 

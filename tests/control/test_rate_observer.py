@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from replay_oracle import ReplayOracle
 
 from app.airframes import quad_model
 from app.control.fleet import StateBatch
 from app.control.mixer import Mixer
 from app.control.predictor import Predictor
 from app.control.rateobserver import RateBlend, RateObserver
+from tests.control.replay_oracle import ReplayOracle
 
 ONE = np.zeros(1, dtype=np.intp)
 PERIOD_S = 0.05  # reports at 20 Hz
