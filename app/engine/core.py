@@ -88,7 +88,7 @@ class Engine(CommandMixin):
         self.settings = settings
         self.transport = transport
         #: Whether the transport sends a tick in one call (an ``isinstance`` of a runtime-checkable
-        #: protocol costs ~90 µs: judged once, not per tick or report-driven step).
+        #: protocol walks the protocol's members: judged once, not per tick or report-driven step).
         self._batch_transport = isinstance(transport, BatchTransport)
         self.recorder = recorder
         self.registry = Registry(settings.max_drones)

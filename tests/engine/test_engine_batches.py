@@ -1,4 +1,4 @@
-"""The server's fast paths give what the plain paths gave: batch motor encoding, deferred estimator
+"""The server's batch paths give what one-by-one handling gives: batch motor encoding, deferred estimator
 and group writes, the predictor's short history scan, the endpoint's sampled latency."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from app.control.estimator import FleetEstimator
 from app.engine import motorcodec
 from app.engine.core import Engine
 from app.engine.group import ControlGroup, GroupTick
-from app.engine.motorcodec import encode_motor_array_numpy, encode_motor_rows
+from app.engine.motorcodec import encode_motor_rows
 from app.fleet.drone import Address, DroneRecord, Reading
 from app.net.impairment import Impairment, ImpairmentConfig
 from app.net.udp import DroneEndpoint
@@ -36,30 +36,22 @@ def _tricky_motors(rng: np.random.Generator, rows: int, count: int) -> np.ndarra
     return motors
 
 
-@pytest.fixture(params=["compiled", "numpy"])
-def motor_encoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Each batch-encoding test runs with the codec's compiled encoder and with the numpy one."""
-    if request.param == "numpy":
-        monkeypatch.setattr(motorcodec, "compiled_motor_encoder", lambda: None)
-    else:
-        assert motorcodec.compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
-    return str(request.param)
-
-
-def test_the_compiled_and_numpy_encoders_write_the_same_bytes() -> None:
+def test_the_encoder_writes_whole_batches_and_leaves_out_what_it_cannot_write() -> None:
+    assert motorcodec.compiled_motor_encoder() is not None, "the install did not build protocol/_motors.c"
     rng = np.random.default_rng(7)
     for count in (4, 6, 8):
         motors = _tricky_motors(rng, 2000, count)
         seqs = rng.integers(-3, MAX_SEQ + 3, 2000)
         seqs[:4] = [-1, 0, MAX_SEQ, MAX_SEQ + 1]
         motors[:4] = 12.5
-        compiled = motorcodec.encode_motor_array(motors, seqs)
-        assert compiled == encode_motor_array_numpy(motors, np.where(seqs > MAX_SEQ, -2, seqs))
-        assert compiled[:4] == [b"M" + b"/".join([b"12.5"] * count) + tail
-                                for tail in (b"", b":q0", b":q4294967295")] + [None]
+        encoded = motorcodec.encode_motor_array(motors, seqs)
+        assert encoded[:4] == [b"M" + b"/".join([b"12.5"] * count) + tail
+                               for tail in (b"", b":q0", b":q4294967295")] + [None]
+        for row, seq, datagram in zip(motors, seqs.tolist(), encoded, strict=True):
+            if datagram is not None:
+                assert datagram == encode(MotorCommand(tuple(row.tolist()), seq=None if seq == -1 else seq))
 
 
-@pytest.mark.usefixtures("motor_encoder")
 @pytest.mark.parametrize("count", [4, 6, 8])
 def test_batch_motor_encoding_matches_the_codec_byte_for_byte(count: int) -> None:
     rng = np.random.default_rng(count)
@@ -79,7 +71,6 @@ def test_batch_motor_encoding_matches_the_codec_byte_for_byte(count: int) -> Non
             assert datagram == encode(MotorCommand(tuple(row.tolist()), seq=seq))
 
 
-@pytest.mark.usefixtures("motor_encoder")
 def test_batch_motor_encoding_leaves_bad_rows_to_the_codec() -> None:
     motors = np.array([[50.0] * 4, [np.nan, 1.0, 1.0, 1.0], [-0.5, 1.0, 1.0, 1.0], [100.5, 0, 0, 0],
                        [1.0] * 4, [2.0] * 4])
