@@ -1,5 +1,6 @@
 # The two set-up commands of the README: `make up` runs the demo, `make test` runs the whole suite.
-# Both create .venv when it is missing and install the project into it first.
+# Both create .venv when it is missing and install the project into it first; the install ends by
+# compiling the server's numba kernels into their cache, so no server or test compiles them again.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -11,6 +12,7 @@ $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m app.engine.warmup
 	touch $(STAMP)
 
 up: $(STAMP)
