@@ -88,13 +88,20 @@ def run_serve(args: argparse.Namespace) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     if settings.api_token is None and settings.http_host not in LOOPBACK_HOSTS:
         settings = settings.model_copy(update={"api_token": secrets.token_urlsafe(24)})
-        print(f"dumbdrone serve: the API listens beyond loopback; its token is {settings.api_token}\n"
-              f"  open http://{settings.http_host}:{settings.http_port}/#token={settings.api_token}",
+        print(f"dumbdrone serve: the API listens beyond loopback; its token is {settings.api_token} "
+              "(give one with --api-token or DUMBDRONE_API_TOKEN to keep it across starts)",
               file=sys.stderr, flush=True)
     if settings.allow_unauthenticated:
         print("dumbdrone serve: WARNING: --allow-unauthenticated: drones without a key are accepted "
               "and anyone can pose as one", file=sys.stderr, flush=True)
     return serve(settings, args.log_level)
+
+
+def console_link(settings: ServerSettings) -> str:
+    """The console's address as the operator opens it: where the browser reaches it, with the
+    token in the fragment (never sent to the server) when the API requires one."""
+    address = settings.console_address()
+    return f"{address}#token={settings.api_token}" if settings.api_token else address
 
 
 def _check_udp(settings: ServerSettings) -> str:
@@ -152,8 +159,8 @@ def serve(settings: ServerSettings, log_level: str = "warning") -> int:
     def ready(runtime: Runtime) -> None:
         quiet_garbage_collector()
         host, port = runtime.endpoint.local_address
-        print(f"dumbdrone serve: drones on udp {host}:{port}, "
-              f"API on http://{settings.http_host}:{settings.http_port}/", file=sys.stderr, flush=True)
+        print(f"dumbdrone serve: drones on udp {host}:{port}, console at {console_link(settings)}",
+              file=sys.stderr, flush=True)
 
     app = create_app(settings, request_shutdown, on_ready=ready)
     config = uvicorn.Config(app, host=settings.http_host, port=settings.http_port, log_level=log_level,

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import secrets
 from pathlib import Path
 
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from app.net.impairment import ImpairmentConfig
+
+#: A listener on every address is reached on the machine's own loopback.
+WILDCARD_HOSTS = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}
 
 
 class ServerSettings(BaseSettings):
@@ -51,12 +55,27 @@ class ServerSettings(BaseSettings):
     drone_keys: Path | None = None
     allow_unauthenticated: bool = False
     api_token: str | None = Field(None, min_length=16, max_length=256)
+    #: Who this server is, new at every start unless given (`dumbdrone up` gives the server it
+    #: starts one, and commands it only once ``GET /api/health`` answers with it).
+    instance_id: str = Field(default_factory=lambda: secrets.token_hex(8), min_length=1, max_length=64)
+    #: The console's address as the operator's browser reaches it (a container's published port,
+    #: say); by default the API's own address, the machine's loopback where the API binds every one.
+    console_url: str | None = Field(None, pattern=r"^https?://")
 
     @model_validator(mode="after")
     def _ports_differ(self) -> ServerSettings:
         if self.http_port and self.http_port == self.viser_port:
             raise ValueError("http_port and viser_port must differ")
         return self
+
+    def console_address(self) -> str:
+        """The console's address, without the token, ending in '/'."""
+        if self.console_url is not None:
+            return self.console_url.rstrip("/") + "/"
+        host = WILDCARD_HOSTS.get(self.http_host, self.http_host)
+        if ":" in host and not host.startswith("["):
+            host = f"[{host}]"
+        return f"http://{host}:{self.http_port}/"
 
     def impairment(self) -> ImpairmentConfig:
         return ImpairmentConfig.symmetric(self.latency_ms, self.jitter_ms, self.loss_pct)

@@ -15,6 +15,8 @@ router = APIRouter(prefix="/api", tags=["server"])
 
 @router.get("/health")
 async def health(runtime: RuntimeDep) -> dict[str, object]:
+    """Open to all (no token): whether the server is up, and who it is — ``instance_id`` is new at
+    every start, so a client can tell the server it started from another on the same port."""
     return {
         "status": "ok",
         "drones": len(runtime.engine.registry),
@@ -22,6 +24,8 @@ async def health(runtime: RuntimeDep) -> dict[str, object]:
         "udp_port": runtime.settings.udp_port,
         "control_hz": runtime.settings.control_hz,
         "api_token_required": runtime.settings.api_token is not None,
+        "instance_id": runtime.settings.instance_id,
+        "console_url": runtime.settings.console_address(),
     }
 
 
