@@ -1,4 +1,4 @@
-"""The `dumbdrone` command line: serve, sim, up, eval, bench, export, keys.
+"""The `dumbdrone` command line: serve, sim, up, eval, bench, export, keys, token.
 
 Each area registers its own subcommands (``register(subparsers, bench_targets)``), so this
 file only assembles them.

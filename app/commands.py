@@ -1,11 +1,11 @@
-"""The server side's subcommands: serve, up, eval, export, keys and `bench protocol|server`."""
+"""The server side's subcommands: serve, up, eval, export, keys, token and `bench protocol|server`."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from app import eval_cli, keys_cli, serve_cli, up_cli
+from app import eval_cli, keys_cli, serve_cli, token_cli, up_cli
 from app.bench import engine_cli, server_cli
 from app.cliutil import Subparsers, positive_float
 from app.recorder import export_cli
@@ -17,6 +17,7 @@ def register(subparsers: Subparsers, bench_targets: Subparsers) -> None:
     eval_cli.register(subparsers)
     export_cli.register(subparsers)
     keys_cli.register(subparsers)
+    token_cli.register(subparsers)
     protocol = bench_targets.add_parser("protocol", help="codec decodes/s and encodes/s")
     protocol.add_argument("--duration", type=positive_float, default=1.0,
                           help="seconds per measured operation (default 1)")
