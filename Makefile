@@ -1,11 +1,13 @@
 # The two set-up commands of the README: `make up` runs the demo, `make test` runs the whole suite.
 # Both create .venv when it is missing and install the project into it first.
+# `make up ARGS="--drones 8 --http-port 8001"` passes ARGS to `dumbdrone up` (DUMBDRONE_* variables
+# work too); `make token` writes the operator API's token to .env once (docker compose reads it).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: up test lint typecheck unit sanitize
+.PHONY: up token test lint typecheck unit sanitize
 
 $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch])
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,7 +16,10 @@ $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch
 	touch $(STAMP)
 
 up: $(STAMP)
-	$(BIN)/dumbdrone up
+	$(BIN)/dumbdrone up $(ARGS)
+
+token:
+	$(PYTHON) -m app.token_cli new --env .env
 
 lint: $(STAMP)
 	$(BIN)/ruff check protocol app sim web tests

@@ -12,7 +12,7 @@ import pytest
 from app.formation import assign_places, circle, least_cost_assignment
 from app.lockstep import LockstepHarness
 from app.settings import ServerSettings
-from app.up_cli import _clear_ids, formation, wait_until_clear
+from app.up_cli import Api, _clear_ids, formation, wait_until_clear
 from sim.lockstep import SimConfig
 
 Point = tuple[float, float]
@@ -98,5 +98,5 @@ def test_the_fleet_spreads_out_only_once_every_drone_is_clear_of_the_ground() ->
 
 def test_waiting_for_the_climb_gives_up_after_its_timeout_without_an_answer() -> None:
     started_s = time.monotonic()
-    assert not wait_until_clear("http://127.0.0.1:9", {1: 1.0}, 0.3)
+    assert not wait_until_clear(Api("http://127.0.0.1:9"), {1: 1.0}, 0.3)
     assert 0.3 <= time.monotonic() - started_s < 5.0
