@@ -30,6 +30,8 @@ BUILD_TIMEOUT_S = 1500
 UP_TIMEOUT_S = 180
 HEALTHY_TIMEOUT_S = 120
 FLYING_TIMEOUT_S = 60
+#: The pilot says where the console is once the fleet has climbed clear and spread out.
+PILOT_TIMEOUT_S = 30
 DOWN_LIMIT_S = 10.0
 DRONES = 4
 
@@ -72,13 +74,17 @@ class Compose:
         }
 
     def run(self, *args: str, timeout_s: float, check: bool = True) -> subprocess.CompletedProcess[str]:
+        """Run ``docker-compose ARGS``; its output and how long it took go to the log directory."""
         command = ["docker-compose", "-f", str(ROOT / "docker-compose.yml"), *args]
+        started_s = time.monotonic()
         try:
             done = subprocess.run(command, cwd=ROOT, env=self.env, capture_output=True, text=True,
                                   timeout=timeout_s, check=False)
         except subprocess.TimeoutExpired as exc:
             raise AssertionError(f"`docker-compose {' '.join(args)}` ran past {timeout_s:.0f} s") from exc
-        (self.log_dir / f"compose-{args[0]}.log").write_text(done.stdout + done.stderr)
+        with (self.log_dir / "compose.log").open("a") as log:
+            log.write(f"$ docker-compose {' '.join(args)}  # {time.monotonic() - started_s:.1f} s, "
+                      f"exit {done.returncode}\n{done.stdout}{done.stderr}\n")
         if check:
             assert done.returncode == 0, f"`docker-compose {' '.join(args)}` failed:\n{done.stderr[-3000:]}"
         return done
@@ -126,8 +132,12 @@ def test_compose_flies_the_demo_and_stops_quickly(compose: Compose) -> None:
     assert len(fleet) == DRONES
     assert "<html" in compose.get(compose.http, "/").lower()
     assert "<html" in compose.get(compose.view, "/").lower()
-    pilot = compose.run("logs", "--no-color", "pilot", timeout_s=30).stdout
-    assert f"console at http://127.0.0.1:{compose.http}/#token={compose.token}" in pilot
+    printed = f"console at http://127.0.0.1:{compose.http}/#token={compose.token}"
+
+    def pilot_said() -> bool:
+        return printed in compose.run("logs", "--no-color", "pilot", timeout_s=30).stdout
+
+    wait_for("the pilot's line with the console's address on the host", pilot_said, PILOT_TIMEOUT_S)
     started_s = time.monotonic()
     compose.run("down", "--timeout", "8", timeout_s=DOWN_LIMIT_S + 20)
     down_s = time.monotonic() - started_s
