@@ -1,12 +1,14 @@
 # The two set-up commands of the README: `make up` runs the demo, `make test` runs the whole suite.
 # Both create .venv when it is missing and install the project into it first; the install ends by
 # compiling the server's numba kernels into their cache, so no server or test compiles them again.
+# `make up ARGS="--drones 8 --http-port 8001"` passes ARGS to `dumbdrone up` (DUMBDRONE_* variables
+# work too); `make token` writes the operator API's token to .env once (docker compose reads it).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: up test lint typecheck unit sanitize
+.PHONY: up token test lint typecheck unit sanitize
 
 $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch])
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,7 +18,10 @@ $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch
 	touch $(STAMP)
 
 up: $(STAMP)
-	$(BIN)/dumbdrone up
+	$(BIN)/dumbdrone up $(ARGS)
+
+token:
+	$(PYTHON) -m app.token_cli new --env .env
 
 lint: $(STAMP)
 	$(BIN)/ruff check protocol app sim web tests
