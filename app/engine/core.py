@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
 from app.engine.group import ControlGroup, GroupTick
-from app.engine.ingest import NEEDS_FIRST, NEEDS_LOW_BATTERY, NEEDS_RESUME, ReportIntake
+from app.engine.ingest import NEEDS_FIRST, NEEDS_LOW_BATTERY, NEEDS_RESUME, ReportBatch, ReportIntake
 from app.engine.models import build_groups
 from app.engine.motorcodec import encode_motor_array
 from app.engine.recording import record_tick
@@ -62,6 +62,13 @@ class BatchTransport(Transport, Protocol):
 
     def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
                   now_s: float) -> None: ...
+
+
+class _OneDatagram(Protocol):
+    """How :meth:`Engine._take` hands on a datagram its kernel leaves to Python."""
+
+    def __call__(self, batch: ReportBatch, index: int, data: bytes, address: Address, now_s: float,
+                 refusal: AuthReason | None) -> None: ...
 
 
 @dataclass(slots=True)
@@ -138,36 +145,85 @@ class Engine(CommandMixin):
     def on_datagrams(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
         """:meth:`on_datagram` for each of a batch (the endpoint's read), in order: the reports that
         need nothing of Python in compiled calls over the whole batch (:mod:`app.engine.ingest`),
-        except where a flight recorder or drone keys are in play (each datagram is then recorded or
-        opened on its own)."""
-        intake = self._intake
-        batch = intake.parse(datagrams, senders) if self.auth is None and self.recorder is None else None
-        start, count = 0, len(datagrams)
-        while start < count:
-            if batch is not None:
-                start, handled, touched, stale = intake.take(batch, start, now_s)
-                self.counters.datagrams_in += handled
-                self.counters.stale += stale
-                if touched:
-                    self._heard(now_s)
-                    self._pending = self._pending or self.settings.control_on_report
-                if start == count:
-                    return
-            try:
-                self.on_datagram(datagrams[start], senders[start], now_s)
-            except Exception:
-                log.exception("engine failed on a datagram from %s", senders[start])
-            start += 1
+        each of the others on its own; a datagram the engine fails on costs only itself."""
+        self._take(datagrams, senders, now_s, self._guarded)
 
     def on_datagram(self, data: bytes, address: Address, now_s: float) -> None:
         """Handle one datagram from a drone; never raises on anything a peer can send."""
-        self.counters.datagrams_in += 1
-        drone = self.registry.by_address(address)
-        if self.auth is not None:
-            opened = self._authenticate(data, address, now_s)
-            if opened is None:
+        self._take([data], [address], now_s, self._one)
+
+    def _take(self, datagrams: list[bytes], senders: list[Address], now_s: float, one: _OneDatagram) -> None:
+        """Open the datagrams (drone keys) and take them, each registration's with those before it
+        (the key it binds seals the answers to it, as when each datagram is opened and handled in turn)."""
+        if self.auth is None:
+            self._take_opened(datagrams, datagrams, senders, None, now_s, one)
+            return
+        start, count = 0, len(datagrams)
+        while start < count:
+            stop, payloads, refused = self._open(datagrams, senders, start)
+            whole = start == 0 and stop == count
+            self._take_opened(datagrams if whole else datagrams[start:stop], payloads,
+                              senders if whole else senders[start:stop], refused, now_s, one)
+            start = stop
+
+    def _take_opened(self, datagrams: list[bytes], payloads: list[bytes], senders: list[Address],
+                     refused: dict[int, AuthReason] | None, now_s: float, one: _OneDatagram) -> None:
+        """Parse the payloads, apply the reports the intake's kernel takes alone (recorded as they
+        were applied) and hand each of the others to ``one``."""
+        intake = self._intake
+        batch = intake.parse(payloads, senders)
+        start, count = 0, len(payloads)
+        while start < count:
+            following, handled, touched, stale = intake.take(batch, start, now_s)
+            self.counters.datagrams_in += handled
+            self.counters.stale += stale
+            if touched:
+                self._heard(now_s)
+                self._pending = self._pending or self.settings.control_on_report
+                if self.recorder is not None:
+                    self._record(batch, start, following, now_s)
+            if following == count:
                 return
-            data = opened
+            refusal = refused.get(following) if refused else None
+            one(batch, following, payloads[following] if refusal is None else datagrams[following],
+                senders[following], now_s, refusal)
+            start = following + 1
+
+    def _open(self, datagrams: list[bytes], senders: list[Address], start: int
+              ) -> tuple[int, list[bytes], dict[int, AuthReason]]:
+        """Verify (HMAC, per datagram) from ``start`` up to the first registration: where it stopped,
+        the payloads (empty where refused) and why each refused one was (by index among them)."""
+        auth = cast(ServerAuth, self.auth)
+        inbound, payloads, refused = auth.inbound, [], {}
+        for index in range(start, len(datagrams)):
+            payload = inbound(datagrams[index], senders[index])
+            if payload is None:
+                refused[index - start] = cast(AuthReason, auth.last_reason)
+                payload = b""
+            payloads.append(payload)
+            if payload.startswith(b"N"):
+                return index + 1, payloads, refused
+        return len(datagrams), payloads, refused
+
+    def _guarded(self, batch: ReportBatch, index: int, data: bytes, address: Address, now_s: float,
+                 refusal: AuthReason | None) -> None:
+        try:
+            self._one(batch, index, data, address, now_s, refusal)
+        except Exception:
+            log.exception("engine failed on a datagram from %s", address)
+
+    def _one(self, batch: ReportBatch, index: int, data: bytes, address: Address, now_s: float,
+             refusal: AuthReason | None) -> None:
+        """A datagram the intake's kernel left to Python: ``data`` is its verified payload, or (with
+        a ``refusal``) the datagram that failed to open."""
+        self.counters.datagrams_in += 1
+        if refusal is not None:
+            self._refused(data, address, refusal, now_s)
+            return
+        drone = self.registry.by_address(address)
+        if drone is not None and batch.masks[index] >= 0:  # a canonical report, the common case
+            self._on_report(drone, batch, index, now_s)
+            return
         try:
             msg = decode(data)
         except DecodeError as exc:
@@ -176,8 +232,9 @@ class Engine(CommandMixin):
                 drone.link.malformed += 1
             log.debug("malformed datagram from %s: %s", address, exc)
             return
-        if type(msg) is SensorReport and drone is not None:  # the common case, first
-            self._on_report(drone, msg, now_s)
+        if type(msg) is SensorReport and drone is not None:
+            self._intake.rewrite(batch, index, msg)
+            self._on_report(drone, batch, index, now_s)
         elif isinstance(msg, Register):
             self._on_register(msg, address, now_s)
         elif drone is None:
@@ -190,14 +247,17 @@ class Engine(CommandMixin):
         else:
             self.counters.unexpected += 1
 
-    def _authenticate(self, data: bytes, address: Address, now_s: float) -> bytes | None:
-        """The verified payload, or None; a v2 drone registering without a key hears ``NO/auth``."""
-        assert self.auth is not None
-        opened = self.auth.inbound(data, address)
-        if opened is None and self.auth.last_reason is AuthReason.MISSING and data.startswith(b"N/"):
+    def _refused(self, data: bytes, address: Address, reason: AuthReason, now_s: float) -> None:
+        """A datagram that failed to open; a v2 drone registering without a key hears ``NO/auth``."""
+        if reason is AuthReason.MISSING and data.startswith(b"N/"):
             self.emit("rejected", None, now_s, f"{format_address(address)}: unauthenticated registration")
             self.transport.send(encode(Reject(RejectReason.AUTH)), address, None, now_s)
-        return opened
+
+    def _record(self, batch: ReportBatch, start: int, stop: int, now_s: float) -> None:
+        """Hand the recorder the reports from ``start`` to ``stop`` applied as fresh, as numbers."""
+        rows, flights = self._intake.fresh_flights(batch, start, stop)
+        if flights:
+            cast(Recorder, self.recorder).sensor_rows(flights, now_s, batch.numbers[rows])
 
     def _send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
         if self.auth is not None:
@@ -266,10 +326,11 @@ class Engine(CommandMixin):
             self.group(drone).sync_mode(drone)
             self.emit("resumed", drone, now_s)
 
-    def _on_report(self, drone: DroneRecord, report: SensorReport, now_s: float) -> None:
-        """The report intake's kernel on this report alone (:meth:`ReportIntake.apply_one`), then what
-        only Python does: resume a lost drone, record, the first report, a low battery."""
-        needs = self._intake.apply_one(self._group_index[drone.airframe], drone.slot, report, now_s)
+    def _on_report(self, drone: DroneRecord, batch: ReportBatch, index: int, now_s: float) -> None:
+        """The report intake's kernel on row ``index`` of ``batch`` alone
+        (:meth:`ReportIntake.apply_row`), then what only Python does: resume a lost drone, record,
+        the first report, a low battery."""
+        needs = self._intake.apply_row(batch, index, self._group_index[drone.airframe], drone.slot, now_s)
         if needs is None:
             self.counters.stale += 1
             return
@@ -277,7 +338,7 @@ class Engine(CommandMixin):
         if needs & NEEDS_RESUME:
             self._resume(drone, now_s)
         if self.recorder is not None and drone.flight_id is not None:
-            self.recorder.sensor(drone.flight_id, now_s, report)
+            self.recorder.sensor_rows([drone.flight_id], now_s, batch.numbers[index:index + 1])
         if needs & NEEDS_FIRST:
             self._first_report(drone, now_s)
         self._pending = self._pending or self.settings.control_on_report

@@ -11,9 +11,10 @@ the C parser read from a batch of datagrams in one call, into the arrays of one 
 It stops, before touching anything of it, at a datagram that needs Python — one from an unknown
 sender or of another group, one that is not a canonical report, a report of a lost drone, its
 first report, a low battery not yet handled — and returns its index: the engine handles that one
-(:meth:`~app.engine.core.Engine.on_datagram`, whose report path calls the same kernel on that
-report alone, :meth:`ReportIntake.apply_one`, and then does what only Python does) and calls
-again, so a drone's reports keep their order.
+(its report path calls the same kernel on that row alone, :meth:`ReportIntake.apply_row`, and
+then does what only Python does) and calls again, so a drone's reports keep their order. Per row
+it marks the reports it applied as fresh (:attr:`ReportBatch.fresh`): the rows the flight
+recorder takes as they are (:meth:`ReportIntake.fresh_flights`).
 """
 
 from __future__ import annotations
@@ -88,16 +89,18 @@ def _take_echo(ring_seq: IntArray, ring_s: FloatArray, floats: FloatArray, slot:
 
 
 @kernel
-def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start: int, group: int,
+def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start: int, stop: int, group: int,
                   now_s: float, low_battery_pct: float, stop_for_python: bool, on_report: bool,
-                  tally: IntArray, ints: IntArray, floats: FloatArray, readings: FloatArray,
-                  reading_s: FloatArray, answer: BoolArray, ring_seq: IntArray, ring_s: FloatArray,
-                  inbox_pending: BoolArray, inbox_rows: FloatArray, newest_seq: IntArray, geo: FloatArray,
-                  has_state: BoolArray, fresh: BoolArray, delay_s: FloatArray, jitter_s: FloatArray) -> int:
-    """Apply the reports from ``start`` while they are of ``group`` and (``stop_for_python``) need
-    nothing of Python; the index of the first one left (or the count). ``tally[NEEDS]`` tells what
-    the last one applied needs of Python."""
-    for index in range(start, numbers.shape[0]):
+                  tally: IntArray, fresh_rows: BoolArray, ints: IntArray, floats: FloatArray,
+                  readings: FloatArray, reading_s: FloatArray, answer: BoolArray, ring_seq: IntArray,
+                  ring_s: FloatArray, inbox_pending: BoolArray, inbox_rows: FloatArray, newest_seq: IntArray,
+                  geo: FloatArray, has_state: BoolArray, fresh: BoolArray, delay_s: FloatArray,
+                  jitter_s: FloatArray) -> int:
+    """Apply the reports from ``start`` (to ``stop``) while they are of ``group`` and
+    (``stop_for_python``) need nothing of Python; the index of the first one left (or ``stop``).
+    ``tally[NEEDS]`` tells what the last one applied needs of Python; ``fresh_rows`` whether each
+    one applied was fresh."""
+    for index in range(start, stop):
         route, mask, row = routes[index], masks[index], numbers[index]
         if route < 0 or route >> _GROUP_SHIFT != group or mask < 0:
             return index
@@ -107,7 +110,8 @@ def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start:
             return index
         tally[NEEDS] = needs
         tally[HANDLED] += 1
-        if row[SEQ] >= 0 and observe_seq(ints, slot, int(row[SEQ])) != FRESH:
+        fresh_rows[index] = row[SEQ] < 0 or observe_seq(ints, slot, int(row[SEQ])) == FRESH
+        if not fresh_rows[index]:
             ints[slot, LINK_STALE] += 1
             tally[STALE] += 1
             continue
@@ -124,20 +128,22 @@ def apply_reports(numbers: FloatArray, masks: IntArray, routes: IntArray, start:
         store_readings(ints, floats, readings, reading_s, slot, row, mask, row[BATTERY], now_s)
         if on_report:
             answer[slot] = True
-    return int(numbers.shape[0])
+    return stop
 
 
 @dataclass(slots=True)
 class ReportBatch:
-    """A batch's datagrams as numbers: per datagram its row, mask and route (−1: unknown sender)."""
+    """A batch's datagrams as numbers: per datagram its row, mask and route (−1: unknown sender),
+    and whether it was applied as a fresh report (set for the rows applied, only)."""
 
     numbers: FloatArray
     masks: IntArray
     routes: IntArray
+    fresh: BoolArray
 
 
 class ReportIntake:
-    """Reports into the arrays of the engine's groups: a batch at once, or one report."""
+    """Reports into the arrays of the engine's groups: a batch at once, or one report of it."""
 
     def __init__(self, groups: list[ControlGroup], low_battery_pct: float, on_report: bool) -> None:
         self._groups = groups
@@ -146,13 +152,9 @@ class ReportIntake:
         #: Each registered drone's route (its group's index and its slot), by address.
         self._routes: dict[Address, int] = {}
         self._tally = np.zeros(4, dtype=np.int64)
-        self._one = ReportBatch(np.empty((1, REPORT_WIDTH)), np.zeros(1, dtype=np.int64),
-                                np.zeros(1, dtype=np.int64))
-        #: Element views of the tally and of the one-report batch (a scalar read or write through
-        #: a memoryview costs a fraction of numpy's).
+        #: An element view of the tally (a scalar read or write through a memoryview costs a
+        #: fraction of numpy's).
         self._tally_view: memoryview[int] = self._tally.data
-        self._one_mask: memoryview[int] = self._one.masks.data
-        self._one_route: memoryview[int] = self._one.routes.data
 
     def route(self, address: Address, group: int, slot: int) -> None:
         """Reports from ``address`` go to ``slot`` of the ``group``-th group."""
@@ -161,8 +163,10 @@ class ReportIntake:
     def parse(self, datagrams: list[bytes], senders: list[Address]) -> ReportBatch:
         """The batch's numbers, in one call of the C parser, and its senders' routes."""
         count = len(datagrams)
+        routes = self._routes
         batch = ReportBatch(np.empty((count, REPORT_WIDTH)), np.empty(count, dtype=np.int64),
-                            np.array([self._routes.get(sender, -1) for sender in senders], dtype=np.int64))
+                            np.array([routes.get(sender, -1) for sender in senders], dtype=np.int64),
+                            np.empty(count, dtype=np.bool_))
         parse_reports(datagrams, 0, batch.numbers, batch.masks)
         return batch
 
@@ -174,7 +178,7 @@ class ReportIntake:
             route = int(batch.routes[start])
             if route < 0:
                 break
-            following = self._apply(batch, start, route >> _GROUP_SHIFT, float(now_s), True)
+            following = self._apply(batch, start, count, route >> _GROUP_SHIFT, float(now_s), True)
             if following == start:
                 break
             start = following
@@ -183,20 +187,37 @@ class ReportIntake:
         tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
         return taken
 
-    def apply_one(self, group: int, slot: int, report: SensorReport, now_s: float) -> int | None:
-        """Apply one decoded report to ``slot`` of the ``group``-th group (the engine's own path, which
-        counts it and does the rest): None where it was stale (or a duplicate), else what it needs of
-        Python (:data:`NEEDS_RESUME` …, or 0)."""
-        one, tally = self._one, self._tally_view
-        self._one_mask[0] = numbers_of(report, one.numbers[0])
-        self._one_route[0] = group << _GROUP_SHIFT | slot
-        self._apply(one, 0, group, float(now_s), False)
+    def rewrite(self, batch: ReportBatch, index: int, report: SensorReport) -> None:
+        """Row ``index`` of ``batch`` holds ``report``'s numbers (a report the C parser left to the
+        codec: not in its canonical form)."""
+        batch.masks[index] = numbers_of(report, batch.numbers[index])
+
+    def apply_row(self, batch: ReportBatch, index: int, group: int, slot: int, now_s: float) -> int | None:
+        """Apply row ``index`` of ``batch`` (a report) to ``slot`` of the ``group``-th group, whatever it
+        needs of Python (the engine's own path, which counts it and does the rest): None where it was
+        stale (or a duplicate), else what it needs of Python (:data:`NEEDS_RESUME` …, or 0)."""
+        tally = self._tally_view
+        batch.routes[index] = group << _GROUP_SHIFT | slot
+        self._apply(batch, index, index + 1, group, float(now_s), False)
         needs = tally[NEEDS] if tally[TOUCHED] else None
         tally[HANDLED] = tally[TOUCHED] = tally[STALE] = 0
         return needs
 
-    def _apply(self, batch: ReportBatch, start: int, group: int, now_s: float, stop_for_python: bool) -> int:
+    def fresh_flights(self, batch: ReportBatch, start: int, stop: int) -> tuple[IntArray, list[int]]:
+        """The rows from ``start`` to ``stop`` applied as fresh reports whose drone flies a recorded
+        flight, and those flights' ids."""
+        candidates = np.flatnonzero(batch.fresh[start:stop]) + start
+        groups, rows, flights = self._groups, [], []
+        for row, route in zip(candidates.tolist(), batch.routes[candidates].tolist(), strict=True):
+            drone = groups[route >> _GROUP_SHIFT].drones[route & _SLOT_MASK]
+            if drone is not None and drone.flight_id is not None:
+                rows.append(row)
+                flights.append(drone.flight_id)
+        return np.array(rows, dtype=np.int64), flights
+
+    def _apply(self, batch: ReportBatch, start: int, stop: int, group: int, now_s: float,
+               stop_for_python: bool) -> int:
         target = self._groups[group]
-        return int(apply_reports(batch.numbers, batch.masks, batch.routes, start, group, now_s,
+        return int(apply_reports(batch.numbers, batch.masks, batch.routes, start, stop, group, now_s,
                                  self._low_battery_pct, stop_for_python, self._on_report, self._tally,
-                                 *target.intake()))
+                                 batch.fresh, *target.intake()))

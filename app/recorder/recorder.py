@@ -145,6 +145,19 @@ class Recorder:
     def sensor(self, flight_id: int, t_s: float, report: SensorReport) -> None:
         self._put((rows.SENSOR, flight_id, t_s, report), 1, self._queue_max)
 
+    def sensor_rows(self, flight_ids: list[int], t_s: float, numbers: NDArray[np.float64]) -> None:
+        """Reports as the report intake holds them: row ``i`` of ``numbers``
+        (:mod:`protocol.reportnumbers`) is a report of flight ``flight_ids[i]``, recorded as
+        :meth:`sensor` records the decoded report. Converted on the writer thread; where the queue
+        has room for only some, the first ones are kept (as that many calls of :meth:`sensor` do)."""
+        count = len(flight_ids)
+        with self._lock:
+            room = 0 if self._closed else max(0, min(count, self._queue_max - self._pending))
+            self._dropped += count - room
+            if room:
+                self._buffer.append((rows.SENSOR_ROWS, room, flight_ids[:room], t_s, numbers[:room].copy()))
+                self._count_in(room)
+
     def control(self, flight_id: int, t_s: float, loop: str, setpoint: float, measurement: float,
                 error: float, p: float, i: float, d: float, output: float) -> None:
         item = (rows.CONTROL, flight_id, t_s, loop, setpoint, measurement, error, p, i, d, output)
@@ -172,9 +185,13 @@ class Recorder:
                 self._dropped += count
                 return
             self._buffer.append(item)
-            self._pending += count
-            if self._pending >= self._wake_at and not self._wake.is_set():
-                self._wake.set()
+            self._count_in(count)
+
+    def _count_in(self, count: int) -> None:
+        """Called with the lock held: ``count`` more rows wait (the writer woken when half full)."""
+        self._pending += count
+        if self._pending >= self._wake_at and not self._wake.is_set():
+            self._wake.set()
 
     def _append_always(self, item: rows.Item) -> None:
         """Called with the lock held."""

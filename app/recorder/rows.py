@@ -16,6 +16,7 @@ from typing import Any
 
 from app.recorder import schema
 from protocol import SensorReport
+from protocol.reportnumbers import BATTERY, REPORT_WIDTH, SENSOR_COLUMNS, SEQ
 
 log = logging.getLogger(__name__)
 
@@ -23,6 +24,7 @@ log = logging.getLogger(__name__)
 FLIGHT = "flight"
 END = "end"
 SENSOR = "sensor"
+SENSOR_ROWS = "sensor_rows"
 CONTROL = "control"
 CONTROL_BATCH = "control_batch"
 MOTORS = "motors"
@@ -31,13 +33,17 @@ EVENT = "event"
 Item = tuple[Any, ...]
 Row = tuple[Any, ...]
 
+_MANY_ROWS = frozenset((CONTROL_BATCH, SENSOR_ROWS))
 _NO_VECTOR: tuple[None, None, None] = (None, None, None)
+#: The report numbers' columns that are the sensor table's, in its order (gyro to rotation).
+_VALUES = slice(SENSOR_COLUMNS[0][0], REPORT_WIDTH)
 _BAD_INPUT = (TypeError, ValueError, AttributeError, IndexError, OverflowError, KeyError)
 
 
 def item_rows(item: Item) -> int:
-    """How many rows an item stands for: a control batch one per drone, anything else one."""
-    return int(item[1]) if item[0] == CONTROL_BATCH else 1
+    """How many rows an item stands for: a control batch one per drone, reports as rows of numbers
+    one per report, anything else one."""
+    return int(item[1]) if item[0] in _MANY_ROWS else 1
 
 
 def _opt_float(value: Any) -> float | None:
@@ -71,6 +77,20 @@ def sensor_row(flight_id: Any, t_s: Any, report: SensorReport) -> Row:
         _opt_float(report.baro_atm), lat, lon, gps_alt_m, *_vector(report.position_m),
         *_vector(report.rotation_rad), _opt_int(report.seq), _opt_int(report.battery_pct),
     )
+
+
+def numbers_rows(item: Item) -> list[Row]:
+    """Reports held as rows of numbers (:mod:`protocol.reportnumbers`) as :func:`sensor_row` writes
+    them decoded: an absent sensor's columns (NaN) are NULL, and so is an absent GPS altitude."""
+    _, count, flight_ids, t_s, numbers = item
+    if len(flight_ids) != count or numbers.shape != (count, REPORT_WIDTH):
+        raise ValueError(f"{len(flight_ids)} flights and {numbers.shape} numbers, expected {count} rows")
+    time_s = float(t_s)
+    return [
+        (operator.index(flight_id), time_s, *[None if value != value else value for value in row[_VALUES]],
+         None if row[SEQ] < 0 else int(row[SEQ]), None if row[BATTERY] < 0 else int(row[BATTERY]))
+        for flight_id, row in zip(flight_ids, numbers.tolist(), strict=True)
+    ]
 
 
 def motors_row(flight_id: Any, t_s: Any, seq: Any, motors_pct: Any) -> Row:
@@ -128,7 +148,9 @@ class Batch:
 
     def _add(self, item: Item) -> None:
         tag = item[0]
-        if tag == SENSOR:
+        if tag == SENSOR_ROWS:
+            self.sensor.extend(numbers_rows(item))
+        elif tag == SENSOR:
             self.sensor.append(sensor_row(item[1], item[2], item[3]))
         elif tag == CONTROL_BATCH:
             self.control.append(control_batch_rows(item))

@@ -109,18 +109,19 @@ def _period(stream: Stream, period: int, transport: LastCommands) -> list[tuple[
 
 
 def _run(batched: bool, on_report: bool) -> tuple[Engine, LastCommands, int]:
-    """The same stream through one engine; with ``batched``, in batches of random sizes."""
+    """The same stream through one engine; with ``batched``, in batches of random sizes. Also how
+    many datagrams the intake's kernel left to the engine's Python path."""
     transport = LastCommands()
     engine = Engine(ServerSettings(console=False, view=False, control_on_report=on_report), transport)
     stream, sizes = Stream(random.Random(5)), random.Random(6)
     by_engine = [0]
-    own_path = engine.on_datagram
+    own_path = engine._one
 
-    def counted(data: bytes, address: Address, now_s: float) -> None:
+    def counted(*args: Any) -> None:
         by_engine[0] += 1
-        own_path(data, address, now_s)
+        own_path(*args)
 
-    engine.on_datagram = counted  # type: ignore[method-assign]
+    engine._one = counted  # type: ignore[method-assign]
     for period in range(PERIODS):
         now_s = period * PERIOD_S
         due = _period(stream, period, transport)
@@ -165,7 +166,7 @@ def _same_groups(one: list[Any], other: list[Any]) -> bool:
 
 @pytest.mark.parametrize("on_report", [False, True])
 def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool) -> None:
-    one, one_sent, everything = _run(False, on_report)
+    one, one_sent, left_one = _run(False, on_report)
     batch, batch_sent, left = _run(True, on_report)
     drones = [_drone_state(drone) for drone in one.registry.drones()]
     assert drones == [_drone_state(drone) for drone in batch.registry.drones()]
@@ -178,8 +179,8 @@ def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool
     drones_now = one.registry.drones()
     assert sum(drone.rtt.smoothed_ms is not None for drone in drones_now) >= 6
     assert any(drone.low_battery for drone in drones_now)
-    # the batch path took most datagrams itself and left the rest to the engine's own path
-    assert everything == counters.datagrams_in and 0 < left < 0.25 * everything
+    # the kernel took most datagrams itself and left the rest to the engine's Python path, in both
+    assert left == left_one and 0 < left < 0.25 * counters.datagrams_in
 
 
 def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
@@ -189,10 +190,10 @@ def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
     reports = [encode(SensorReport(position_m=(0.0, 1.0, 0.0), seq=seq)) for seq in (1, 2, 3)]
     engine.on_datagrams([REGISTRATIONS[address], reports[0]], [address, address], 0.0)
 
-    def broken(data: bytes, address: Address, now_s: float) -> None:
+    def broken(*args: Any) -> None:
         raise RuntimeError("a bug")
 
-    engine.on_datagram = broken  # type: ignore[method-assign]
+    engine._one = broken  # type: ignore[method-assign]
     with caplog.at_level("ERROR"):  # the garbage between the reports is the engine path's, which fails
         engine.on_datagrams([reports[1], b"S?", reports[2]], [address] * 3, 0.01)
     drone = engine.registry.by_address(address)
