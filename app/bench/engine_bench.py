@@ -16,18 +16,24 @@ measured in one run, under the same load of the machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import subprocess
+import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from app.bench.builds import Build
 from app.bench.loadgen import hover_tail, report_datagram
 from app.cliutil import CliParser, non_negative_int, positive_float, positive_int
 from app.fleet.drone import Address
 from protocol import PROTOCOL_V2, Airframe, Register, encode
+
+if TYPE_CHECKING:
+    from app.recorder import Recorder
 
 WARMUP_S = 1.0
 #: The most one measurement's subprocess may take.
@@ -65,6 +71,10 @@ class EngineCost:
     lossy_drones: int = 0
     #: The build measured (its commit, :mod:`app.bench.builds`), set by the process that ran it.
     build: str = ""
+    #: Whether a flight recorder recorded the run (into a scratch file), and whether every drone
+    #: sealed its datagrams with its key (drone keys: each opened, each command sealed).
+    recorder: bool = False
+    keys: bool = False
 
 
 class _LastCommand:
@@ -81,17 +91,43 @@ class _LastCommand:
         self.last.update(zip(addresses, datagrams, strict=True))
 
 
+class _Sealing:
+    """With drone keys: each drone's key, its datagrams sealed with it (the registration naming it)."""
+
+    def __init__(self, drones: int, scratch: Path) -> None:
+        from protocol.auth import Authenticator, Direction, KeyStore
+
+        store = KeyStore.generate(drones)
+        self.path = scratch / "keys.json"
+        store.save(self.path)
+        self.links = [Authenticator(store.for_drone(index), Direction.UP, 1) for index in range(drones)]
+
+    def seal(self, index: int, datagram: bytes, register: bool = False) -> bytes:
+        return self.links[index].seal(datagram, with_key_id=register)
+
+
+def _payload(command: bytes | None) -> bytes | None:
+    """A command as its drone reads it (a sealed one's trailer cut off, unverified: the drone's cost)."""
+    if command is None:
+        return None
+    end = command.rfind(b"|")
+    return command if end < 0 else command[:end]
+
+
 class _Fleet:
     """The engine and its drones' report streams, advanced one control period at a time."""
 
     def __init__(self, drones: int, sensor_hz: float, control_hz: float, on_report: bool = False,
-                 lossy_drones: int = 0) -> None:
+                 lossy_drones: int = 0, recorder: Recorder | None = None, sealing: _Sealing | None = None
+                 ) -> None:
         from app.engine.core import Engine
         from app.settings import ServerSettings
 
         self.transport = _LastCommand()
-        settings = ServerSettings(max_drones=drones, console=False, view=False, control_on_report=on_report)
-        self.engine = Engine(settings, self.transport)
+        settings = ServerSettings(max_drones=drones, console=False, view=False, control_on_report=on_report,
+                                  drone_keys=sealing.path if sealing is not None else None)
+        self.engine = Engine(settings, self.transport, recorder)
+        self.sealing = sealing
         self.bursts = BURSTS_PER_PERIOD if on_report else 1
         self.step_s = 0.0
         self.steps = 0
@@ -105,8 +141,9 @@ class _Fleet:
         self.cursor = 0
         self.now_s = 0.0
         registration = encode(Register(PROTOCOL_V2, Airframe.QUAD, 4))
-        for address in self.addresses:
-            self.engine.on_datagram(registration, address, self.now_s)
+        for index, address in enumerate(self.addresses):
+            datagram = registration if sealing is None else sealing.seal(index, registration, register=True)
+            self.engine.on_datagram(datagram, address, self.now_s)
 
     def _reports(self) -> list[tuple[bytes, Address]]:
         """The reports due in the next period, round robin over the fleet."""
@@ -120,8 +157,9 @@ class _Fleet:
             if index < self.lossy_drones and self.seqs[index] % LOSSY_KEEP_EVERY:
                 continue  # lost on the way: the engine sees the gap in the sequence numbers
             address = self.addresses[index]
-            due.append((report_datagram(self.seqs[index], self.transport.last.get(address), self.tails[index],
-                                        HELD_MS), address))
+            report = report_datagram(self.seqs[index], _payload(self.transport.last.get(address)),
+                                     self.tails[index], HELD_MS)
+            due.append((report if self.sealing is None else self.sealing.seal(index, report), address))
         self.cursor = (self.cursor + count) % drones
         return due
 
@@ -160,15 +198,29 @@ class _Fleet:
 
 
 def measure_engine(drones: int, seconds: float, sensor_hz: float, control_hz: float,
-                   on_report: bool = False, shed: bool = False, lossy_drones: int = 0) -> EngineCost:
+                   on_report: bool = False, shed: bool = False, lossy_drones: int = 0,
+                   recorder: bool = False, keys: bool = False) -> EngineCost:
     """Run the engine for a warm-up and then ``seconds`` of simulated time, and time it (shedding
     load all along, if ``shed``: what an overloaded server's steps and ticks cost; with the first
-    ``lossy_drones`` drones on a lossy link)."""
-    from app.serve_cli import quiet_garbage_collector
+    ``lossy_drones`` drones on a lossy link; recording every flight into a scratch file, if
+    ``recorder``; every drone sealing its datagrams with its key, if ``keys``)."""
+    from app.recorder import Recorder
 
     if not 0 <= lossy_drones <= drones:
         raise ValueError(f"lossy_drones must be within 0..{drones}, got {lossy_drones}")
-    fleet = _Fleet(drones, sensor_hz, control_hz, on_report, lossy_drones)
+    with tempfile.TemporaryDirectory() as scratch:
+        sealing = _Sealing(drones, Path(scratch)) if keys else None
+        with Recorder(Path(scratch) / "flights.db") if recorder else contextlib.nullcontext() as recording:
+            fleet = _Fleet(drones, sensor_hz, control_hz, on_report, lossy_drones, recording, sealing)
+            cost = _measure(fleet, seconds, sensor_hz, control_hz, on_report, shed)
+    return replace(cost, recorder=recorder, keys=keys)
+
+
+def _measure(fleet: _Fleet, seconds: float, sensor_hz: float, control_hz: float, on_report: bool,
+             shed: bool) -> EngineCost:
+    from app.serve_cli import quiet_garbage_collector
+
+    drones, lossy_drones = len(fleet.addresses), fleet.lossy_drones
     fleet.engine.shedder.shedding = shed  # no control loop here to end it
     quiet_garbage_collector()  # as the server sets its collector once it is up
     fleet.run(WARMUP_S)
@@ -190,7 +242,8 @@ def measurement_arguments(args: argparse.Namespace, out: Path) -> list[str]:
     return ["--drones", str(args.drones), "--seconds", str(args.seconds), "--sensor-hz", str(args.sensor_hz),
             "--control-hz", str(args.control_hz), "--json", str(out),
             *(["--control-on-report"] if args.control_on_report else []), *(["--shed"] if args.shed else []),
-            "--lossy-drones", str(args.lossy_drones)]
+            "--lossy-drones", str(args.lossy_drones), *(["--recorder"] if args.recorder else []),
+            *(["--keys"] if args.keys else [])]
 
 
 def cost_from_json(text: str, build: str) -> EngineCost:
@@ -243,6 +296,10 @@ def add_arguments(cli: argparse.ArgumentParser) -> None:
     cli.add_argument("--lossy-drones", type=non_negative_int, default=0, metavar="K",
                      help=f"K of the drones on a lossy link: one report in {LOSSY_KEEP_EVERY} arrives, so "
                           "their readings grow almost a second old (default 0)")
+    cli.add_argument("--recorder", action="store_true",
+                     help="record every flight, as --db does, into a scratch file")
+    cli.add_argument("--keys", action="store_true",
+                     help="every drone seals its datagrams with its key, as with --drone-keys")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -250,7 +307,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.lossy_drones > args.drones:
         parser().error(f"--lossy-drones: at most the {args.drones} drones, got {args.lossy_drones}")
     cost = measure_engine(args.drones, args.seconds, args.sensor_hz, args.control_hz, args.control_on_report,
-                          args.shed, args.lossy_drones)
+                          args.shed, args.lossy_drones, args.recorder, args.keys)
     Path(args.json).write_text(json.dumps(asdict(cost)), encoding="utf-8")
     return 0
 

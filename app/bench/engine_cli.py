@@ -77,7 +77,8 @@ def _row(run: dict[str, object], width: int) -> str:
             f"{steps}"
             f"{run['tick_ms']:.2f} ms per tick, {run['core_pct']:.1f} % of a core "
             f"({run['sensor_hz']:g} Hz reports, {run['control_hz']:g} Hz ticks"
-            f"{', shedding load' if run.get('shed') else ''}{_lossy(run)})")
+            f"{', shedding load' if run.get('shed') else ''}{_lossy(run)}"
+            f"{', recording' if run.get('recorder') else ''}{', drone keys' if run.get('keys') else ''})")
 
 
 def _lossy(run: dict[str, object]) -> str:

@@ -55,6 +55,21 @@ def test_lossy_drones_reach_the_engine_one_report_in_eighteen() -> None:
         measure_engine(drones=4, seconds=0.1, sensor_hz=20.0, control_hz=50.0, lossy_drones=5)
 
 
+def test_with_a_recorder_and_with_keys_the_engine_still_controls_the_whole_fleet() -> None:
+    recorded = measure_engine(drones=20, seconds=0.3, sensor_hz=20.0, control_hz=50.0, recorder=True)
+    keyed = measure_engine(drones=20, seconds=0.3, sensor_hz=20.0, control_hz=50.0, keys=True)
+    assert recorded.recorder and not recorded.keys and keyed.keys and not keyed.recorder
+    # every drone registered (with its key), flew and was commanded at every tick
+    assert recorded.commands_per_tick == keyed.commands_per_tick == 20.0
+    assert recorded.report_us > 0.0 and keyed.report_us > 0.0
+
+
+def test_the_recorder_and_keys_reach_each_measurement() -> None:
+    args = engine_bench.parser().parse_args(["--json", "out.json", "--recorder", "--keys"])
+    arguments = engine_bench.measurement_arguments(args, Path("out.json"))
+    assert "--recorder" in arguments and "--keys" in arguments
+
+
 def test_more_lossy_drones_than_drones_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "engine", "--drones", "3", "--lossy-drones", "4"]) == EXIT_USAGE
     err = capsys.readouterr().err.strip()
@@ -129,7 +144,7 @@ def test_builds_alternate_and_the_best_of_each_gives_the_ratio(tmp_path: Path,
     monkeypatch.setattr(engine_bench.subprocess, "run", fake_run)
     ours, theirs = Build(tmp_path / "ours", "aaa1111"), Build(tmp_path / "theirs", "bbb2222")
     args = argparse.Namespace(drones=10, seconds=0.1, sensor_hz=20.0, control_hz=50.0,
-                              control_on_report=False, shed=False, lossy_drones=0)
+                              control_on_report=False, shed=False, lossy_drones=0, recorder=False, keys=False)
     runs = engine_bench.run_alternated(args, [ours, theirs], tmp_path, rounds=2)
     assert [path for path, _, _ in seen] == [str(ours.root), str(theirs.root)] * 2  # alternated
     assert all(path == cwd and drones == "10" for path, cwd, drones in seen)
