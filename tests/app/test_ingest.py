@@ -5,7 +5,9 @@ every branch of both."""
 from __future__ import annotations
 
 import random
+import sqlite3
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 
 from app.engine.core import Engine
 from app.fleet.drone import Address, DroneRecord
+from app.recorder import Recorder
 from app.settings import ServerSettings
 from protocol import Echo, MotorCommand, SensorReport, decode, encode
 
@@ -108,11 +111,13 @@ def _period(stream: Stream, period: int, transport: LastCommands) -> list[tuple[
     return due
 
 
-def _run(batched: bool, on_report: bool) -> tuple[Engine, LastCommands, int]:
+def _run(batched: bool, on_report: bool, recorder: Recorder | None = None
+         ) -> tuple[Engine, LastCommands, int]:
     """The same stream through one engine; with ``batched``, in batches of random sizes. Also how
     many datagrams the intake's kernel left to the engine's Python path."""
     transport = LastCommands()
-    engine = Engine(ServerSettings(console=False, view=False, control_on_report=on_report), transport)
+    settings = ServerSettings(console=False, view=False, control_on_report=on_report)
+    engine = Engine(settings, transport, recorder)
     stream, sizes = Stream(random.Random(5)), random.Random(6)
     by_engine = [0]
     own_path = engine._one
@@ -181,6 +186,32 @@ def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool
     assert any(drone.low_battery for drone in drones_now)
     # the kernel took most datagrams itself and left the rest to the engine's Python path, in both
     assert left == left_one and 0 < left < 0.25 * counters.datagrams_in
+
+
+def _recorded(path: Path) -> dict[str, list[tuple[Any, ...]]]:
+    conn = sqlite3.connect(path)
+    try:
+        return {table: conn.execute(f"SELECT * FROM {table} ORDER BY rowid").fetchall()  # noqa: S608
+                for table in ("flights", "sensor", "control", "motors", "events")}
+    finally:
+        conn.close()
+
+
+def test_batches_record_what_one_datagram_at_a_time_does(tmp_path: Path) -> None:
+    """The batch path hands the recorder the rows it applied; the engine's own path records each
+    report it takes: the same file, row for row, from the sensor reports to the events."""
+    files = []
+    for batched in (False, True):
+        path = tmp_path / f"batched-{batched}.db"
+        with Recorder(path) as recorder:
+            engine, _, _ = _run(batched, False, recorder)
+        assert recorder.dropped == 0
+        files.append(_recorded(path))
+    one, batch = files
+    assert one == batch
+    fresh = engine.counters.datagrams_in - engine.counters.stale - engine.counters.malformed
+    assert 0.8 * fresh < len(one["sensor"]) < fresh  # the stale and the strangers' are not recorded
+    assert len(one["flights"]) == len(REGISTRATIONS) + 1 and len(one["motors"]) > 1000
 
 
 def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
