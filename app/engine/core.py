@@ -171,8 +171,9 @@ class Engine(CommandMixin):
         """Parse the payloads, apply the reports the intake's kernel takes alone (recorded as they
         were applied) and hand each of the others to ``one``."""
         intake = self._intake
-        batch = intake.parse(payloads, senders)
-        start, count = 0, len(payloads)
+        count = len(payloads)
+        batch = intake.parse_one(payloads[0], senders[0]) if count == 1 else intake.parse(payloads, senders)
+        start = 0
         while start < count:
             following, handled, touched, stale = intake.take(batch, start, now_s)
             self.counters.datagrams_in += handled

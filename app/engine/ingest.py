@@ -152,9 +152,13 @@ class ReportIntake:
         #: Each registered drone's route (its group's index and its slot), by address.
         self._routes: dict[Address, int] = {}
         self._tally = np.zeros(4, dtype=np.int64)
-        #: An element view of the tally (a scalar read or write through a memoryview costs a
-        #: fraction of numpy's).
+        #: The batch :meth:`parse_one` fills, again and again.
+        self._one = ReportBatch(np.empty((1, REPORT_WIDTH)), np.empty(1, dtype=np.int64),
+                                np.empty(1, dtype=np.int64), np.empty(1, dtype=np.bool_))
+        #: Element views of the tally and of the one-datagram batch's route (a scalar read or write
+        #: through a memoryview costs a fraction of numpy's).
         self._tally_view: memoryview[int] = self._tally.data
+        self._one_route: memoryview[int] = self._one.routes.data
 
     def route(self, address: Address, group: int, slot: int) -> None:
         """Reports from ``address`` go to ``slot`` of the ``group``-th group."""
@@ -169,6 +173,13 @@ class ReportIntake:
                             np.empty(count, dtype=np.bool_))
         parse_reports(datagrams, 0, batch.numbers, batch.masks)
         return batch
+
+    def parse_one(self, datagram: bytes, sender: Address) -> ReportBatch:
+        """:meth:`parse` of one datagram, into the same batch each time (valid until the next call)."""
+        one = self._one
+        self._one_route[0] = self._routes.get(sender, -1)
+        parse_reports([datagram], 0, one.numbers, one.masks)
+        return one
 
     def take(self, batch: ReportBatch, start: int, now_s: float) -> tuple[int, int, int, int]:
         """Apply the batch's reports from ``start`` while none needs Python: the index of the first
