@@ -1,10 +1,11 @@
 """The flight recorder: every sensor report, control term and motor command, per flight, in SQLite.
 
 The engine calls :class:`Recorder` on its hot path. A call only appends a small tuple to an
-in-memory buffer under a lock (it never waits on the disk); a background writer thread
-owns the sqlite connection, takes the whole buffer at least every ``flush_interval_s`` (sooner
-when it is half full) and writes it in one transaction, ``executemany`` over pieces of
-``CHUNK_ROWS``. The buffer is bounded: past ``queue_max`` waiting rows an item is dropped and
+in-memory buffer under a lock (it never waits on the disk); sensor reports come as the report
+intake's rows of numbers, a batch at a time (:meth:`Recorder.sensor_rows`), and become rows on the
+writer thread (:mod:`app.recorder.rows`). That background writer thread owns the sqlite
+connection, takes the whole buffer at least every ``flush_interval_s`` (sooner when it is half
+full) and writes it in one transaction, ``executemany`` over pieces of ``CHUNK_ROWS``. The buffer is bounded: past ``queue_max`` waiting rows an item is dropped and
 counted in :attr:`Recorder.dropped`, so a slow disk never stalls control. Flight starts and ends
 are never dropped, so every row's flight exists.
 

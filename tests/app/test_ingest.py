@@ -230,3 +230,26 @@ def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
     drone = engine.registry.by_address(address)
     assert drone is not None and drone.inbound_seq.newest == 3 and drone.reports == 3
     assert "engine failed on a datagram" in caplog.text
+
+
+def test_a_report_out_of_canonical_order_is_applied_and_recorded_as_its_canonical_form(
+        tmp_path: Path) -> None:
+    """The C parser leaves a report with its fields in another order to the codec; the engine then
+    writes its row of numbers from the decoded report and goes on as for the canonical datagram."""
+    address, outcomes = V2_QUADS[0], []
+    for form in ("canonical", "reordered"):
+        path = tmp_path / f"{form}.db"
+        with Recorder(path) as recorder:
+            engine = Engine(ServerSettings(console=False, view=False), LastCommands(), recorder)
+            engine.on_datagram(REGISTRATIONS[address], address, 0.0)
+            for seq in (1, 2):
+                report = b"Sq%d:b80:T0/1.5/0" % seq if form == "canonical" else b"ST0/1.5/0:b80:q%d" % seq
+                left_to_the_codec = bool(engine._intake.parse([report], [address]).masks[0] < 0)
+                assert left_to_the_codec is (form == "reordered")
+                engine.on_datagrams([report, report], [address, address], 0.01 * seq)  # the second is stale
+        drone = engine.registry.by_address(address)
+        assert drone is not None
+        outcomes.append((_drone_state(drone), engine.counters, _recorded(path)["sensor"]))
+    assert outcomes[0] == outcomes[1]
+    state, counters, sensor = outcomes[0]
+    assert counters.stale == 2 and len(sensor) == 2 and sensor[1][-2:] == (2, 80)
