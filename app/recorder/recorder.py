@@ -5,9 +5,10 @@ in-memory buffer under a lock (it never waits on the disk); sensor reports come 
 intake's rows of numbers, a batch at a time (:meth:`Recorder.sensor_rows`), and become rows on the
 writer thread (:mod:`app.recorder.rows`). That background writer thread owns the sqlite
 connection, takes the whole buffer at least every ``flush_interval_s`` (sooner when it is half
-full) and writes it in one transaction, ``executemany`` over pieces of ``CHUNK_ROWS``. The buffer is bounded: past ``queue_max`` waiting rows an item is dropped and
-counted in :attr:`Recorder.dropped`, so a slow disk never stalls control. Flight starts and ends
-are never dropped, so every row's flight exists.
+full) and writes it in one transaction, ``executemany`` over pieces of ``CHUNK_ROWS``. The
+buffer is bounded: past ``queue_max`` waiting rows an item is dropped and counted in
+:attr:`Recorder.dropped`, so a slow disk never stalls control. Flight starts and ends are never
+dropped, so every row's flight exists.
 
 The file is in WAL mode with ``synchronous=NORMAL``: readers (:mod:`app.recorder.read`) never block
 the writer, and a killed server loses only what it had not committed, at most its last
