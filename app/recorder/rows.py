@@ -81,14 +81,15 @@ def sensor_row(flight_id: Any, t_s: Any, report: SensorReport) -> Row:
 
 def numbers_rows(item: Item) -> list[Row]:
     """Reports held as rows of numbers (:mod:`protocol.reportnumbers`) as :func:`sensor_row` writes
-    them decoded: an absent sensor's columns (NaN) are NULL, and so is an absent GPS altitude."""
+    them decoded: a sequence number or battery that is not there (−1) is NULL, and so is an absent
+    sensor's value (NaN, which SQLite stores as NULL), an absent GPS altitude included."""
     _, count, flight_ids, t_s, numbers = item
     if len(flight_ids) != count or numbers.shape != (count, REPORT_WIDTH):
         raise ValueError(f"{len(flight_ids)} flights and {numbers.shape} numbers, expected {count} rows")
     time_s = float(t_s)
     return [
-        (operator.index(flight_id), time_s, *[None if value != value else value for value in row[_VALUES]],
-         None if row[SEQ] < 0 else int(row[SEQ]), None if row[BATTERY] < 0 else int(row[BATTERY]))
+        (operator.index(flight_id), time_s, *row[_VALUES], None if row[SEQ] < 0 else int(row[SEQ]),
+         None if row[BATTERY] < 0 else int(row[BATTERY]))
         for flight_id, row in zip(flight_ids, numbers.tolist(), strict=True)
     ]
 
