@@ -14,6 +14,8 @@ from collections.abc import Iterable, Iterator
 from itertools import chain, repeat
 from typing import Any
 
+import numpy as np
+
 from app.recorder import schema
 from protocol import SensorReport
 from protocol.reportnumbers import BATTERY, REPORT_WIDTH, SENSOR_COLUMNS, SEQ
@@ -79,6 +81,12 @@ def sensor_row(flight_id: Any, t_s: Any, report: SensorReport) -> Row:
     )
 
 
+def _integers(numbers: Any, column: int) -> list[int]:
+    """A column of the numbers as Python ints."""
+    values: list[int] = numbers[:, column].astype(np.int64).tolist()
+    return values
+
+
 def numbers_rows(item: Item) -> list[Row]:
     """Reports held as rows of numbers (:mod:`protocol.reportnumbers`) as :func:`sensor_row` writes
     them decoded: a sequence number or battery that is not there (−1) is NULL, and so is an absent
@@ -87,11 +95,11 @@ def numbers_rows(item: Item) -> list[Row]:
     if len(flight_ids) != count or numbers.shape != (count, REPORT_WIDTH):
         raise ValueError(f"{len(flight_ids)} flights and {numbers.shape} numbers, expected {count} rows")
     time_s = float(t_s)
-    return [
-        (operator.index(flight_id), time_s, *row[_VALUES], None if row[SEQ] < 0 else int(row[SEQ]),
-         None if row[BATTERY] < 0 else int(row[BATTERY]))
-        for flight_id, row in zip(flight_ids, numbers.tolist(), strict=True)
-    ]
+    seqs, batteries = ([None if value < 0 else value for value in _integers(numbers, column)]
+                       for column in (SEQ, BATTERY))
+    values = numbers[:, _VALUES].tolist()
+    return [(operator.index(flight_id), time_s, *row, seq, battery)
+            for flight_id, row, seq, battery in zip(flight_ids, values, seqs, batteries, strict=True)]
 
 
 def motors_row(flight_id: Any, t_s: Any, seq: Any, motors_pct: Any) -> Row:
