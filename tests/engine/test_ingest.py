@@ -5,7 +5,9 @@ every branch of both."""
 from __future__ import annotations
 
 import random
+import sqlite3
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 
 from app.engine.core import Engine
 from app.fleet.drone import Address, DroneRecord
+from app.recorder import Recorder
 from app.settings import ServerSettings
 from protocol import Echo, MotorCommand, SensorReport, decode, encode
 
@@ -108,19 +111,22 @@ def _period(stream: Stream, period: int, transport: LastCommands) -> list[tuple[
     return due
 
 
-def _run(batched: bool, on_report: bool) -> tuple[Engine, LastCommands, int]:
-    """The same stream through one engine; with ``batched``, in batches of random sizes."""
+def _run(batched: bool, on_report: bool, recorder: Recorder | None = None
+         ) -> tuple[Engine, LastCommands, int]:
+    """The same stream through one engine; with ``batched``, in batches of random sizes. Also how
+    many datagrams the intake's kernel left to the engine's Python path."""
     transport = LastCommands()
-    engine = Engine(ServerSettings(console=False, view=False, control_on_report=on_report), transport)
+    settings = ServerSettings(console=False, view=False, control_on_report=on_report)
+    engine = Engine(settings, transport, recorder)
     stream, sizes = Stream(random.Random(5)), random.Random(6)
     by_engine = [0]
-    own_path = engine.on_datagram
+    own_path = engine._one
 
-    def counted(data: bytes, address: Address, now_s: float) -> None:
+    def counted(*args: Any) -> None:
         by_engine[0] += 1
-        own_path(data, address, now_s)
+        own_path(*args)
 
-    engine.on_datagram = counted  # type: ignore[method-assign]
+    engine._one = counted  # type: ignore[method-assign]
     for period in range(PERIODS):
         now_s = period * PERIOD_S
         due = _period(stream, period, transport)
@@ -165,7 +171,7 @@ def _same_groups(one: list[Any], other: list[Any]) -> bool:
 
 @pytest.mark.parametrize("on_report", [False, True])
 def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool) -> None:
-    one, one_sent, everything = _run(False, on_report)
+    one, one_sent, left_one = _run(False, on_report)
     batch, batch_sent, left = _run(True, on_report)
     drones = [_drone_state(drone) for drone in one.registry.drones()]
     assert drones == [_drone_state(drone) for drone in batch.registry.drones()]
@@ -178,8 +184,34 @@ def test_batches_leave_the_engine_as_one_datagram_at_a_time_does(on_report: bool
     drones_now = one.registry.drones()
     assert sum(drone.rtt.smoothed_ms is not None for drone in drones_now) >= 6
     assert any(drone.low_battery for drone in drones_now)
-    # the batch path took most datagrams itself and left the rest to the engine's own path
-    assert everything == counters.datagrams_in and 0 < left < 0.25 * everything
+    # the kernel took most datagrams itself and left the rest to the engine's Python path, in both
+    assert left == left_one and 0 < left < 0.25 * counters.datagrams_in
+
+
+def _recorded(path: Path) -> dict[str, list[tuple[Any, ...]]]:
+    conn = sqlite3.connect(path)
+    try:
+        return {table: conn.execute(f"SELECT * FROM {table} ORDER BY rowid").fetchall()  # noqa: S608
+                for table in ("flights", "sensor", "control", "motors", "events")}
+    finally:
+        conn.close()
+
+
+def test_batches_record_what_one_datagram_at_a_time_does(tmp_path: Path) -> None:
+    """The batch path hands the recorder the rows it applied; the engine's own path records each
+    report it takes: the same file, row for row, from the sensor reports to the events."""
+    files = []
+    for batched in (False, True):
+        path = tmp_path / f"batched-{batched}.db"
+        with Recorder(path) as recorder:
+            engine, _, _ = _run(batched, False, recorder)
+        assert recorder.dropped == 0
+        files.append(_recorded(path))
+    one, batch = files
+    assert one == batch
+    fresh = engine.counters.datagrams_in - engine.counters.stale - engine.counters.malformed
+    assert 0.8 * fresh < len(one["sensor"]) < fresh  # the stale and the strangers' are not recorded
+    assert len(one["flights"]) == len(REGISTRATIONS) + 1 and len(one["motors"]) > 1000
 
 
 def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
@@ -189,12 +221,35 @@ def test_a_datagram_the_engine_fails_on_does_not_cost_the_rest_of_its_batch(
     reports = [encode(SensorReport(position_m=(0.0, 1.0, 0.0), seq=seq)) for seq in (1, 2, 3)]
     engine.on_datagrams([REGISTRATIONS[address], reports[0]], [address, address], 0.0)
 
-    def broken(data: bytes, address: Address, now_s: float) -> None:
+    def broken(*args: Any) -> None:
         raise RuntimeError("a bug")
 
-    engine.on_datagram = broken  # type: ignore[method-assign]
+    engine._one = broken  # type: ignore[method-assign]
     with caplog.at_level("ERROR"):  # the garbage between the reports is the engine path's, which fails
         engine.on_datagrams([reports[1], b"S?", reports[2]], [address] * 3, 0.01)
     drone = engine.registry.by_address(address)
     assert drone is not None and drone.inbound_seq.newest == 3 and drone.reports == 3
     assert "engine failed on a datagram" in caplog.text
+
+
+def test_a_report_out_of_canonical_order_is_applied_and_recorded_as_its_canonical_form(
+        tmp_path: Path) -> None:
+    """The C parser leaves a report with its fields in another order to the codec; the engine then
+    writes its row of numbers from the decoded report and goes on as for the canonical datagram."""
+    address, outcomes = V2_QUADS[0], []
+    for form in ("canonical", "reordered"):
+        path = tmp_path / f"{form}.db"
+        with Recorder(path) as recorder:
+            engine = Engine(ServerSettings(console=False, view=False), LastCommands(), recorder)
+            engine.on_datagram(REGISTRATIONS[address], address, 0.0)
+            for seq in (1, 2):
+                report = b"Sq%d:b80:T0/1.5/0" % seq if form == "canonical" else b"ST0/1.5/0:b80:q%d" % seq
+                left_to_the_codec = bool(engine._intake.parse([report], [address]).masks[0] < 0)
+                assert left_to_the_codec is (form == "reordered")
+                engine.on_datagrams([report, report], [address, address], 0.01 * seq)  # the second is stale
+        drone = engine.registry.by_address(address)
+        assert drone is not None
+        outcomes.append((_drone_state(drone), engine.counters, _recorded(path)["sensor"]))
+    assert outcomes[0] == outcomes[1]
+    state, counters, sensor = outcomes[0]
+    assert counters.stale == 2 and len(sensor) == 2 and sensor[1][-2:] == (2, 80)
