@@ -11,24 +11,22 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Protocol, cast, runtime_checkable
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.commands import CommandMixin
 from app.engine.fleetevents import FleetEvent
-from app.engine.group import ControlGroup, GroupTick
+from app.engine.group import ControlGroup
 from app.engine.ingest import NEEDS_FIRST, NEEDS_LOW_BATTERY, NEEDS_RESUME, ReportBatch, ReportIntake
 from app.engine.models import build_groups
-from app.engine.motorcodec import encode_motor_array
+from app.engine.outbox import EngineCounters, Outbox, Transport
 from app.engine.recording import record_tick
 from app.engine.shedding import LoadShedder
 from app.engine.snapshot import DroneSnapshot, drone_snapshot
 from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, TransitionError, next_mode
-from app.fleet.outbound import NO_SEQ
 from app.fleet.registry import Registry
 from app.recorder import Recorder
 from app.settings import ServerSettings
@@ -39,7 +37,6 @@ from protocol import (
     DecodeError,
     Disconnect,
     LowBattery,
-    MotorCommand,
     Register,
     Reject,
     RejectReason,
@@ -52,35 +49,11 @@ from protocol.auth import AuthReason, KeyStore, ServerAuth
 log = logging.getLogger(__name__)
 
 
-class Transport(Protocol):
-    def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None: ...
-
-
-@runtime_checkable
-class BatchTransport(Transport, Protocol):
-    """A transport that also sends a tick's commands in one call (the real endpoint does)."""
-
-    def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
-                  now_s: float) -> None: ...
-
-
 class _OneDatagram(Protocol):
     """How :meth:`Engine._take` hands on a datagram its kernel leaves to Python."""
 
     def __call__(self, batch: ReportBatch, index: int, data: bytes, address: Address, now_s: float,
                  refusal: AuthReason | None) -> None: ...
-
-
-@dataclass(slots=True)
-class EngineCounters:
-    datagrams_in: int = 0
-    malformed: int = 0
-    unexpected: int = 0
-    stale: int = 0
-    ticks: int = 0
-    #: Compute-on-report mode: the steps that answered reports (each one or more drones).
-    report_steps: int = 0
-    commands_out: int = 0
 
 
 class Engine(CommandMixin):
@@ -94,9 +67,6 @@ class Engine(CommandMixin):
     ) -> None:
         self.settings = settings
         self.transport = transport
-        #: Whether the transport sends a tick in one call (an ``isinstance`` of a runtime-checkable
-        #: protocol walks the protocol's members: judged once, not per tick or report-driven step).
-        self._batch_transport = isinstance(transport, BatchTransport)
         self.recorder = recorder
         self.registry = Registry(settings.max_drones)
         self.groups: dict[Airframe, ControlGroup] = build_groups(settings.max_drones)
@@ -121,6 +91,7 @@ class Engine(CommandMixin):
             if settings.allow_unauthenticated:
                 log.warning("UNAUTHENTICATED MODE: drones without a key may register and be commanded; "
                             "anyone who can reach the UDP port can pose as such a drone")
+        self._outbox = Outbox(transport, self.auth, recorder, self.counters)
 
     def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
         self._listeners.append(listener)
@@ -432,51 +403,6 @@ class Engine(CommandMixin):
             drone = group.drones[slot]
             if drone is not None:
                 self._event(drone, Event.TOUCHDOWN, now_s)
-        self._send_all(group, result, now_s)
+        self._outbox.send_tick(group, result, now_s)
         if self.recorder is not None and result.output is not None:
             record_tick(self.recorder, group, result, now_s)
-
-    def _send_all(self, group: ControlGroup, result: GroupTick, now_s: float) -> None:
-        """Send every row's command. All rows are encoded at once (:func:`encode_motor_array`, the
-        bytes ``encode(MotorCommand(...))`` writes); a row it leaves out is encoded alone, so a bad
-        value still raises :class:`~protocol.EncodeError` (before anything of the tick is sent). The
-        group's :class:`~app.fleet.outbound.OutboundLog` numbers and logs them all at once."""
-        slots, motors_pct, outbound = result.slots, result.motors_pct, group.outbound
-        seqs = outbound.next_seqs(slots)
-        encoded = encode_motor_array(motors_pct, seqs)
-        if None in encoded:
-            encoded = _encode_leftovers(encoded, motors_pct, seqs)
-        outbound.record(slots, seqs, motors_pct, now_s)
-        # Only attached slots are controlled or idle (release clears both masks): no row is empty.
-        slot_list: list[int] = slots.tolist()
-        self.counters.commands_out += len(slot_list)
-        if self.recorder is not None:
-            for slot, row in zip(slot_list, motors_pct.tolist(), strict=True):
-                drone = cast(DroneRecord, group.drones[slot])
-                if drone.flight_id is not None:
-                    self.recorder.motors(drone.flight_id, now_s, drone.command_seq, tuple(row))
-        addresses, ids = group.routes(slot_list)
-        self._dispatch(cast(list[bytes], encoded), addresses, ids, now_s)
-
-    def _dispatch(self, datagrams: list[bytes], addresses: list[Address], ids: list[int],
-                  now_s: float) -> None:
-        """Seal (authenticated mode) and hand a tick's commands to the transport, in one call if it can."""
-        if self.auth is not None:
-            seal = self.auth.outbound
-            datagrams = [seal(datagram, to) for datagram, to in zip(datagrams, addresses, strict=True)]
-        if self._batch_transport:
-            cast(BatchTransport, self.transport).send_many(datagrams, addresses, ids, now_s)
-            return
-        send = self.transport.send
-        for datagram, address, drone_id in zip(datagrams, addresses, ids, strict=True):
-            send(datagram, address, drone_id, now_s)
-
-
-def _encode_leftovers(datagrams: list[bytes | None], motors_pct: NDArray[np.float64],
-                      seqs: NDArray[np.int64]) -> list[bytes | None]:
-    """Encode the rows the batch encoder left out with the codec itself (which raises on a bad value)."""
-    return [
-        datagram if datagram is not None else encode(MotorCommand(
-            tuple(motors_pct[row].tolist()), seq=None if seqs[row] == NO_SEQ else int(seqs[row])))
-        for row, datagram in enumerate(datagrams)
-    ]
