@@ -1,4 +1,4 @@
-/* A tick's motor commands written at once (protocol/fastpath.py, app/engine/group.py).
+/* A tick's motor commands written at once (protocol/canonical.py, app/engine/group.py).
  *
  * encode_motor_rows gives, per row of motor values, the bytes protocol.encode writes for that
  * MotorCommand (SPEC.md §3), by the same arithmetic as app.engine.group's numpy encoder: a value

@@ -1,7 +1,7 @@
 /* The sensor-report parser (SPEC.md §2): a canonical report — fields in the canonical order (q, e,
  * b, then the sensors in the table's order) — to numbers, with public API only.
  *
- * report_values(data) gives a report's values for protocol/fastpath.py to build its SensorReport
+ * report_values(data) gives a report's values for protocol/canonical.py to build its SensorReport
  * from, or None for anything else: the caller then tries the Python paths, which decide, and name
  * the error. parse_reports() writes a batch's rows of numbers (protocol/reportnumbers.py's layout)
  * for the server's report intake. Neither raises on a peer's bytes. The sensor table and the

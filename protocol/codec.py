@@ -3,7 +3,7 @@
 ``decode`` raises only :class:`DecodeError`, whatever a peer sends. ``encode`` raises
 :class:`EncodeError` for a local bug (a value out of range, a datagram over the size limit).
 
-Decoding has two paths. :mod:`protocol.fastpath` decodes a sensor report or a motor command
+Decoding has two paths. :mod:`protocol.canonical` decodes a sensor report or a motor command
 written in the canonical field order with a handful of C-level calls (a report in another
 order is sorted into it first; a canonical report is first read to numbers by the C parser,
 ``protocol/_speedups.c``, where the install built it, and its report built from them); anything
@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import re
 
-from protocol.encoding import encode, format_number
-from protocol.errors import DecodeError
-from protocol.fastpath import (
+from protocol.canonical import (
     compiled_report_decoder,
     decode_motors_fast,
     decode_report_fast,
     decode_report_reordered,
 )
+from protocol.encoding import encode, format_number
+from protocol.errors import DecodeError
 from protocol.limits import (
     AUTH_RESERVE_BYTES,
     MAX_BATTERY_PCT,

@@ -17,7 +17,7 @@ import math
 import operator
 from typing import Any
 
-from protocol.fastpath import decode_report_fast, report_parser
+from protocol.canonical import decode_report_fast, report_parser
 from protocol.limits import MAX_DATAGRAM_BYTES
 from protocol.messages import SensorReport
 from protocol.sensors import SENSORS

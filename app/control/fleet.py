@@ -104,7 +104,7 @@ class ControlOutput:
 
 class _LoopTermsDraft:
     """:class:`LoopTerms`' slots, not frozen: filled, then given its real class (as the drafts of
-    :mod:`protocol.fastpath`; a frozen dataclass's ``__init__`` sets each field through
+    :mod:`protocol.canonical`; a frozen dataclass's ``__init__`` sets each field through
     ``object.__setattr__``, twice the cost, and :attr:`ControlOutput.loops` makes a dozen)."""
 
     __slots__ = LoopTerms.__slots__

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.fleet.outbound import NO_SEQ
-from protocol.fastpath import compiled_motor_encoder
+from protocol.canonical import compiled_motor_encoder
 from protocol.limits import MAX_SEQ
 
 #: A product this close to a half is left to the exact reference encoder (x·10⁴ is within 1.2e-10

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from app.bench.protocol_bench import FULL_REPORT, MOTORS, bench_dict, reordered, run_protocol_bench
 from protocol import decode, encode
-from protocol.fastpath import decode_report_fast
+from protocol.canonical import decode_report_fast
 
 
 def test_bench_datagrams_take_the_paths_they_name() -> None:

@@ -32,8 +32,8 @@ from protocol import (
     format_number,
     quantize,
 )
+from protocol.canonical import decode_motors_fast, decode_report_fast
 from protocol.codec import decode_general
-from protocol.fastpath import decode_motors_fast, decode_report_fast
 
 FULL = SensorReport(
     gyro_rad_s=(0.0123, -0.0456, 0.0789),

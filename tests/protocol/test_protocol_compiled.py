@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol import MAX_DATAGRAM_BYTES, DecodeError, SensorReport, encode, reportnumbers
+from protocol.canonical import compiled_report_decoder, decode_report_fast, report_parser
 from protocol.codec import decode_general
-from protocol.fastpath import compiled_report_decoder, decode_report_fast, report_parser
 from protocol.reportnumbers import NOT_A_REPORT, REPORT_WIDTH, numbers_of, parse_reports
 from tests.protocol.strategies import sensor_reports
 from tests.protocol.test_protocol_fuzz import _mutate, _seeds

@@ -1,4 +1,4 @@
-"""The decoder's fast path: canonical sensor reports and motor commands in a few C-level calls.
+"""Canonical datagrams decoded in a few calls: sensor reports and motor commands in the encoder's order.
 
 Where the install built it, a canonical report is read by the C parser (``protocol/_speedups.c``,
 :func:`report_parser`) to its values, and its :class:`SensorReport` is built from them here
