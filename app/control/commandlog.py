@@ -63,12 +63,26 @@ class CommandLog:
     def record(self, slots: Slots, sent_at_s: float, motors_pct: FloatArray) -> None:
         """The commands ``motors_pct`` (n, motors; percent, label order) sent to ``slots`` at
         ``sent_at_s``; a slot named twice logs both, the later one newest."""
-        if not sent_at_s >= self._latest_sent_s:
-            self.in_order = False
-        self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
+        self.note_sent(sent_at_s)
         record_commands(self.sent_at_s, self.wrench, self.heads, np.ascontiguousarray(slots, dtype=np.intp),
                         np.ascontiguousarray(motors_pct, dtype=np.float64), self._allocation,
                         self._max_thrust_n, self._curve_k, float(sent_at_s))
+
+    def note_sent(self, sent_at_s: float) -> None:
+        """Commands were logged as sent at ``sent_at_s`` (by :meth:`record`, or by a kernel that
+        called :func:`record_commands` itself): whether the rings are still in time order."""
+        if not sent_at_s >= self._latest_sent_s:
+            self.in_order = False
+        self._latest_sent_s = max(self._latest_sent_s, sent_at_s)
+
+    def ring(self) -> tuple[FloatArray, FloatArray, Slots, bool]:
+        """The rings as :func:`record_commands` and the replay take them: sent at, wrench, heads,
+        and whether they are in time order (renewed as the log grows)."""
+        return self.sent_at_s, self.wrench, self.heads, self.in_order
+
+    def mixer(self) -> tuple[FloatArray, float, float]:
+        """The allocation, max thrust per motor and thrust curve :func:`record_commands` takes."""
+        return self._allocation, self._max_thrust_n, self._curve_k
 
 
 @kernel

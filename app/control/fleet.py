@@ -213,6 +213,11 @@ class FleetController:
         control(self._arrays, self._constants(), batch, delay_s is not None, out)
         return ControlOutput(*out)
 
+    def cascade(self) -> tuple[Any, tuple[float, ...]]:
+        """The arrays and the constants :func:`app.control.cascade.control` takes (for a kernel
+        that flies the cascade itself; the arrays are renewed as the controller grows)."""
+        return self._arrays, self._constants()
+
     def _every_row(self, count: int) -> NDArray[np.bool_]:
         """``count`` True values (motors on in every row): a slice of a kept array, not a new one
         each call (a report-driven step controls a few drones, and ``np.ones`` is not cheap)."""

@@ -14,6 +14,7 @@ would tilt the prediction.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,6 +101,15 @@ class Predictor:
             read_at_s = now_s - (age_s + rtt_s)
             rates = self._observer.rates(slots, rates, now_s - age_s, read_at_s, times[0], self._carry)
         return self._replay(slots, reading, rates, times[1], times[2])
+
+    def replay_arrays(self) -> tuple[Any, ...]:
+        """What a kernel that predicts and logs itself takes (see :mod:`app.engine.controlstep`):
+        the command log's rings and whether they are in order, the replay's model, the longest
+        horizon, the horizon past which :meth:`predict` blends the gyro's rates (inf: never), and
+        the mixer's numbers the log records the commands' wrenches with."""
+        blend_from_s = math.inf if self._observer is None else self._observer.settings.knee_s
+        return (*self.commands.ring(), self._constants, self.max_horizon_s, blend_from_s,
+                *self.commands.mixer())
 
     def extrapolate(self, state: StateBatch, delay_s: FloatArray) -> StateBatch:
         """:func:`predict_state` (the engine's prediction while it sheds load)."""

@@ -16,10 +16,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.control.cascade import LOOP_COUNT, TERM_COUNT
 from app.control.estimator import FleetEstimator
 from app.control.fleet import ControlOutput, FleetController, StateBatch
 from app.control.predictor import Predictor
-from app.engine.stepinputs import SlotArrays, StepInputs, gather_step_inputs, step_rules
+from app.engine.controlstep import FROM_PREDICTION, GATHERED, NOTHING, control_step
+from app.engine.stepinputs import SlotArrays, StepInputs, gather_inputs, input_buffers, inputs_of, step_rules
 from app.fleet.drone import Address, DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, IDLE, Mode
 from app.fleet.outbound import OutboundLog
@@ -221,22 +223,15 @@ class ControlGroup:
             due, idle = self._due(now_s, skip_answered)
         else:
             due, idle = only, np.zeros(0, dtype=np.intp)
-        inputs = gather_step_inputs(due, now_s, compensate, landing_speed_m_s, self._slot_arrays(),
-                                    self.estimator.folded(), self._rules)
-        controlled = inputs.controlled
-        output: ControlOutput | None = None
-        state: StateBatch | None = None
-        touchdowns: tuple[int, ...] = ()
-        if controlled.size:
-            output, state = self._control(inputs, now_s)
-            touchdowns = self._touchdowns(controlled, state) if inputs.landing else ()
+        output, state, controlled, landing = self._step(due, now_s, compensate, landing_speed_m_s)
+        touchdowns = self._touchdowns(controlled, state) if landing and state is not None else ()
         motors_ctrl = output.motors_pct if output is not None else np.zeros((0, self.motor_count))
         if idle.size:
             slots = np.concatenate([controlled, idle]).astype(np.intp)
             motors = np.vstack([motors_ctrl, np.zeros((idle.size, self.motor_count))])
+            self.fresh[idle] = False
         else:  # a report-driven step: only controlled drones
             slots, motors = controlled, motors_ctrl
-        self.fresh[slots] = False
         return GroupTick(slots, motors, output, state, controlled, touchdowns)
 
     def _due(self, now_s: float, skip_answered: bool) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -265,6 +260,41 @@ class ControlGroup:
                             self.target_pitch_rad, self.target_roll_rad, self.hold_position)
         self._step_arrays = (self.capacity, arrays)
         return arrays
+
+    def _step(self, due: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float
+              ) -> tuple[ControlOutput | None, StateBatch | None, NDArray[np.intp], bool]:
+        """Control the drones of ``due`` that are controlled and have a state (their fresh flags
+        cleared): the output, the state it was computed from, those drones' slots, and whether
+        one of them is landing. One kernel call (:func:`~app.engine.controlstep.control_step`)
+        unless shedding or the prediction needs the predictor's own (:meth:`_control`)."""
+        slots = np.ascontiguousarray(due, dtype=np.intp)
+        rows = slots.size
+        inputs = input_buffers(rows)
+        if self.shed:
+            count, landing = gather_inputs(slots, float(now_s), compensate, float(landing_speed_m_s),
+                                           *self._slot_arrays(), self.estimator.folded(), *inputs,
+                                           self._rules)
+            done = GATHERED if count else NOTHING
+        else:
+            buffers = (*inputs, np.empty((3, rows)), np.empty((4, rows, 3)))
+            out = (np.empty((rows, self.motor_count)), np.empty(rows, dtype=np.bool_),
+                   np.empty((LOOP_COUNT, TERM_COUNT, rows)))
+            count, landing, done = control_step(
+                slots, float(now_s), compensate, float(landing_speed_m_s), self._slot_arrays(),
+                self.estimator.folded(), self._rules, self.fresh, buffers, self.predictor.replay_arrays(),
+                self.controller.cascade(), out)
+        if done == NOTHING:
+            return None, None, inputs[3][:0], False
+        if done == GATHERED:
+            step = inputs_of(inputs, count, landing, compensate)
+            self.fresh[step.controlled] = False
+            return (*self._control(step, now_s), step.controlled, step.landing)
+        self.predictor.commands.note_sent(now_s)
+        vectors = buffers[5 if done == FROM_PREDICTION else 0]
+        state = StateBatch(*(vectors[index, :count] for index in range(4)))
+        if count < rows:
+            out = (out[0][:count], out[1][:count], np.ascontiguousarray(out[2][:, :, :count]))
+        return ControlOutput(*out), state, inputs[3][:count], landing > 0
 
     def _control(self, inputs: StepInputs, now_s: float) -> tuple[ControlOutput, StateBatch]:
         """Predict (extrapolate, while shedding; neither without compensation: the reading is then

@@ -88,12 +88,25 @@ def gather_step_inputs(only: NDArray[np.intp], now_s: float, compensate: bool, l
     kept slot's last tick set to ``now_s``; ``estimate`` is the estimator's folded state (its first
     13 columns the reading), ``rules`` those of :func:`step_rules`."""
     slots = np.ascontiguousarray(only, dtype=np.intp)
-    rows = slots.size
-    vectors, scalars = np.empty((_VECTORS, rows, 3)), np.empty((_SCALARS, rows))
-    hold, kept = np.empty(rows, dtype=np.bool_), np.empty(rows, dtype=np.intp)
-    count, landing = _gather(slots, float(now_s), compensate, float(landing_speed_m_s), *arrays, estimate,
-                             vectors, scalars, hold, kept, rules)
-    if count < rows:
+    buffers = input_buffers(slots.size)
+    count, landing = gather_inputs(slots, float(now_s), compensate, float(landing_speed_m_s), *arrays,
+                                   estimate, *buffers, rules)
+    return inputs_of(buffers, count, landing, compensate)
+
+
+def input_buffers(rows: int) -> tuple[FloatArray, FloatArray, BoolArray, NDArray[np.intp]]:
+    """What :func:`gather_inputs` writes for a step of at most ``rows`` drones: the vectors (the
+    reading's four and the target position), the scalars, the hold flags and the kept slots."""
+    return (np.empty((_VECTORS, rows, 3)), np.empty((_SCALARS, rows)), np.empty(rows, dtype=np.bool_),
+            np.empty(rows, dtype=np.intp))
+
+
+def inputs_of(buffers: tuple[FloatArray, FloatArray, BoolArray, NDArray[np.intp]], count: int, landing: int,
+              compensate: bool) -> StepInputs:
+    """The step inputs of the first ``count`` rows of ``buffers`` (:func:`input_buffers`, as
+    :func:`gather_inputs` filled them)."""
+    vectors, scalars, hold, kept = buffers
+    if count < kept.size:
         vectors, scalars, hold, kept = vectors[:, :count], scalars[:, :count], hold[:count], kept[:count]
     dt, age, rtt, delay, yaw, pitch, roll = scalars
     return StepInputs(kept, dt, StateBatch(vectors[0], vectors[1], vectors[2], vectors[3]), age, rtt,
@@ -102,12 +115,13 @@ def gather_step_inputs(only: NDArray[np.intp], now_s: float, compensate: bool, l
 
 
 @kernel
-def _gather(only: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float,
-            controlled: BoolArray, has_state: BoolArray, descending: BoolArray, last_tick_s: FloatArray,
-            ground_m: FloatArray, delay_s: FloatArray, jitter_s: FloatArray, target_position_m: FloatArray,
-            target_yaw_rad: FloatArray, target_pitch_rad: FloatArray, target_roll_rad: FloatArray,
-            hold_position: BoolArray, estimate: FloatArray, vectors: FloatArray, scalars: FloatArray,
-            hold: BoolArray, kept: NDArray[np.intp], rules: FloatArray) -> tuple[int, int]:
+def gather_inputs(only: NDArray[np.intp], now_s: float, compensate: bool, landing_speed_m_s: float,
+                  controlled: BoolArray, has_state: BoolArray, descending: BoolArray,
+                  last_tick_s: FloatArray, ground_m: FloatArray, delay_s: FloatArray, jitter_s: FloatArray,
+                  target_position_m: FloatArray, target_yaw_rad: FloatArray, target_pitch_rad: FloatArray,
+                  target_roll_rad: FloatArray, hold_position: BoolArray, estimate: FloatArray,
+                  vectors: FloatArray, scalars: FloatArray, hold: BoolArray, kept: NDArray[np.intp],
+                  rules: FloatArray) -> tuple[int, int]:
     """:func:`gather_step_inputs`' pass: (how many slots kept, how many of them landing). Every dt is
     read before any last tick is written (a slot named twice gets one dt)."""
     default_dt_s, min_dt_s, max_dt_s = rules[_DEFAULT_DT], rules[_MIN_DT], rules[_MAX_DT]
