@@ -38,7 +38,7 @@ from app.control.fold import (
     VELOCITY,
     WIDTH,
     carry_forward,
-    fold_reports,
+    fold_inbox,
 )
 from app.control.inbox import (
     BARO_EXPONENT,
@@ -173,7 +173,8 @@ class FleetEstimator:
                                 float(now_s), self.geo))
 
     def _take_inbox(self) -> tuple[NDArray[np.intp], FloatArray] | None:
-        """The slots heard from since the last fold and their reports' rows (n, ``IN_WIDTH``)."""
+        """The slots heard from since the last fold and their reports' rows (n, ``IN_WIDTH``),
+        taken out of the inbox unfolded (the fold itself reads the inbox in place)."""
         pending = self.inbox_pending
         if not pending.any():
             return None
@@ -182,14 +183,10 @@ class FleetEstimator:
         return slots, self.inbox_rows[slots]
 
     def _fold_pending(self) -> None:
-        """Fold the inbox's reports into their slots' rows (:func:`app.control.fold.fold_reports`)."""
-        taken = self._take_inbox()
-        if taken is None:
-            return
-        slots, rows = taken
+        """Fold the inbox's reports into their slots' rows (:func:`app.control.fold.fold_inbox`)."""
         s = self.settings
-        fold_reports(self._m, slots, rows, s.velocity_tau_s, s.min_velocity_dt_s, s.max_velocity_dt_s,
-                     s.attitude_tau_s, s.max_gyro_dt_s, s.gyro_bias_tau_s, s.gravity_m_s2)
+        fold_inbox(self._m, self.inbox_pending, self.inbox_rows, s.velocity_tau_s, s.min_velocity_dt_s,
+                   s.max_velocity_dt_s, s.attitude_tau_s, s.max_gyro_dt_s, s.gyro_bias_tau_s, s.gravity_m_s2)
 
     def folded(self) -> FloatArray:
         """The state of every slot (capacity, 34) with the inbox folded in; its first 13 columns

@@ -1,6 +1,6 @@
 """The estimator's fold: each new report into its slot's row of the state matrix, in place.
 
-:func:`fold_reports` takes the rows of :mod:`app.control.inbox` (``IN_POSITION`` … ``IN_SEQ``) and
+:func:`fold_inbox` takes the rows of :mod:`app.control.inbox` (``IN_POSITION`` … ``IN_SEQ``) and
 updates, row by row, the state matrix of :class:`~app.control.estimator.FleetEstimator`
 (capacity, :data:`WIDTH`):
 
@@ -199,23 +199,32 @@ def _fold_attitude(state: FloatArray, row: FloatArray, now_s: float, max_gyro_dt
 
 
 @kernel
-def fold_reports(state: FloatArray, slots: NDArray[np.intp], rows: FloatArray, velocity_tau_s: float,
-                 min_velocity_dt_s: float, max_velocity_dt_s: float, attitude_tau_s: float,
-                 max_gyro_dt_s: float, gyro_bias_tau_s: float, gravity_m_s2: float) -> None:
-    """Fold ``rows[i]`` (an inbox row) into ``state[slots[i]]``, in place, for every ``i``."""
-    for i in range(slots.shape[0]):
-        if slots[i] < 0 or slots[i] >= state.shape[0]:
-            raise ValueError("fold_reports: a slot is out of range")
-        slot_state, row = state[slots[i]], rows[i]
-        now_s = row[_IN_TIME]
-        _fold_position(slot_state, row, now_s, min_velocity_dt_s, max_velocity_dt_s, velocity_tau_s)
-        _fold_gyro_bias(slot_state, row, now_s, max_gyro_dt_s, gyro_bias_tau_s)
-        _fold_attitude(slot_state, row, now_s, max_gyro_dt_s, attitude_tau_s, gravity_m_s2)
-        for axis in range(3):
-            gyro = row[_IN_GYRO + axis]
-            slot_state[GYRO_RAW + axis] = gyro
-            slot_state[RATES + axis] = gyro - slot_state[GYRO_BIAS + axis]
-        slot_state[READ_AT] = now_s
+def fold_inbox(state: FloatArray, pending: NDArray[np.bool_], rows: FloatArray, velocity_tau_s: float,
+               min_velocity_dt_s: float, max_velocity_dt_s: float, attitude_tau_s: float,
+               max_gyro_dt_s: float, gyro_bias_tau_s: float, gravity_m_s2: float) -> None:
+    """Fold the inbox row ``rows[slot]`` into ``state[slot]`` for every slot with ``pending`` set, in
+    slot order, and clear its flag: a whole inbox in one call."""
+    for slot in range(min(pending.size, state.shape[0], rows.shape[0])):
+        if pending[slot]:
+            pending[slot] = False
+            _fold_row(state[slot], rows[slot], velocity_tau_s, min_velocity_dt_s, max_velocity_dt_s,
+                      attitude_tau_s, max_gyro_dt_s, gyro_bias_tau_s, gravity_m_s2)
+
+
+@inlined
+def _fold_row(slot_state: FloatArray, row: FloatArray, velocity_tau_s: float, min_velocity_dt_s: float,
+              max_velocity_dt_s: float, attitude_tau_s: float, max_gyro_dt_s: float, gyro_bias_tau_s: float,
+              gravity_m_s2: float) -> None:
+    """One inbox row folded into its slot's state row."""
+    now_s = row[_IN_TIME]
+    _fold_position(slot_state, row, now_s, min_velocity_dt_s, max_velocity_dt_s, velocity_tau_s)
+    _fold_gyro_bias(slot_state, row, now_s, max_gyro_dt_s, gyro_bias_tau_s)
+    _fold_attitude(slot_state, row, now_s, max_gyro_dt_s, attitude_tau_s, gravity_m_s2)
+    for axis in range(3):
+        gyro = row[_IN_GYRO + axis]
+        slot_state[GYRO_RAW + axis] = gyro
+        slot_state[RATES + axis] = gyro - slot_state[GYRO_BIAS + axis]
+    slot_state[READ_AT] = now_s
 
 
 @inlined

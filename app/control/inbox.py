@@ -3,7 +3,7 @@
 The engine's report intake (:mod:`app.engine.ingest`) posts each report it takes with
 :func:`post_report`, a compiled kernel, into three arrays the estimator owns: a pending flag, a
 row of :data:`IN_WIDTH` numbers and the newest sequence number of each slot. The fold takes the
-pending rows at once (:meth:`~app.control.estimator.FleetEstimator._take_inbox`).
+pending rows at once, in place (:func:`app.control.fold.fold_inbox`).
 """
 
 from __future__ import annotations

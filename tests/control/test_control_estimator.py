@@ -211,15 +211,13 @@ def _random_report(rng: np.random.Generator, seq: int | None, step: int) -> Sens
                         seq=seq)
 
 
-def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_fold_kernel_agrees_with_its_numpy_reading() -> None:
     """Random reports (sensors present or not, numbers wrapping, lost and repeated ones, a reset)
     folded by the kernel and by the numpy oracle leave the same state, and state() carries it
     forward as the oracle does."""
     rng = np.random.default_rng(21)
     count = 12
     folded, plain = FleetEstimator(count), FleetEstimator(count)
-    reference_rows: list[tuple[np.ndarray, np.ndarray]] = []
-    monkeypatch.setattr(plain, "_take_inbox", _taking_into(plain, reference_rows))
     seqs = [int(rng.integers(2**32 - 40, 2**32)) for _ in range(count)]  # some wrap around
     now = 0.0
     slots = np.arange(count, dtype=np.intp)
@@ -234,10 +232,9 @@ def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.Monke
             for estimator in (folded, plain):
                 estimator.reset(3)
         folded.reading(slots)
-        plain.reading(slots)
-        for taken in reference_rows:
+        taken = plain._take_inbox()  # folded by the oracle only
+        if taken is not None:
             fold_reference.fold(plain._m, *taken, plain.settings)
-        reference_rows.clear()
         np.testing.assert_allclose(folded._m, plain._m, rtol=1e-9, atol=1e-12)
         carried = folded.state(slots, now + 0.03)
         expected = fold_reference.carried(plain._m, slots, now + 0.03, plain.settings.max_velocity_dt_s)
@@ -249,13 +246,3 @@ def test_the_fold_kernel_agrees_with_its_numpy_reading(monkeypatch: pytest.Monke
     assert np.isnan(folded._m[:, 6:9]).sum() < folded._m[:, 6:9].size  # and attitudes
 
 
-def _taking_into(estimator: FleetEstimator, taken: list[tuple[np.ndarray, np.ndarray]]) -> object:
-    """``estimator._take_inbox`` that hands its rows to ``taken`` and none to the kernel."""
-    take = estimator._take_inbox
-
-    def take_aside() -> None:
-        rows = take()
-        if rows is not None:
-            taken.append(rows)
-
-    return take_aside
