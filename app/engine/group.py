@@ -1,8 +1,8 @@
 """One airframe's share of the fleet: its drones' slots, targets, estimator and controller.
 
-A step's inputs are gathered for all its drones in one kernel call (:mod:`app.engine.stepinputs`),
-its prediction and control are the stages' batch calls; Python loops run only over the drones
-whose mode changes (touchdown) and over the datagrams to send.
+A step — its inputs gathered, its drones' states predicted, the cascade flown and the commands
+logged — is one kernel call for all its drones (:mod:`app.engine.controlstep`); Python loops run
+only over the drones whose mode changes (touchdown) and over the datagrams to send.
 """
 
 from __future__ import annotations
@@ -276,13 +276,13 @@ class ControlGroup:
                                            self._rules)
             done = GATHERED if count else NOTHING
         else:
-            buffers = (*inputs, np.empty((3, rows)), np.empty((4, rows, 3)))
+            predicted = np.empty((4, rows, 3))
             out = (np.empty((rows, self.motor_count)), np.empty(rows, dtype=np.bool_),
                    np.empty((LOOP_COUNT, TERM_COUNT, rows)))
             count, landing, done = control_step(
                 slots, float(now_s), compensate, float(landing_speed_m_s), self._slot_arrays(),
-                self.estimator.folded(), self._rules, self.fresh, buffers, self.predictor.replay_arrays(),
-                self.controller.cascade(), out)
+                self.estimator.folded(), self._rules, self.fresh, (*inputs, np.empty((3, rows)), predicted),
+                self.predictor.replay_arrays(), self.controller.cascade(), out)
         if done == NOTHING:
             return None, None, inputs[3][:0], False
         if done == GATHERED:
@@ -290,8 +290,8 @@ class ControlGroup:
             self.fresh[step.controlled] = False
             return (*self._control(step, now_s), step.controlled, step.landing)
         self.predictor.commands.note_sent(now_s)
-        vectors = buffers[5 if done == FROM_PREDICTION else 0]
-        state = StateBatch(*(vectors[index, :count] for index in range(4)))
+        vectors = predicted if done == FROM_PREDICTION else inputs[0]
+        state = StateBatch(vectors[0, :count], vectors[1, :count], vectors[2, :count], vectors[3, :count])
         if count < rows:
             out = (out[0][:count], out[1][:count], np.ascontiguousarray(out[2][:, :, :count]))
         return ControlOutput(*out), state, inputs[3][:count], landing > 0
