@@ -107,7 +107,7 @@ class Predictor:
         the command log's rings and whether they are in order, the replay's model, the longest
         horizon, the horizon past which :meth:`predict` blends the gyro's rates (inf: never), and
         the mixer's numbers the log records the commands' wrenches with."""
-        blend_from_s = math.inf if self._observer is None else self._observer.settings.knee_s
+        blend_from_s = math.inf if self._observer is None else self._observer.blend_from_s
         return (*self.commands.ring(), self._constants, self.max_horizon_s, blend_from_s,
                 *self.commands.mixer())
 

@@ -68,9 +68,14 @@ class RateObserver:
         self._heard_at[slot] = np.nan
         self._read_at[slot] = np.nan
 
+    @property
+    def blend_from_s(self) -> float:
+        """The horizon past which a replay starts from blended rates."""
+        return self.settings.knee_s
+
     def blends(self, longest_s: float) -> bool:
         """Whether a replay of ``longest_s`` is long enough to start from blended rates."""
-        return longest_s > self.settings.knee_s
+        return longest_s > self.blend_from_s
 
     def gains(self, horizon_s: FloatArray) -> FloatArray:
         """The gyro's share (n,) for replays of ``horizon_s``."""
