@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from app.engine.core import Engine
 from app.fleet.drone import Address
+from app.jit import drop_stale_kernels
 from app.settings import ServerSettings
 from protocol import (
     PROTOCOL_V1,
@@ -101,7 +102,9 @@ def _warm(on_report: bool) -> None:
 
 
 def warm_kernels() -> None:
-    """Compile (or load) every kernel a server runs, in tick mode and in compute-on-report mode."""
+    """Compile (or load) every kernel a server runs, in tick mode and in compute-on-report mode
+    (after dropping a cache that the kernels' sources have changed under)."""
+    drop_stale_kernels()
     for on_report in (False, True):
         _warm(on_report)
     encode(MotorCommand((0.0, 0.0, 0.0, 0.0), seq=1))
