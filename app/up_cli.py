@@ -112,6 +112,18 @@ class Api:
             pass
 
 
+def _get_watching(api: Api, path: str, children: tuple[subprocess.Popen[bytes], ...]) -> object:
+    """``GET path`` (None where the server does not answer it), after checking that no child has
+    died (ChildProcessError)."""
+    for child in children:
+        if child.poll() is not None:
+            raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
+    try:
+        return api.get(path)
+    except (OSError, ValueError):
+        return None
+
+
 def _poll_fleet(
     api: Api, check: Callable[[list[object]], T | None], timeout_s: float,
     children: tuple[subprocess.Popen[bytes], ...], interval_s: float,
@@ -120,13 +132,7 @@ def _poll_fleet(
     died (ChildProcessError) or the time runs out (None)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        for child in children:
-            if child.poll() is not None:
-                raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
-        try:
-            fleet = api.get("/api/drones")
-        except (OSError, ValueError):
-            fleet = None
+        fleet = _get_watching(api, "/api/drones", children)
         found = check(fleet) if isinstance(fleet, list) else None
         if found:
             return found
@@ -223,13 +229,7 @@ def wait_for_server(
     (ChildProcessError) or the time runs out (TimeoutError)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        for child in children:
-            if child.poll() is not None:
-                raise ChildProcessError(f"a child process ({child.pid}) exited with {child.returncode}")
-        try:
-            health = api.get("/api/health")
-        except (OSError, ValueError):
-            health = None
+        health = _get_watching(api, "/api/health", children)
         if isinstance(health, dict):
             return health
         time.sleep(0.25)

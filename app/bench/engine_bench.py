@@ -77,20 +77,6 @@ class EngineCost:
     keys: bool = False
 
 
-class _LastCommand:
-    """A batch transport that keeps only each drone's newest command (for the reports' echoes)."""
-
-    def __init__(self) -> None:
-        self.last: dict[Address, bytes] = {}
-
-    def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
-        self.last[address] = datagram
-
-    def send_many(self, datagrams: list[bytes], addresses: list[Address], drone_ids: list[int],
-                  now_s: float) -> None:
-        self.last.update(zip(addresses, datagrams, strict=True))
-
-
 class _Sealing:
     """With drone keys: each drone's key, its datagrams sealed with it (the registration naming it)."""
 
@@ -121,9 +107,10 @@ class _Fleet:
                  lossy_drones: int = 0, recorder: Recorder | None = None, sealing: _Sealing | None = None
                  ) -> None:
         from app.engine.core import Engine
+        from app.engine.warmup import NewestCommands
         from app.settings import ServerSettings
 
-        self.transport = _LastCommand()
+        self.transport = NewestCommands()
         settings = ServerSettings(max_drones=drones, console=False, view=False, control_on_report=on_report,
                                   drone_keys=sealing.path if sealing is not None else None)
         self.engine = Engine(settings, self.transport, recorder)
@@ -157,7 +144,7 @@ class _Fleet:
             if index < self.lossy_drones and self.seqs[index] % LOSSY_KEEP_EVERY:
                 continue  # lost on the way: the engine sees the gap in the sequence numbers
             address = self.addresses[index]
-            report = report_datagram(self.seqs[index], _payload(self.transport.last.get(address)),
+            report = report_datagram(self.seqs[index], _payload(self.transport.newest.get(address)),
                                      self.tails[index], HELD_MS)
             due.append((report if self.sealing is None else self.sealing.seal(index, report), address))
         self.cursor = (self.cursor + count) % drones

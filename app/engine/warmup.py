@@ -33,7 +33,7 @@ _ACCEL = (0.0, 9.81, 0.0)
 _LEVEL = (0.0, 0.0, 0.0)
 
 
-class _Newest:
+class NewestCommands:
     """A transport that keeps each drone's newest command, for the reports' echoes."""
 
     def __init__(self) -> None:
@@ -51,7 +51,7 @@ class _Flight:
     """Three drones on one engine: a full v2 quad, a v2 quad without a gyro, a v1 quad."""
 
     def __init__(self, on_report: bool) -> None:
-        self.transport = _Newest()
+        self.transport = NewestCommands()
         settings = ServerSettings(max_drones=8, console=False, view=False, control_on_report=on_report)
         self.engine = Engine(settings, self.transport)
         self.addresses: list[Address] = [("127.0.0.1", 40001 + index) for index in range(3)]
