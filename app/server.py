@@ -61,4 +61,6 @@ def fleet_hub(runtime: Runtime) -> FleetHub:
                    after_tick=runtime.after_tick.wait,
                    frame_steps=lambda: snapshot_frame_steps(engine.registry.drones(), clock()))
     engine.add_listener(hub.on_event)
+    if runtime.view is not None:
+        runtime.view.add_follow_listener(hub.on_follow)
     return hub

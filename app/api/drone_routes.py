@@ -14,7 +14,16 @@ from fastapi.responses import StreamingResponse
 from app.api import operations
 from app.api.deps import RuntimeDep
 from app.api.errors import ApiError
-from app.api.schemas import CommandOut, DroneOut, SetpointIn, TakeoffIn
+from app.api.schemas import (
+    CommandOut,
+    DroneOut,
+    GroupCommandOut,
+    GroupIn,
+    GroupSetpointIn,
+    GroupTakeoffIn,
+    SetpointIn,
+    TakeoffIn,
+)
 from app.api.threadstream import open_stream
 from app.recorder.read import RecordingError, RecordNotFound, telemetry_csv
 
@@ -36,6 +45,13 @@ async def drones(runtime: RuntimeDep) -> list[DroneOut]:
 @router.get("/drones/{drone_id}", tags=["drones"], responses=NOT_FOUND)
 async def drone(drone_id: int, runtime: RuntimeDep) -> DroneOut:
     return operations.get_drone(runtime, drone_id)
+
+
+@router.delete("/drones/{drone_id}", tags=["drones"],
+               responses={**NOT_FOUND, 409: {"description": "the drone is live (not lost or disconnected)"}})
+async def forget_drone(drone_id: int, runtime: RuntimeDep) -> CommandOut:
+    """Forget a lost or disconnected drone: it leaves the fleet; its address may register again."""
+    return operations.forget(runtime, drone_id)
 
 
 @router.put("/drones/{drone_id}/setpoint", tags=["drones"], responses=REJECTED)
@@ -69,6 +85,22 @@ async def fleet_takeoff(runtime: RuntimeDep, body: Annotated[TakeoffIn | None, B
 @router.post("/fleet/land", tags=["fleet"], responses={409: {"description": "a drone cannot land now"}})
 async def fleet_land(runtime: RuntimeDep) -> CommandOut:
     return operations.land(runtime, None)
+
+
+@router.put("/group/setpoint", tags=["group"], responses=NOT_FOUND)
+async def group_setpoint(body: GroupSetpointIn, runtime: RuntimeDep) -> GroupCommandOut:
+    """The same setpoint for each listed drone; those that cannot take it are listed in ``skipped``."""
+    return operations.group_setpoint(runtime, body)
+
+
+@router.post("/group/takeoff", tags=["group"], responses=NOT_FOUND)
+async def group_takeoff(body: GroupTakeoffIn, runtime: RuntimeDep) -> GroupCommandOut:
+    return operations.group_takeoff(runtime, body)
+
+
+@router.post("/group/land", tags=["group"], responses=NOT_FOUND)
+async def group_land(body: GroupIn, runtime: RuntimeDep) -> GroupCommandOut:
+    return operations.group_land(runtime, body.drones)
 
 
 @router.get("/drones/{drone_id}/gains", tags=["gains"], responses=NOT_FOUND)

@@ -138,6 +138,12 @@ class FleetHub:
         for outbox in self._clients:
             outbox.put_message(text)
 
+    def on_follow(self, drone_id: int | None) -> None:
+        """A 3D view picked the drone it follows: every console selects it too."""
+        text = json.dumps({"type": "follow", "drone": drone_id})
+        for outbox in self._clients:
+            outbox.put_message(text)
+
     def build(self) -> str:
         started_s = self._timer()
         text = self._build_frame()

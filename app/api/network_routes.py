@@ -44,7 +44,7 @@ async def clear_drone_network(drone_id: int, runtime: RuntimeDep) -> NetworkOut:
 @router.get("/view", tags=["view"])
 async def view(runtime: RuntimeDep) -> ViewOut:
     """Where the 3D view is served, or null when it is off."""
-    return ViewOut(url=operations.view_url(runtime))
+    return ViewOut(url=operations.view_url(runtime), following=operations.following(runtime))
 
 
 @router.put("/view/follow", tags=["view"], responses={**NOT_FOUND, 409: {"description": "the view is off"}})

@@ -7,7 +7,7 @@ from one thread only. Errors are the engine's own (``UnknownDrone``, ``CommandRe
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from app.airframes.gains import Gains
@@ -15,6 +15,9 @@ from app.api.errors import ApiError
 from app.api.schemas import (
     CommandOut,
     DroneOut,
+    GroupCommandOut,
+    GroupSetpointIn,
+    GroupTakeoffIn,
     ImpairmentOut,
     NetworkIn,
     NetworkOut,
@@ -22,6 +25,7 @@ from app.api.schemas import (
     TakeoffIn,
 )
 from app.control.fleet import FleetController
+from app.engine.commands import CommandRejected
 from app.fleet.drone import DroneRecord
 from app.runtime import Runtime
 
@@ -45,6 +49,45 @@ def takeoff(runtime: Runtime, target: int | None, body: TakeoffIn | None) -> Com
 
 def land(runtime: Runtime, target: int | None) -> CommandOut:
     return CommandOut(drones=runtime.engine.land(target, runtime.clock()))
+
+
+def forget(runtime: Runtime, drone_id: int) -> CommandOut:
+    """Remove a lost or disconnected drone (409 for a live one), with its link override."""
+    runtime.engine.forget(drone_id, runtime.clock())
+    runtime.impairment.set_drone(drone_id, None)
+    return CommandOut(drones=[drone_id])
+
+
+def _each(runtime: Runtime, drones: list[int], apply: Callable[[int, float], object]) -> GroupCommandOut:
+    """``apply`` to each drone of a group: every id must be known (404 before any change); a drone
+    that cannot take the command is skipped, with the reason."""
+    for drone_id in drones:
+        runtime.engine.registry.by_id(drone_id)
+    changed: list[int] = []
+    skipped: dict[int, str] = {}
+    for drone_id in dict.fromkeys(drones):
+        try:
+            apply(drone_id, runtime.clock())
+        except CommandRejected as error:
+            skipped[drone_id] = str(error)
+            continue
+        changed.append(drone_id)
+    return GroupCommandOut(drones=changed, skipped=skipped)
+
+
+def group_setpoint(runtime: Runtime, body: GroupSetpointIn) -> GroupCommandOut:
+    changes = body.changes()
+    return _each(runtime, body.drones,
+                 lambda drone_id, now_s: runtime.engine.set_setpoint(drone_id, now_s, **changes))
+
+
+def group_takeoff(runtime: Runtime, body: GroupTakeoffIn) -> GroupCommandOut:
+    return _each(runtime, body.drones,
+                 lambda drone_id, now_s: runtime.engine.takeoff(drone_id, now_s, body.altitude_m))
+
+
+def group_land(runtime: Runtime, drones: list[int]) -> GroupCommandOut:
+    return _each(runtime, drones, runtime.engine.land)
 
 
 def network(runtime: Runtime) -> NetworkOut:
@@ -105,6 +148,12 @@ def view_url(runtime: Runtime) -> str | None:
     view = getattr(runtime, "view", None)
     url = getattr(view, "url", None) if view is not None else None
     return url if isinstance(url, str) and url else None
+
+
+def following(runtime: Runtime) -> int | None:
+    view = getattr(runtime, "view", None)
+    target = getattr(view, "following", None) if view is not None else None
+    return target if isinstance(target, int) else None
 
 
 def follow(runtime: Runtime, drone_id: int | None) -> None:

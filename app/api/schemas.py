@@ -114,6 +114,30 @@ class SetpointIn(BaseModel):
         return {name: value for name, value in self.model_dump().items() if value is not None}
 
 
+DroneIds = Annotated[list[int], Field(min_length=1, max_length=10_000,
+                                     description="the drones of the group, by id")]
+
+
+class GroupSetpointIn(SetpointIn):
+    """A setpoint for each drone of a group (``drones``), the same fields as one drone's."""
+
+    drones: DroneIds
+
+    def changes(self) -> dict[str, float]:
+        fields = self.model_dump(exclude={"drones"})
+        return {name: value for name, value in fields.items() if value is not None}
+
+
+class GroupIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    drones: DroneIds
+
+
+class GroupTakeoffIn(GroupIn):
+    altitude_m: float | None = _bounded("altitude_m", "altitude to climb to (default: the server's)")
+
+
 class TakeoffIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -124,6 +148,12 @@ class CommandOut(BaseModel):
     """The drones a command changed (a fleet command skips drones that cannot take it)."""
 
     drones: list[int]
+
+
+class GroupCommandOut(CommandOut):
+    """The drones of the group that took the command, and each one left out with the reason."""
+
+    skipped: dict[int, str] = Field(default_factory=dict)
 
 
 Latency = Annotated[float, Field(ge=0.0, le=MAX_LATENCY_MS, allow_inf_nan=False)]
@@ -213,6 +243,7 @@ class NetworkOut(BaseModel):
 
 class ViewOut(BaseModel):
     url: str | None = Field(description="the 3D view's address, or null when the view is off")
+    following: int | None = Field(None, description="the drone the 3D view follows (null: none)")
 
 
 class FollowIn(BaseModel):

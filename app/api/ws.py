@@ -8,6 +8,7 @@ import json
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from app.api import operations
 from app.api.deps import HubDep, RuntimeDep
 from app.api.hub import MAX_SNAPSHOT_HZ, pump
 from app.api.socket_commands import OPERATIONS, handle_command
@@ -20,7 +21,8 @@ async def fleet_socket(websocket: WebSocket, runtime: RuntimeDep, hub: HubDep) -
     await websocket.accept()
     outbox = hub.connect()
     hello = {"type": "hello", "server": "dumbdrone", "max_snapshot_hz": MAX_SNAPSHOT_HZ,
-             "ops": list(OPERATIONS)}
+             "ops": list(OPERATIONS), "started_s": round(runtime.started_s, 3),
+             "following": operations.following(runtime)}
     outbox.put_message(json.dumps(hello))
     sender = asyncio.create_task(pump(outbox, websocket.send_text), name="ws-sender")
     try:

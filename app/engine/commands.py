@@ -16,7 +16,9 @@ from app.fleet.modes import CONTROLLED, Event, Mode, next_mode
 
 if TYPE_CHECKING:
     from app.engine.group import ControlGroup
+    from app.engine.ingest import ReportIntake
     from app.fleet.registry import Registry
+    from app.recorder.recorder import Recorder
     from app.settings import ServerSettings
 
 MAX_TILT_SETPOINT_RAD = 0.8
@@ -40,6 +42,8 @@ class CommandRejected(ValueError):
 class CommandMixin:
     registry: Registry
     settings: ServerSettings
+    recorder: Recorder | None
+    _intake: ReportIntake
 
     def group(self, drone: DroneRecord) -> ControlGroup:
         raise NotImplementedError
@@ -111,6 +115,20 @@ class CommandMixin:
             self._event(drone, Event.LAND, now_s)
             changed.append(drone.drone_id)
         return changed
+
+    def forget(self, drone_id: int, now_s: float) -> None:
+        """Remove a lost or disconnected drone from the fleet (a live one is refused): its slot is
+        freed, its address may register again as a new drone, its id is never reused."""
+        drone = self.registry.by_id(drone_id)
+        if drone.mode not in (Mode.LOST, Mode.DISCONNECTED):
+            raise CommandRejected(f"drone {drone_id} is {drone.mode.value}: only a lost or disconnected "
+                                  "drone can be forgotten")
+        self.registry.forget(drone)
+        self._intake.unroute(drone.address)
+        self.group(drone).release(drone.slot)
+        if self.recorder is not None and drone.flight_id is not None:
+            self.recorder.end_flight(drone.flight_id, now_s, "forgotten")
+        self.emit("forgotten", drone, now_s)
 
     def hold_here(self, drone: DroneRecord, altitude_m: float) -> None:
         """Hold the drone's current horizontal position and yaw at ``altitude_m``."""

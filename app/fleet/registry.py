@@ -32,6 +32,7 @@ class RegistryCounters:
     rejected: int = 0
     unregistered_dropped: int = 0
     lost: int = 0
+    forgotten: int = 0
 
 
 class Registry:
@@ -119,6 +120,13 @@ class Registry:
                 self.lose(drone)
                 newly_lost.append(drone)
         return newly_lost
+
+    def forget(self, drone: DroneRecord) -> None:
+        """Remove ``drone``: its address may register again (as a new drone); its id is not reused."""
+        self._by_id.pop(drone.drone_id, None)
+        if self._by_address.get(drone.address) is drone:
+            del self._by_address[drone.address]
+        self.counters.forgotten += 1
 
     def lose(self, drone: DroneRecord) -> None:
         """Declare a live drone lost (it stayed silent too long)."""

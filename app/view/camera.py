@@ -15,8 +15,9 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-#: Behind-left and above a drone that faces east; used while the browser's offset is unusable.
-DEFAULT_OFFSET_ZUP_M = (-4.0, -3.0, 2.5)
+#: Behind-left and above a drone that faces east, close enough (2.4 m) that its 0.5 m frame and its
+#: attitude are plain to see; used for a new target and while the browser's offset is unusable.
+DEFAULT_OFFSET_ZUP_M = (-1.6, -1.4, 1.1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,15 +55,21 @@ class FollowState:
 
     def adopt_server_choice(self, target: int | None) -> None:
         if not self.chosen:
-            self.target = target
+            self._retarget(target)
 
     def choose(self, target: int | None) -> None:
-        self.target = target
+        self._retarget(target)
         self.chosen = True
 
     def follow_server(self, server_target: int | None) -> None:
         self.chosen = False
-        self.target = server_target
+        self._retarget(server_target)
+
+    def _retarget(self, target: int | None) -> None:
+        """A new target is seen from the default offset, near enough to read its attitude."""
+        if target != self.target and target is not None:
+            self.offset_m = None
+        self.target = target
 
     def camera_moved(self, position_m: FloatArray, look_at_m: FloatArray) -> None:
         """A camera update from the browser: its orbit around the look-at point is kept."""

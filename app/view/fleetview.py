@@ -110,6 +110,7 @@ class FleetView:
         self._options: tuple[int, ...] = ()
         self._clients: dict[int, _Client] = {}
         self._server_target: int | None = None
+        self._follow_listeners: list[Callable[[int | None], None]] = []
         self._history = WatchHistory()
         self._snapshots: dict[int, DroneSnapshot] = {}
         self._task: asyncio.Task[None] | None = None
@@ -130,14 +131,20 @@ class FleetView:
         self._task = self._loop.create_task(self._run(), name="fleet-view")
 
     def follow(self, drone_id: int | None) -> None:
-        """Point every client that has not chosen its own target at ``drone_id`` (None: free camera).
+        """Point every client at ``drone_id`` (None: free camera): the one selection of the console
+        and of every 3D view (a client's own earlier choice gives way to it).
 
         Raises :class:`~app.fleet.registry.UnknownDrone` for an id the registry does not know."""
         if drone_id is not None:
             self._engine.registry.by_id(drone_id)
         self._server_target = drone_id
         for client in self._clients.values():
-            client.follow.adopt_server_choice(drone_id)
+            client.follow.follow_server(drone_id)
+            client.panel.show_choice(False, drone_id)
+
+    def add_follow_listener(self, listener: Callable[[int | None], None]) -> None:
+        """``listener(drone_id)`` runs (on the event loop) when a 3D view picks a drone to follow."""
+        self._follow_listeners.append(listener)
 
     @property
     def following(self) -> int | None:
@@ -280,11 +287,11 @@ class FleetView:
 
     def _add_client(self, handle: viser.ClientHandle) -> None:
         options = [drone_option(drone_id) for drone_id in self._options]
-        follow = FollowState(target=self._server_target)
-        follow.camera_moved(handle.camera.position, handle.camera.look_at)
+        follow = FollowState(target=self._server_target)  # seen from the default offset at first
         client = _Client(handle, ClientPanel(handle, self, options), ClientOverlay(handle.scene), follow)
         self._clients[handle.client_id] = client
         handle.camera.on_update(partial(self._camera_update, handle.client_id))
+        handle.gui.main_panel.minimize()  # the console embeds the view: the scene first
 
     def _drop_client(self, client_id: int) -> None:
         self._clients.pop(client_id, None)
@@ -330,8 +337,13 @@ class FleetView:
         client = self._clients.get(client_id)
         if client is None:
             return
+        if chosen and target is not None:
+            self.follow(target)
+            for listener in self._follow_listeners:
+                listener(target)
+            return
         if chosen:
-            client.follow.choose(target)
+            client.follow.choose(None)
         else:
             client.follow.follow_server(self._server_target)
         client.panel.show_choice(client.follow.chosen, client.follow.target)

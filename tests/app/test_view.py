@@ -116,8 +116,10 @@ def test_mesh_is_closed_outward_and_indexed_in_range() -> None:
 
 def test_follow_keeps_the_users_orbit_and_the_server_choice_only_binds_unchosen_clients() -> None:
     state = FollowState()
-    state.camera_moved(np.array([3.0, 4.0, 5.0]), np.array([1.0, 1.0, 1.0]))
     state.adopt_server_choice(7)
+    first = state.step(np.array([10.0, 0.0, 2.0]))
+    assert first is not None and np.allclose(first.position_m - first.look_at_m, DEFAULT_OFFSET_ZUP_M)
+    state.camera_moved(np.array([3.0, 4.0, 5.0]), np.array([1.0, 1.0, 1.0]))
     pose = state.step(np.array([10.0, 0.0, 2.0]))
     assert pose is not None
     assert np.allclose(pose.look_at_m, [10.0, 0.0, 2.0])
@@ -128,6 +130,8 @@ def test_follow_keeps_the_users_orbit_and_the_server_choice_only_binds_unchosen_
     state.follow_server(8)
     assert state.target == 8 and not state.chosen
     assert state.step(None) is None
+    again = state.step(np.zeros(3))  # a new target: seen from near again, whatever the old orbit
+    assert again is not None and np.allclose(again.position_m, DEFAULT_OFFSET_ZUP_M)
 
 
 def test_a_degenerate_camera_gets_the_default_offset() -> None:
@@ -300,7 +304,7 @@ def test_follow_moves_a_connected_clients_camera_and_keeps_its_orbit() -> None:
             view.tick(1.0)
             target = wire_to_zup(np.array([4.0, 2.0, -3.0]))
             assert np.allclose(camera.look_at, target)
-            assert np.allclose(camera.position - camera.look_at, [10.0, 0.0, 5.0])
+            assert np.allclose(camera.position - camera.look_at, DEFAULT_OFFSET_ZUP_M)  # near the new target
             _report(engine, 1, (5.0, 2.5, -3.0), 2, 1.05)
             view.tick(1.1)
             assert np.allclose(camera.look_at, wire_to_zup(np.array([5.0, 2.5, -3.0])))
@@ -328,19 +332,22 @@ def _click(handle: viser.ClientHandle, view: FleetView, instance: int | None,
     )
 
 
-def test_a_client_with_its_own_choice_ignores_follow_and_commands_go_through_the_engine() -> None:
+def test_one_selection_a_view_pick_is_told_and_follow_moves_every_client_commands_go_to_the_engine() -> None:
     async def scenario() -> None:
         engine = _fleet_engine([(0.0, 0.05, 0.0), (3.0, 0.05, 3.0)])
         view = FleetView(engine, lambda: 1.0, "127.0.0.1", 0)
+        picked: list[int | None] = []
+        view.add_follow_listener(picked.append)
         connection = await asyncio.to_thread(_connect, view.port, (5.0, 5.0, 5.0), (0.0, 0.0, 0.0))
         try:
             await _until(lambda: len(view._clients) == 1)
             client_id, client = next(iter(view._clients.items()))
+            view.follow(2)
+            assert client.follow.target == 2
             await asyncio.to_thread(view.choose, client_id, True, 1)
             await _until(lambda: client.follow.target == 1)
-            view.follow(2)
+            assert picked == [1] and view.following == 1
             view.tick(1.0)
-            assert client.follow.target == 1
             assert np.allclose(client.handle.camera.look_at, wire_to_zup(np.array([0.0, 0.05, 0.0])))
             await asyncio.to_thread(view.setpoint, client_id, "altitude_m", 3.0)
             await _until(lambda: engine.registry.by_id(1).setpoint.altitude_m == 3.0)
@@ -359,7 +366,7 @@ def test_a_client_with_its_own_choice_ignores_follow_and_commands_go_through_the
             click = _click(client.handle, view, instance=None, toward=(3.0, -3.0, 0.05))  # drone 2 in Z-up
             await asyncio.to_thread(view._on_click, click)
             await _until(lambda: client.follow.target == 2)
-            assert client.follow.chosen and client.panel.choice.value == "drone 2"
+            assert picked == [1, 2] and view.following == 2
         finally:
             connection.close()
             view.close()
