@@ -83,6 +83,10 @@ class FakeView:
     def follow(self, drone_id: int | None) -> None:
         self.followed.append(drone_id)
 
+    @property
+    def following(self) -> int | None:
+        return self.followed[-1] if self.followed else None
+
     def close(self) -> None:
         self.followed.append(-1)
 
@@ -91,7 +95,7 @@ class FakeView:
 
 
 def test_view_off(harness: Harness) -> None:
-    assert harness.client.get("/api/view").json() == {"url": None}
+    assert harness.client.get("/api/view").json() == {"url": None, "following": None}
     answer = harness.client.put("/api/view/follow", json={"drone_id": 1})
     assert answer.status_code == 409 and answer.json() == {"detail": "the 3D view is off"}
 
@@ -100,9 +104,10 @@ def test_view_url_and_follow(harness: Harness) -> None:
     view = FakeView()
     harness.runtime.view = view  # type: ignore[assignment]  # what the API uses of the 3D view
     drone_id = harness.join()
-    assert harness.client.get("/api/view").json() == {"url": "http://127.0.0.1:8080/"}
+    assert harness.client.get("/api/view").json() == {"url": "http://127.0.0.1:8080/", "following": None}
     followed = harness.client.put("/api/view/follow", json={"drone_id": drone_id})
     assert followed.json() == {"drone_id": drone_id}
+    assert harness.client.get("/api/view").json()["following"] == drone_id
     assert harness.client.put("/api/view/follow", json={"drone_id": None}).status_code == 200
     assert harness.client.put("/api/view/follow", json={"drone_id": 99}).status_code == 404
     assert view.followed == [drone_id, None]
