@@ -1,68 +1,93 @@
-// dumbdrone fleet console: live fleet table, setpoint and fleet controls, plots, 3D view.
+// dumbdrone fleet console: live fleet table, setpoint and fleet controls, alerts, plots, 3D view.
 // Telemetry and events come over the websocket /api/ws (docs/API.md); commands go over REST.
 // Snapshot rows are read as `drone.<field>` and events as `event.<field>`: a test checks every
 // such name against the server's schema, so keep to those two names.
-import { $, api, apiToken, askToken, banner, command, DEG, degrees, fixed, setConnection, toast } from "./ui.js";
-import { AttitudePlots } from "./plots.js";
+import { $, banner, command, duration, reportCommandsTo, setConnection, toast } from "./ui.js";
+import { Alerts } from "./alerts.js";
+import { Link } from "./link.js";
 import { NetworkPanel } from "./network.js";
+import { CONFIRM_ALTITUDE_JUMP_M, SETPOINT_FIELDS, parseField, shown } from "./numbers.js";
+import { AttitudePlots } from "./plots.js";
+import { Selection } from "./selection.js";
+import { FleetTable, isGone } from "./table.js";
+import { View3D } from "./view.js";
 
 const RENDER_INTERVAL_MS = 100;
 const MAX_EVENTS = 60;
+const AIRBORNE = new Set(["flying", "landing", "emergency"]);
 
 const state = {
-drones: new Map(),   // id -> latest snapshot row
-order: [],           // ids in the server's order
-selected: null,      // selected drone id
-tS: null,            // server time of the newest snapshot
-frames: [],          // arrival times (ms) of recent frames, for the update rate
-dirty: false,
-viewUrl: null,
+  drones: new Map(),        // id -> latest snapshot row
+  order: [],                // ids in the server's order
+  tS: null,                 // server time of the newest snapshot
+  startedS: null,           // the server's start, on its clock (from the hello)
+  airborneAtLoss: [],       // drones in the air when the link was lost
+  lostWhileAirborne: new Set(),
+  followed: null,           // the drone the 3D view followed when this page connected
+  dirty: false,
 };
+const edited = new Set();
+const alerts = new Alerts();
+const view = new View3D();
+const selection = new Selection(onSelection);
+selection.live = () => state.order.filter((id) => !isGone(state.drones.get(id)));
+const table = new FleetTable(selection);
 let plots = null;
 let network = null;
 
-// ---------- websocket ----------
-let socket = null;
-let retryMs = 500;
-let lastFrameMs = 0;
+reportCommandsTo({ failed: (text) => alerts.raise("bad", text), partly: (text) => alerts.raise("warn", text) });
 
-let opened = false;
-
-function connect() {
-  const scheme = location.protocol === "https:" ? "wss" : "ws";
-  setConnection("connecting", "connecting…");
-  const token = apiToken();
-  const query = token ? `?token=${encodeURIComponent(token)}` : "";
-  socket = new WebSocket(`${scheme}://${location.host}/api/ws${query}`);
-  opened = false;
-  socket.addEventListener("open", () => {
-    opened = true;
-    retryMs = 500;
-    banner("");
-    setConnection("up", "live");
-  });
-  socket.addEventListener("message", (message) => {
-    let data;
-    try { data = JSON.parse(message.data); } catch (error) { return; }
-    if (data.type === "snapshot") onSnapshot(data);
-    else if (data.type === "event") onEvent(data);
-    else if (data.error) toast(`command rejected: ${data.error}`);
-  });
-  socket.addEventListener("close", () => {
-    if (!opened) refusedToken();
-    setConnection("down", "disconnected");
-    banner(`Connection to the server lost — reconnecting in ${(retryMs / 1000).toFixed(1)} s…`);
-    setTimeout(connect, retryMs);
-    retryMs = Math.min(retryMs * 2, 5000);
-  });
+function onSelection(primaryChanged, fromView) {
+  if (primaryChanged) {
+    edited.clear();
+    clearErrors();
+    if (plots) plots.reset();
+    if (fromView) view.following = selection.primary;
+    else view.follow(selection.primary);
+    if (network) network.show();
+  }
+  state.dirty = true;
 }
 
-// A socket refused before it opened: ask for a token if the server wants one we lack.
-async function refusedToken() {
-  try {
-    const health = await api("GET", "/api/health");
-    if (health && health.api_token_required) askToken();
-  } catch (error) { /* the server is down: the retry will tell */ }
+// ---------- the link and what comes over it ----------
+const link = new Link({
+  hello(hello) {
+    const restarted = state.startedS !== null && Math.abs(hello.started_s - state.startedS) > 0.001;
+    state.startedS = hello.started_s;
+    if (restarted) onRestart();
+    state.followed = hello.following;
+  },
+  snapshot: onSnapshot,
+  event: onEvent,
+  follow(droneId) {
+    if (droneId !== null && state.drones.has(droneId)) selection.only(droneId, true);
+  },
+  up(lostMs) {
+    banner("");
+    if (lostMs === null) return;
+    alerts.raise("info", `Server connection back after ${duration(lostMs / 1000)}`, "server-back");
+    view.reconnect(selection.primary);
+  },
+  down() {
+    state.airborneAtLoss = state.order.filter((id) => AIRBORNE.has(state.drones.get(id).mode));
+    alerts.raise("bad", "Server connection lost: the fleet shown is as it was then", "server-lost");
+    view.state("server lost — reconnecting");
+  },
+});
+
+function onRestart() {
+  const flying = state.airborneAtLoss;
+  state.airborneAtLoss = [];
+  state.lostWhileAirborne.clear();
+  const text = flying.length
+    ? `The server restarted: drone${flying.length > 1 ? "s" : ""} ${flying.join(", ")} had no commands ` +
+      "while it was down and were landed by their watchdogs; the fleet registers afresh"
+    : "The server restarted: its uptime and the fleet start afresh";
+  alerts.raise(flying.length ? "bad" : "warn", text, "server-restarted");
+  state.drones = new Map();
+  state.order = [];
+  selection.prune(state.drones);
+  state.dirty = true;
 }
 
 function rowsOf(frame) {
@@ -82,230 +107,213 @@ function onSnapshot(frame) {
   state.drones = new Map(rows.map((drone) => [drone.id, drone]));
   state.order = rows.map((drone) => drone.id);
   state.tS = frame.t_s;
-  const now = performance.now();
-  lastFrameMs = now;
-  state.frames.push(now);
-  while (state.frames.length && now - state.frames[0] > 2000) state.frames.shift();
-  if (state.selected === null && rows.length) select(rows[0].id);
-  if (plots && state.selected !== null) plots.record(state.drones.get(state.selected), state.tS);
+  selection.prune(state.drones);
+  if (selection.primary === null && selection.ids.size === 0) {
+    // The drone the 3D view follows, else the first live one: a lost drone is never picked for you.
+    const live = rows.filter((drone) => !isGone(drone));
+    const followed = live.find((drone) => drone.id === state.followed);
+    if (live.length) selection.only((followed || live[0]).id, Boolean(followed));
+  }
+  if (plots && selection.primary !== null) plots.record(state.drones.get(selection.primary), state.tS);
   state.dirty = true;
 }
 
+function alertFor(event, who) {
+  const known = state.drones.get(event.drone);
+  if (event.kind === "lost") {
+    if (known && AIRBORNE.has(known.mode)) state.lostWhileAirborne.add(event.drone);
+    alerts.raise("bad", `${who} lost: nothing heard from it for a second`, `lost-${event.drone}`);
+  } else if (event.kind === "rejoined" && state.lostWhileAirborne.delete(event.drone)) {
+    alerts.raise("warn", `${who} is back, on the ground: its watchdog landed it while it was lost`);
+  } else if (event.kind === "low_battery") {
+    alerts.raise("warn", `${who} low battery (${event.detail}): it lands and takes no setpoint`, `battery-${event.drone}`);
+  } else if (event.kind === "landed" && event.detail.startsWith("emergency")) {
+    alerts.raise("warn", `${who} landed on low battery`);
+  } else if (event.kind === "rejected") {
+    alerts.raise("warn", `Registration refused: ${event.detail}`, `rejected-${event.detail}`);
+  }
+}
+
 function onEvent(event) {
+  const who = event.drone === null ? "fleet" : `Drone ${event.drone}`;
+  alertFor(event, who);
   const item = document.createElement("li");
-  const who = event.drone === null ? "fleet" : `drone ${event.drone}`;
   item.className = `event event-${event.kind}`;
   item.innerHTML = `<span class="event-time"></span><span class="event-kind"></span><span class="event-text"></span>`;
-  item.children[0].textContent = fixed(event.t_s, 1);
+  item.children[0].textContent = state.startedS === null ? "" : duration(event.t_s - state.startedS);
   item.children[1].textContent = event.kind.replace("_", " ");
   item.children[2].textContent = event.detail ? `${who}: ${event.detail}` : who;
   const list = $("events");
   $("events-empty").hidden = true;
   list.prepend(item);
   while (list.children.length > MAX_EVENTS) list.lastChild.remove();
-  if (event.kind === "lost" || event.kind === "low_battery" || event.kind === "rejected") {
-    toast(`${who}: ${event.kind.replace("_", " ")}${event.detail ? ` (${event.detail})` : ""}`, "warn");
-  }
 }
 
-// ---------- fleet table ----------
-const rowNodes = new Map();
-
-function makeRow(id) {
-  const tr = document.createElement("tr");
-  tr.dataset.droneId = String(id);
-  tr.innerHTML = `<td class="num id"></td><td><span class="badge mode"></span></td>
-    <td class="num alt"></td><td class="num yaw"></td><td class="num pitch"></td><td class="num roll"></td>
-    <td><div class="battery"><div class="battery-fill"></div><span class="battery-text"></span></div></td>
-    <td class="num loss"></td><td class="num rtt"></td><td class="num seen"></td>`;
-  tr.addEventListener("click", () => select(id));
-  return tr;
+// ---------- the selected drones ----------
+function targets() {
+  return selection.list.filter((id) => state.drones.has(id) && !isGone(state.drones.get(id)));
 }
 
-function setText(node, text) {
-  if (node.textContent !== text) node.textContent = text;
-}
-
-function fillRow(tr, drone) {
-  const cells = tr.children;
-  setText(cells[0], String(drone.id));
-  const mode = cells[1].firstChild;
-  setText(mode, drone.low_battery && drone.mode !== "landed" ? `${drone.mode} · low batt` : drone.mode);
-  mode.className = `badge mode mode-${drone.mode}`;
-  setText(cells[2], fixed(drone.altitude_m, 2));
-  setText(cells[3], degrees(drone.yaw_rad));
-  setText(cells[4], degrees(drone.pitch_rad));
-  setText(cells[5], degrees(drone.roll_rad));
-  const battery = drone.battery_pct;
-  const fill = cells[6].querySelector(".battery-fill");
-  const level = battery === null ? 0 : Math.max(0, Math.min(100, battery));
-  fill.style.width = `${level}%`;
-  fill.className = `battery-fill ${level < 20 ? "low" : level < 40 ? "mid" : "ok"}`;
-  setText(cells[6].querySelector(".battery-text"), battery === null ? "–" : `${battery.toFixed(0)} %`);
-  setText(cells[7], fixed(drone.loss_pct, 1));
-  setText(cells[8], fixed(drone.rtt_ms, 1));
-  setText(cells[9], fixed(drone.last_seen_s, 1));
-  tr.classList.toggle("stale", drone.mode === "lost" || drone.mode === "disconnected");
-  tr.classList.toggle("selected", drone.id === state.selected);
-}
-
-function renderTable() {
-  const body = document.querySelector("#fleet-table tbody");
-  for (const [id, tr] of rowNodes) {
-    if (!state.drones.has(id)) { tr.remove(); rowNodes.delete(id); }
-  }
-  let previous = null;
-  for (const id of state.order) {
-    let tr = rowNodes.get(id);
-    if (!tr) { tr = makeRow(id); rowNodes.set(id, tr); }
-    fillRow(tr, state.drones.get(id));
-    const expected = previous ? previous.nextSibling : body.firstChild;
-    if (expected !== tr) body.insertBefore(tr, expected);
-    previous = tr;
-  }
-  $("fleet-empty").hidden = state.order.length > 0;
-}
-
-function renderSummary() {
-  let flying = 0;
-  let lost = 0;
-  for (const drone of state.drones.values()) {
-    if (drone.mode === "flying" || drone.mode === "landing" || drone.mode === "emergency") flying += 1;
-    if (drone.mode === "lost") lost += 1;
-  }
-  $("stat-drones").textContent = String(state.drones.size);
-  $("stat-flying").textContent = String(flying);
-  $("stat-lost").textContent = String(lost);
-  $("stat-time").textContent = state.tS === null ? "–" : `${state.tS.toFixed(1)} s`;
-  const spanS = state.frames.length > 1 ? (state.frames[state.frames.length - 1] - state.frames[0]) / 1000 : 0;
-  $("stat-rate").textContent = spanS > 0 ? `${((state.frames.length - 1) / spanS).toFixed(0)} Hz` : "–";
-  if (socket && socket.readyState === WebSocket.OPEN) {
-    if (performance.now() - lastFrameMs > 3000) setConnection("stale", "no updates");
-    else setConnection("up", "live");
-  }
-}
-
-// ---------- selected drone ----------
-const SETPOINT_INPUTS = [
-  // [input id, wire name, snapshot setpoint field, to wire, from wire]
-  ["sp-altitude", "altitude_m", "setpoint_altitude_m", (v) => v, (v) => v],
-  ["sp-yaw", "yaw_rad", "setpoint_yaw_rad", (v) => v / DEG, (v) => v * DEG],
-  ["sp-pitch", "pitch_rad", "setpoint_pitch_rad", (v) => v / DEG, (v) => v * DEG],
-  ["sp-roll", "roll_rad", "setpoint_roll_rad", (v) => v / DEG, (v) => v * DEG],
-  ["sp-x", "x_m", "setpoint_x_m", (v) => v, (v) => v],
-  ["sp-z", "z_m", "setpoint_z_m", (v) => v, (v) => v],
-];
-const edited = new Set();
-
-function select(id) {
-  if (state.selected === id) return;
-  state.selected = id;
-  edited.clear();
-  if (plots) plots.reset();
-  for (const tr of rowNodes.values()) tr.classList.toggle("selected", tr.dataset.droneId === String(id));
-  state.dirty = true;
-  if (state.viewUrl) {
-    api("PUT", "/api/view/follow", { drone_id: id }).catch((error) => toast(`3D view: ${error.message}`, "warn"));
-  }
-  if (network) network.show();
-}
-
-function renderDrone() {
-  const drone = state.selected === null ? null : state.drones.get(state.selected);
+function renderDrone(linkStale) {
+  const ids = selection.list;
+  const drone = selection.primary === null ? null : state.drones.get(selection.primary);
+  const live = targets();
+  const gone = ids.filter((id) => state.drones.has(id) && isGone(state.drones.get(id)));
   const title = $("drone-title");
   const badge = $("drone-mode");
-  const controls = document.querySelectorAll("#setpoint-form input, #setpoint-form button");
-  if (!drone) {
-    title.textContent = state.selected === null ? "No drone selected" : `Drone ${state.selected} (gone)`;
-    badge.textContent = "";
-    badge.className = "badge";
-    controls.forEach((node) => { node.disabled = true; });
-    return;
-  }
-  controls.forEach((node) => { node.disabled = false; });
-  setText(title, `Drone ${drone.id} · ${drone.airframe}`);
-  setText(badge, drone.mode);
-  badge.className = `badge mode-${drone.mode}`;
-  for (const [inputId, , field, , fromWire] of SETPOINT_INPUTS) {
-    const input = $(inputId);
-    if (edited.has(inputId) || document.activeElement === input) continue;
-    const value = drone[field];
-    const shown = value === null || value === undefined ? "" : String(Number(fromWire(value).toFixed(2)));
-    if (input.value !== shown) input.value = shown;
+  if (ids.length > 1) title.textContent = `${ids.length} drones: ${ids.join(", ")}`;
+  else if (drone) title.textContent = `Drone ${drone.id} · ${drone.airframe}`;
+  else title.textContent = "No drone selected";
+  badge.textContent = drone ? drone.mode : "";
+  badge.className = drone ? `badge mode-${drone.mode}` : "badge";
+  const suffix = live.length > 1 ? ` ${live.length}` : "";
+  $("sp-apply").textContent = live.length > 1 ? `Apply to ${live.length}` : "Apply setpoint";
+  $("drone-takeoff").textContent = `Take off${suffix}`;
+  $("drone-land").textContent = `Land${suffix}`;
+  const forget = $("drone-forget");
+  forget.hidden = gone.length === 0;
+  forget.textContent = gone.length > 1 ? `Forget ${gone.length}` : "Forget";
+  document.querySelectorAll("#setpoint-form input, #sp-apply, #drone-takeoff, #drone-land")
+    .forEach((node) => { node.disabled = live.length === 0; });
+  $("drone-panel").classList.toggle("stale", linkStale || (drone !== null && drone !== undefined && isGone(drone)));
+  if (!drone) { $("hold-note").textContent = ""; return; }
+  for (const spec of SETPOINT_FIELDS) {
+    const input = $(spec.input);
+    if (edited.has(spec.input) || document.activeElement === input) continue;
+    const value = drone[spec.field];
+    const text = value === null || value === undefined ? "" : String(Number(shown(spec, value).toFixed(2)));
+    if (input.value !== text) input.value = text;
   }
   $("hold-note").textContent = drone.hold_position
     ? "Holding position x/z: setting pitch or roll releases the hold."
     : "Flying on pitch/roll: setting x or z holds position again.";
 }
 
+function showError(spec, message) {
+  $(`${spec.input}-error`).textContent = message || "";
+  $(spec.input).classList.toggle("invalid", Boolean(message));
+}
+
+function clearErrors() {
+  for (const spec of SETPOINT_FIELDS) showError(spec, "");
+}
+
+// The setpoint the form holds, in wire units, or null (with the reason shown) if any field is bad.
+function formSetpoint() {
+  const body = {};
+  let firstError = null;
+  for (const spec of SETPOINT_FIELDS) {
+    if (!edited.has(spec.input)) continue;
+    const parsed = parseField(spec, $(spec.input).value);
+    showError(spec, parsed.error);
+    if (parsed.error) firstError = firstError || parsed.error;
+    else if (!parsed.empty) body[spec.wire] = parsed.value;
+  }
+  if (firstError) { toast(`Not sent: ${firstError}`); return null; }
+  if (Object.keys(body).length === 0) { toast("Type a new value in a field first", "warn"); return null; }
+  return body;
+}
+
+// More than CONFIRM_ALTITUDE_JUMP_M of altitude for any target: the operator confirms first.
+function confirmJump(ids, altitudeM) {
+  let worst = null;
+  for (const id of ids) {
+    const drone = state.drones.get(id);
+    const from = drone.altitude_m ?? drone.setpoint_altitude_m ?? 0;
+    const jump = Math.abs(altitudeM - from);
+    if (jump > CONFIRM_ALTITUDE_JUMP_M && (worst === null || jump > worst.jump)) worst = { id, from, jump };
+  }
+  if (worst === null) return true;
+  return window.confirm(`Altitude ${altitudeM} m is a ${worst.jump.toFixed(1)} m change for drone ${worst.id} ` +
+    `(now at ${worst.from.toFixed(1)} m). Send it?`);
+}
+
 async function applySetpoint(submit) {
   submit.preventDefault();
-  if (state.selected === null) return;
-  const body = {};
-  for (const [inputId, name, , toWire] of SETPOINT_INPUTS) {
-    if (!edited.has(inputId)) continue;
-    const raw = $(inputId).value.trim();
-    if (raw === "") continue;
-    const value = Number(raw);
-    if (!Number.isFinite(value)) { toast(`${name}: not a number`); return; }
-    body[name] = toWire(value);
-  }
-  if (Object.keys(body).length === 0) { toast("Change a setpoint first", "warn"); return; }
-  const id = state.selected;
-  const answer = await command(`Drone ${id} setpoint`, "PUT", `/api/drones/${id}/setpoint`, body);
+  const ids = targets();
+  if (ids.length === 0) { toast("Select a live drone first", "warn"); return; }
+  const body = formSetpoint();
+  if (body === null) return;
+  if ("altitude_m" in body && !confirmJump(ids, body.altitude_m)) { toast("Setpoint not sent", "warn"); return; }
+  const answer = ids.length === 1
+    ? await command(`Drone ${ids[0]} setpoint`, "PUT", `/api/drones/${ids[0]}/setpoint`, body)
+    : await command(`Drones ${ids.join(", ")} setpoint`, "PUT", "/api/group/setpoint", { drones: ids, ...body });
   if (answer) edited.clear();
 }
 
-// ---------- 3D view ----------
-async function loadView() {
-  try {
-    const view = await api("GET", "/api/view");
-    state.viewUrl = view.url;
-  } catch (error) {
-    state.viewUrl = null;
+function groupCommand(verb, path) {
+  const ids = targets();
+  if (ids.length === 0) return;
+  if (ids.length === 1) command(`Drone ${ids[0]} ${verb}`, "POST", `/api/drones/${ids[0]}/${path}`);
+  else command(`Drones ${ids.join(", ")} ${verb}`, "POST", `/api/group/${path}`, { drones: ids });
+}
+
+async function forgetSelected() {
+  for (const id of selection.list) {
+    const drone = state.drones.get(id);
+    if (drone && isGone(drone)) await command(`Forget drone ${id}`, "DELETE", `/api/drones/${id}`);
   }
-  const holder = $("view-frame");
-  const link = $("view-link");
-  if (!state.viewUrl) { $("view-off").hidden = false; link.hidden = true; return; }
-  $("view-off").hidden = true;
-  const iframe = document.createElement("iframe");
-  iframe.src = state.viewUrl;
-  iframe.title = "3D view of the fleet";
-  holder.appendChild(iframe);
-  link.href = state.viewUrl;
-  link.hidden = false;
-  if (state.selected !== null) api("PUT", "/api/view/follow", { drone_id: state.selected }).catch(() => {});
+}
+
+// ---------- header ----------
+function renderSummary(now, linkStale) {
+  let flying = 0;
+  let lost = 0;
+  for (const drone of state.drones.values()) {
+    if (AIRBORNE.has(drone.mode)) flying += 1;
+    if (drone.mode === "lost") lost += 1;
+  }
+  $("stat-drones").textContent = String(state.drones.size);
+  $("stat-flying").textContent = String(flying);
+  $("stat-lost").textContent = String(lost);
+  const up = state.tS === null || state.startedS === null ? null : state.tS - state.startedS;
+  $("stat-uptime").textContent = link.up ? duration(up) : "–";
+  const rate = link.rateHz(now);
+  $("stat-rate").textContent = rate === null ? "–" : `${rate < 10 ? rate.toFixed(1) : rate.toFixed(0)} /s`;
+  $("summary").classList.toggle("stale", linkStale);
+  const ageS = (link.ageMs(now) ?? 0) / 1000;
+  if (!link.up && link.everUp) {
+    const since = duration((now - link.lostAtMs) / 1000);
+    setConnection("down", `server lost ${since} ago`);
+    banner(`Connection to the server lost ${since} ago — the fleet shown is as it was then; reconnecting…`);
+  } else if (!link.up) setConnection("connecting", "connecting…");
+  else if (linkStale) setConnection("stale", `no update for ${duration(ageS)}`);
+  else setConnection("up", "live");
 }
 
 // ---------- wiring ----------
 function render() {
-  if (state.dirty) {
+  const now = performance.now();
+  const linkStale = link.stale(now);
+  document.body.classList.toggle("link-stale", linkStale);
+  if (state.dirty || linkStale) {
     state.dirty = false;
-    renderTable();
-    renderDrone();
-    if (plots) plots.render(state.selected);
+    table.render(state.drones, state.order, (link.ageMs(now) ?? 0) / 1000, linkStale);
+    renderDrone(linkStale);
+    if (plots) plots.render(selection.primary);
   }
-  renderSummary();
+  renderSummary(now, linkStale);
 }
 
 function wire() {
   $("setpoint-form").addEventListener("submit", applySetpoint);
-  for (const [inputId] of SETPOINT_INPUTS) $(inputId).addEventListener("input", () => edited.add(inputId));
-  $("drone-takeoff").addEventListener("click", () => {
-    if (state.selected !== null) command(`Drone ${state.selected} take-off`, "POST", `/api/drones/${state.selected}/takeoff`);
-  });
-  $("drone-land").addEventListener("click", () => {
-    if (state.selected !== null) command(`Drone ${state.selected} land`, "POST", `/api/drones/${state.selected}/land`);
-  });
+  for (const spec of SETPOINT_FIELDS) {
+    $(spec.input).addEventListener("input", () => {
+      edited.add(spec.input);
+      showError(spec, parseField(spec, $(spec.input).value).error);
+    });
+  }
+  $("drone-takeoff").addEventListener("click", () => groupCommand("take-off", "takeoff"));
+  $("drone-land").addEventListener("click", () => groupCommand("land", "land"));
+  $("drone-forget").addEventListener("click", forgetSelected);
   $("fleet-takeoff").addEventListener("click", () => command("Fleet take-off", "POST", "/api/fleet/takeoff"));
   $("fleet-land").addEventListener("click", () => command("Fleet land", "POST", "/api/fleet/land"));
 }
 
 wire();
 plots = new AttitudePlots();
-network = new NetworkPanel(() => state.selected);
-renderDrone();
+network = new NetworkPanel(() => selection.primary);
 network.load();
-loadView();
-connect();
+view.load();
+link.connect();
 setInterval(render, RENDER_INTERVAL_MS);

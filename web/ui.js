@@ -4,8 +4,28 @@ export const DEG = 180 / Math.PI;
 export const $ = (id) => document.getElementById(id);
 
 // ---------- formatting ----------
-export const fixed = (value, digits) => (value === null || value === undefined ? "–" : value.toFixed(digits));
-export const degrees = (rad, digits = 1) => (rad === null || rad === undefined ? "–" : (rad * DEG).toFixed(digits));
+// Rounded for show, never "-0.0".
+const rounded = (value, digits) => {
+  const text = value.toFixed(digits);
+  return Number(text) === 0 ? (0).toFixed(digits) : text;
+};
+export const fixed = (value, digits) => (value === null || value === undefined ? "–" : rounded(value, digits));
+export const degrees = (rad, digits = 1) => (rad === null || rad === undefined ? "–" : rounded(rad * DEG, digits));
+// A yaw in (-180, 180]: near 0 it reads 0.0 (or -0.1), never 360.0 or 359.9.
+export const heading = (rad, digits = 1) => {
+  if (rad === null || rad === undefined) return "–";
+  const text = rounded(signedDegrees(rad), digits);
+  return Number(text) <= -180 ? (180).toFixed(digits) : text;
+};
+// "42 s", "12 min 05 s", "3 h 04 min".
+export function duration(seconds) {
+  if (seconds === null || seconds === undefined || !Number.isFinite(seconds)) return "–";
+  const s = Math.max(0, Math.floor(seconds));
+  if (s < 60) return `${s} s`;
+  const pad = (n) => String(n).padStart(2, "0");
+  if (s < 3600) return `${Math.floor(s / 60)} min ${pad(s % 60)} s`;
+  return `${Math.floor(s / 3600)} h ${pad(Math.floor(s / 60) % 60)} min`;
+}
 export const signedDegrees = (rad) => {
   if (rad === null || rad === undefined) return null;
   const deg = rad * DEG;
@@ -86,16 +106,25 @@ export async function api(method, path, body, retried = false) {
   return data;
 }
 
+// Where failed commands are reported (the alert list): failed(text), partly(text).
+let report = { failed: (text) => toast(text), partly: (text) => toast(text, "warn") };
+export function reportCommandsTo(sink) { report = sink; }
+
 export async function command(label, method, path, body) {
   try {
     const answer = await api(method, path, body);
+    const skipped = answer && answer.skipped ? Object.entries(answer.skipped) : [];
     if (answer && Array.isArray(answer.drones) && answer.drones.length === 0) {
-      toast(`${label}: no drone could take it`, "warn");
+      report.failed(`${label}: no drone could take it${skipped.length ? ` (${skipped[0][1]})` : ""}`);
+    } else if (skipped.length) {
+      toast(`${label}: done for ${answer.drones.join(", ")}`, "ok");
+      report.partly(`${label}: skipped ${skipped.map(([id, why]) => `drone ${id} (${why})`).join("; ")}`);
     } else {
       toast(`${label}: done`, "ok");
     }
     return answer;
   } catch (error) {
+    report.failed(`${label} rejected: ${error.message}`);
     toast(`${label} rejected: ${error.message}`);
     return null;
   }
