@@ -87,6 +87,12 @@ class _Client:
     follow: FollowState
 
 
+def _show_choice(client: _Client) -> None:
+    """The Follow menu names the drone followed, whoever chose it (free camera or none otherwise)."""
+    follow = client.follow
+    client.panel.show_choice(follow.chosen or follow.target is not None, follow.target)
+
+
 class FleetView:
     """The 3D view of the fleet. Build it on the server's event loop; :meth:`start` its updates."""
 
@@ -140,7 +146,7 @@ class FleetView:
         self._server_target = drone_id
         for client in self._clients.values():
             client.follow.follow_server(drone_id)
-            client.panel.show_choice(False, drone_id)
+            _show_choice(client)
 
     def add_follow_listener(self, listener: Callable[[int | None], None]) -> None:
         """``listener(drone_id)`` runs (on the event loop) when a 3D view picks a drone to follow."""
@@ -214,7 +220,7 @@ class FleetView:
             client.panel.set_options(options)
             if client.follow.chosen and client.follow.target is not None and client.follow.target not in ids:
                 client.follow.follow_server(self._server_target)
-            client.panel.show_choice(client.follow.chosen, client.follow.target)
+            _show_choice(client)
 
     def _sample_watched(self, now_s: float) -> None:
         watched = {c.follow.target for c in self._clients.values() if c.follow.target is not None}
@@ -290,6 +296,7 @@ class FleetView:
         follow = FollowState(target=self._server_target)  # seen from the default offset at first
         client = _Client(handle, ClientPanel(handle, self, options), ClientOverlay(handle.scene), follow)
         self._clients[handle.client_id] = client
+        _show_choice(client)
         handle.camera.on_update(partial(self._camera_update, handle.client_id))
         handle.gui.main_panel.minimize()  # the console embeds the view: the scene first
 
@@ -346,7 +353,7 @@ class FleetView:
             client.follow.choose(None)
         else:
             client.follow.follow_server(self._server_target)
-        client.panel.show_choice(client.follow.chosen, client.follow.target)
+        _show_choice(client)
 
     def _command(self, client_id: int, name: str, apply: Callable[[int, float], object]) -> None:
         client = self._clients.get(client_id)

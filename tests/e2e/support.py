@@ -78,3 +78,62 @@ def drones(api: str) -> list[dict[str, Any]]:
     answer = get_json(f"{api}/api/drones")
     assert isinstance(answer, list)
     return answer
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
+                 "--no-first-run", "--disable-component-update", "--disable-sync"]
+
+
+def launch_chromium(playwright: Any) -> Any:
+    """Debian's chromium, headless (a missing browser fails the test: it is never downloaded)."""
+    if not CHROMIUM.exists():
+        raise AssertionError(f"no browser at {CHROMIUM}: install it with `apt-get install -y chromium`")
+    return playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+
+
+class ConsoleStack:
+    """`dumbdrone serve` (restartable on the same ports) and `dumbdrone sim` for the browser tests."""
+
+    def __init__(self, logs: Path, drones: int, view: bool) -> None:
+        self.logs = logs
+        self.drones = drones
+        self.http_port, self.udp_port = free_port(socket.SOCK_STREAM), free_port(socket.SOCK_DGRAM)
+        self.viser_port = free_port(socket.SOCK_STREAM) if view else None
+        self.url = f"http://127.0.0.1:{self.http_port}"
+        self.server: subprocess.Popen[bytes] | None = None
+        self.sim: subprocess.Popen[bytes] | None = None
+        self._starts = 0
+
+    def start_server(self) -> None:
+        self._starts += 1
+        args = ["serve", "--no-console", "--http-port", str(self.http_port), "--udp-port", str(self.udp_port)]
+        args += ["--viser-port", str(self.viser_port)] if self.viser_port is not None else ["--no-view"]
+        self.server = start(args, self.logs / f"serve-{self._starts}.log")
+        wait_for("the server", lambda: get_json(f"{self.url}/api/health")["status"] == "ok", 60.0,
+                 (self.server,))
+
+    def start_sim(self) -> None:
+        args = ["sim", "--drones", str(self.drones), "--server", f"127.0.0.1:{self.udp_port}"]
+        self.sim = start(args, self.logs / "sim.log")
+
+    def wait_reporting(self, timeout_s: float = 60.0) -> list[dict[str, Any]]:
+        def reporting() -> list[dict[str, Any]] | None:
+            found = drones(self.url)
+            gone = ("lost", "disconnected")
+            live = [d for d in found if d["altitude_m"] is not None and d["mode"] not in gone]
+            return found if len(live) == self.drones else None
+
+        return wait_for(f"{self.drones} drones reporting", reporting, timeout_s, self.running())
+
+    def running(self) -> tuple[subprocess.Popen[bytes], ...]:
+        return tuple(proc for proc in (self.server, self.sim) if proc is not None and proc.poll() is None)
+
+    def drone(self, drone_id: int) -> dict[str, Any]:
+        found: dict[str, Any] = get_json(f"{self.url}/api/drones/{drone_id}")
+        return found
+
+    def stop(self) -> None:
+        for proc in (self.sim, self.server):
+            if proc is not None:
+                stop(proc)

@@ -18,11 +18,8 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.support import free_port, get_json, start, stop, wait_for
+from tests.e2e.support import free_port, get_json, launch_chromium, start, stop, wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
-                 "--no-first-run", "--disable-component-update", "--disable-sync"]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts"
 TARGET_ALTITUDE_M = 3.0
 TOLERANCE_M = 0.3
@@ -71,12 +68,6 @@ def _near_target(altitude_m: float | None) -> bool:
     return altitude_m is not None and abs(altitude_m - TARGET_ALTITUDE_M) < TOLERANCE_M
 
 
-def _launch(playwright: Any) -> Any:
-    if not CHROMIUM.exists():
-        pytest.fail(f"no browser at {CHROMIUM}: install it with `apt-get install -y chromium`")
-    return playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
-
-
 def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -> None:
     try:
         from playwright.sync_api import sync_playwright
@@ -84,7 +75,7 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
         pytest.fail("the playwright package is missing: `pip install playwright` (no `playwright install`)")
     ARTIFACTS.mkdir(exist_ok=True)
     with sync_playwright() as playwright:
-        browser = _launch(playwright)
+        browser = launch_chromium(playwright)
         try:
             page = browser.new_page(viewport={"width": 1600, "height": 1000})
             view_url = get_json(f"{stack.url}/api/view")["url"]
@@ -100,8 +91,8 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
             assert (page.locator("#drone-title").text_content() or "").startswith("Drone 1")
             page.fill("#sp-altitude", "5000")
             page.click("#sp-apply")
-            rejected = ".toast-error:has-text('altitude_m: Input should be less than')"
-            page.wait_for_selector(rejected, timeout=5_000)
+            refused = "#sp-altitude-error:has-text('Altitude: must be between -100 and 1000 m')"
+            page.wait_for_selector(refused, timeout=5_000)
             page.fill("#sp-altitude", str(TARGET_ALTITUDE_M))
             page.click("#sp-apply")
 
@@ -128,7 +119,6 @@ def test_console_flies_drone_one_to_the_altitude_set_on_the_page(stack: Stack) -
             stop(stack.server)
             # Generous: on a starved machine the browser itself may take seconds to run the handler.
             page.wait_for_selector("#banner:has-text('Connection to the server lost')", timeout=30_000)
-            # It retries every 0.5–5 s, so it shows "connecting…" between the refusals.
-            assert page.locator("#connection").inner_text() in ("disconnected", "connecting…")
+            assert page.locator("#connection").inner_text().startswith("server lost")
         finally:
             browser.close()
