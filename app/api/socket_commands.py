@@ -2,7 +2,8 @@
 
 ``{"id": 7, "op": "setpoint", "drone": 1, "altitude_m": 5}`` → ``{"ack": 7, "op": "setpoint",
 "drones": [1]}``; a bad one → ``{"ack": 7, "error": "…", "status": 409}``. The bodies are the
-REST API's pydantic models, so the limits are the same; ``"drone": "all"`` is the whole fleet.
+REST API's pydantic models, so the limits are the same; ``"drone": "all"`` is the whole fleet and
+``"drone": [1, 3]`` a group (setpoint, takeoff, land: the answer names the drones it skipped).
 """
 
 from __future__ import annotations
@@ -14,16 +15,20 @@ from typing import Any
 
 from app.api import operations
 from app.api.errors import ApiError, error_status
-from app.api.schemas import NetworkIn, SetpointIn, TakeoffIn
+from app.api.schemas import GroupSetpointIn, GroupTakeoffIn, NetworkIn, SetpointIn, TakeoffIn
 from app.runtime import Runtime
 
 log = logging.getLogger(__name__)
 
-Target = int | None
+Target = int | list[int] | None
 Handler = Callable[[Runtime, Target, dict[str, Any]], dict[str, Any]]
 
 ENVELOPE = ("id", "op", "drone")
 ALL = "all"
+
+
+def _is_id(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _target(value: object, required: bool) -> Target:
@@ -31,9 +36,17 @@ def _target(value: object, required: bool) -> Target:
         return None
     if isinstance(value, int) and not isinstance(value, bool):
         return value
+    if isinstance(value, list) and value and all(_is_id(item) for item in value):
+        return list(value)
     if value is None:
         raise ApiError(422, 'drone: required (a drone id, or "all")')
-    raise ApiError(422, f'drone: must be a drone id or "all", got {value!r}')
+    raise ApiError(422, f'drone: must be a drone id, a list of them or "all", got {value!r}')
+
+
+def _one(target: Target, op: str) -> int | None:
+    if isinstance(target, list):
+        raise ApiError(422, f"{op}: takes one drone id or \"all\", not a list")
+    return target
 
 
 def _no_fields(body: dict[str, Any], op: str) -> None:
@@ -42,19 +55,36 @@ def _no_fields(body: dict[str, Any], op: str) -> None:
 
 
 def _setpoint(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
+    if isinstance(target, list):
+        return operations.group_setpoint(runtime, GroupSetpointIn.model_validate({**body, "drones": target})
+                                         ).model_dump()
     return operations.set_setpoint(runtime, target, SetpointIn.model_validate(body)).model_dump()
 
 
 def _takeoff(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
+    if isinstance(target, list):
+        return operations.group_takeoff(runtime, GroupTakeoffIn.model_validate({**body, "drones": target})
+                                        ).model_dump()
     return operations.takeoff(runtime, target, TakeoffIn.model_validate(body)).model_dump()
 
 
 def _land(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
     _no_fields(body, "land")
+    if isinstance(target, list):
+        return operations.group_land(runtime, target).model_dump()
     return operations.land(runtime, target).model_dump()
 
 
+def _forget(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
+    _no_fields(body, "forget")
+    drone_id = _one(target, "forget")
+    if drone_id is None:
+        raise ApiError(422, 'forget: needs a drone id, not "all"')
+    return operations.forget(runtime, drone_id).model_dump()
+
+
 def _network(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
+    target = _one(target, "network")
     clear = body.pop("clear", False)
     if clear is True:
         if target is None:
@@ -69,6 +99,7 @@ def _network(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str
 
 
 def _gains(runtime: Runtime, target: Target, body: dict[str, Any]) -> dict[str, Any]:
+    target = _one(target, "gains")
     patch = body.pop("gains", None)
     _no_fields(body, "gains")
     if patch is not None and not isinstance(patch, dict):
@@ -87,6 +118,7 @@ OPERATIONS: dict[str, tuple[Handler, bool]] = {
     "setpoint": (_setpoint, True),
     "takeoff": (_takeoff, True),
     "land": (_land, True),
+    "forget": (_forget, True),
     "network": (_network, False),
     "gains": (_gains, True),
 }

@@ -114,3 +114,23 @@ def test_a_pick_in_the_3d_view_is_sent_to_every_console(harness: Harness) -> Non
         while (message := json.loads(ws.receive_text()))["type"] == "snapshot":
             pass
     assert message == {"type": "follow", "drone": 3}
+
+
+def test_websocket_group_commands_and_forget(harness: Harness) -> None:
+    first, second = harness.join(), harness.join()
+    with harness.client.websocket_connect("/api/ws") as ws:
+        def ask(command: dict[str, object]) -> dict[str, object]:
+            ws.send_text(json.dumps(command))
+            while "ack" not in (answer := json.loads(ws.receive_text())):
+                pass
+            return answer
+
+        assert ask({"id": 1, "op": "setpoint", "drone": [first, second], "altitude_m": 2.0}) == {
+            "ack": 1, "op": "setpoint", "drones": [first, second], "skipped": {}}
+        assert ask({"id": 2, "op": "land", "drone": [second]})["drones"] == [second]
+        refused = ask({"id": 3, "op": "forget", "drone": first})
+        assert refused["status"] == 409
+        assert ask({"id": 4, "op": "network", "drone": [first]})["status"] == 422
+        harness.datagram(b"D", harness.addresses[first])
+        assert ask({"id": 5, "op": "forget", "drone": first}) == {"ack": 5, "op": "forget", "drones": [first]}
+    assert [drone.drone_id for drone in harness.runtime.engine.registry.drones()] == [second]
