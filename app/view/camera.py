@@ -46,7 +46,7 @@ class FollowState:
     """What one browser client's camera follows.
 
     ``chosen`` is True once the user picked a target (or the free camera) in that client's GUI or
-    by clicking a drone; until then the client follows the server's choice (``FleetView.follow``).
+    by clicking a drone; until then the client follows the console's selection (``FleetView.follow``).
     """
 
     target: int | None = None

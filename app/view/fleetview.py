@@ -274,11 +274,8 @@ class FleetView:
         client.overlay.show_ghost(ghost_m, wxyz)
 
     def _refresh_panel(self, client: _Client, snapshot: DroneSnapshot | None, now_s: float) -> None:
-        follow = client.follow
-        if follow.target is None:
-            heading = "Free camera"
-        else:
-            heading = f"Drone {follow.target}" + ("" if follow.chosen else " (server's choice)")
+        target = client.follow.target
+        heading = "Free camera" if target is None else f"Drone {target}"
         client.panel.show(snapshot, heading)
         if snapshot is not None:
             client.panel.plot_errors(self._history.errors(snapshot.id, now_s))

@@ -20,7 +20,7 @@ from app.engine.snapshot import DroneSnapshot
 from app.fleet.drone import Setpoint
 from app.view.history import ErrorSeries
 
-SERVER_CHOICE = "follow server"
+SERVER_CHOICE = "console's selection"
 FREE_CAMERA = "free camera"
 _DRONE_PREFIX = "drone "
 
