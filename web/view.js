@@ -2,10 +2,27 @@
 // follow, reloaded when the console's link comes back (a restarted server is a new viser).
 import { $, api, toast } from "./ui.js";
 
+// Below about 576 px viser lays itself out for a phone, its panel over the scene: a narrower
+// frame is drawn at this width and scaled down to fit.
+const MIN_VIEW_WIDTH_PX = 600;
+
+function fit(holder) {
+  const iframe = holder.querySelector("iframe");
+  if (!iframe) return;
+  const width = holder.clientWidth;
+  const height = holder.clientHeight;
+  const scale = Math.min(1, width / MIN_VIEW_WIDTH_PX);
+  iframe.style.width = `${width / scale}px`;
+  iframe.style.height = `${height / scale}px`;
+  iframe.style.transform = scale < 1 ? `scale(${scale})` : "";
+}
+
 export class View3D {
   constructor() {
     this.url = null;
     this.following = null;
+    const holder = $("view-frame");
+    new ResizeObserver(() => fit(holder)).observe(holder);
   }
 
   async load() {
@@ -22,6 +39,7 @@ export class View3D {
     iframe.src = this.url;
     iframe.title = "3D view of the fleet";
     holder.appendChild(iframe);
+    fit(holder);
     link.href = this.url;
     link.hidden = false;
     this.state("");

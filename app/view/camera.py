@@ -15,9 +15,9 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-#: Behind-left and above a drone that faces east, close enough (2.4 m) that its 0.5 m frame and its
+#: Behind-left and above a drone that faces east, close enough (1.9 m) that its 0.5 m frame and its
 #: attitude are plain to see; used for a new target and while the browser's offset is unusable.
-DEFAULT_OFFSET_ZUP_M = (-1.6, -1.4, 1.1)
+DEFAULT_OFFSET_ZUP_M = (-1.3, -1.1, 0.8)
 
 
 @dataclass(frozen=True, slots=True)
