@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import web
 from app.api.hub import event_message
 from app.api.snapshot_frames import FleetColumns, SnapshotFrame
 from app.client.models import TELEMETRY_FIELDS
+from app.engine.commands import SETPOINT_LIMITS
 from app.engine.fleetevents import FleetEvent
 
 SCRIPTS = sorted(web.static_dir().glob("*.js"))
@@ -52,3 +54,17 @@ def test_docs_name_every_snapshot_column() -> None:
     text = API_MD.read_text(encoding="utf-8")
     missing = [name for name in FleetColumns.model_fields if f"`{name}`" not in text]
     assert missing == []
+
+
+def test_the_pages_setpoint_limits_are_the_servers_in_the_fields_unit() -> None:
+    numbers_js = (web.static_dir() / "numbers.js").read_text(encoding="utf-8")
+    rows = re.findall(r'\["sp-[a-z]+", "[^"]+", "(m|°)", "([a-z_]+)", "setpoint_[a-z_]+", '
+                      r"(-?[0-9.]+), (-?[0-9.]+), (1|DEG)\]", numbers_js)
+    assert {wire for _, wire, *_ in rows} == set(SETPOINT_LIMITS)
+    for unit, wire, low, high, per_wire in rows:
+        scale = 180.0 / math.pi if per_wire == "DEG" else 1.0
+        assert (unit == "°") == (per_wire == "DEG"), wire
+        server_low, server_high = SETPOINT_LIMITS[wire]
+        page_low, page_high = float(low) / scale, float(high) / scale
+        assert server_low <= page_low <= server_low * 0.99, wire  # every low limit is negative
+        assert server_high * 0.99 <= page_high <= server_high, wire
