@@ -2,7 +2,7 @@
 // Telemetry and events come over the websocket /api/ws (docs/API.md); commands go over REST.
 // Snapshot rows are read as `drone.<field>` and events as `event.<field>`: a test checks every
 // such name against the server's schema, so keep to those two names.
-import { $, banner, command, duration, reportCommandsTo, setConnection, toast } from "./ui.js";
+import { $, banner, command, duration, fixed, reportCommandsTo, setConnection, toast } from "./ui.js";
 import { Alerts } from "./alerts.js";
 import { Link } from "./link.js";
 import { NetworkPanel } from "./network.js";
@@ -140,7 +140,7 @@ function onEvent(event) {
   const item = document.createElement("li");
   item.className = `event event-${event.kind}`;
   item.innerHTML = `<span class="event-time"></span><span class="event-kind"></span><span class="event-text"></span>`;
-  item.children[0].textContent = state.startedS === null ? "" : duration(event.t_s - state.startedS);
+  item.children[0].textContent = state.startedS === null ? "" : `${fixed(event.t_s - state.startedS, 1)} s`;
   item.children[1].textContent = event.kind.replace("_", " ");
   item.children[2].textContent = event.detail ? `${who}: ${event.detail}` : who;
   const list = $("events");
