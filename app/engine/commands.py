@@ -126,8 +126,8 @@ class CommandMixin:
         self.registry.forget(drone)
         self._intake.unroute(drone.address)
         self.group(drone).release(drone.slot)
-        if self.recorder is not None and drone.flight_id is not None:
-            self.recorder.end_flight(drone.flight_id, now_s, "forgotten")
+        if self.recorder is not None and drone.flight_id is not None and drone.mode is Mode.LOST:
+            self.recorder.end_flight(drone.flight_id, now_s, "forgotten")  # a disconnect ended it already
         self.emit("forgotten", drone, now_s)
 
     def hold_here(self, drone: DroneRecord, altitude_m: float) -> None:
