@@ -108,7 +108,7 @@ function onSnapshot(frame) {
   state.order = rows.map((drone) => drone.id);
   state.tS = frame.t_s;
   selection.prune(state.drones);
-  if (selection.primary === null && selection.ids.size === 0) {
+  if (selection.primary === null && selection.ids.size === 0 && !selection.cleared) {
     // The drone the 3D view follows, else the first live one: a lost drone is never picked for you.
     const live = rows.filter((drone) => !isGone(drone));
     const followed = live.find((drone) => drone.id === state.followed);
@@ -235,10 +235,15 @@ async function applySetpoint(submit) {
   const body = formSetpoint();
   if (body === null) return;
   if ("altitude_m" in body && !confirmJump(ids, body.altitude_m)) { toast("Setpoint not sent", "warn"); return; }
+  const sent = SETPOINT_FIELDS.filter((spec) => edited.has(spec.input))
+    .map((spec) => [spec.input, $(spec.input).value]);
   const answer = ids.length === 1
     ? await command(`Drone ${ids[0]} setpoint`, "PUT", `/api/drones/${ids[0]}/setpoint`, body)
     : await command(`Drones ${ids.join(", ")} setpoint`, "PUT", "/api/group/setpoint", { drones: ids, ...body });
-  if (answer) edited.clear();
+  if (!answer) return;
+  for (const [input, text] of sent) {  // a field typed in again meanwhile stays edited
+    if ($(input).value === text) edited.delete(input);
+  }
 }
 
 function groupCommand(verb, path) {

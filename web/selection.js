@@ -6,6 +6,7 @@ export class Selection {
     this.changed = changed;  // (primaryChanged, fromView) => void
     this.ids = new Set();
     this.primary = null;
+    this.cleared = false;    // the operator emptied the selection: nothing is picked for them
     this.live = () => [];    // ids of the live drones, in table order (set by the page)
   }
 
@@ -22,21 +23,25 @@ export class Selection {
     const same = this.primary === id && this.ids.size === 1 && this.ids.has(id);
     if (same) return;
     this.ids = new Set(id === null ? [] : [id]);
+    this.cleared = false;
     this.set(id, fromView);
   }
 
   toggle(id) {
     if (this.ids.has(id)) {
       this.ids.delete(id);
+      this.cleared = this.ids.size === 0;
       this.set(this.primary === id ? this.list[0] ?? null : this.primary, false);
     } else {
       this.ids.add(id);
+      this.cleared = false;
       this.set(id, false);
     }
   }
 
   all(on) {
     this.ids = new Set(on ? this.live() : []);
+    this.cleared = this.ids.size === 0;
     this.set(this.ids.has(this.primary) ? this.primary : this.list[0] ?? null, false);
   }
 

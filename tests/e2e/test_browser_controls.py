@@ -123,6 +123,11 @@ def test_a_group_setpoint_reaches_every_selected_drone_and_no_other(browser: Any
             stack.drone(i)["mode"] in ("landing", "landed") for i in (2, 3)), 10.0)
         page.click("#pick-all")
         page.wait_for_selector("#drone-title:has-text('3 drones: 1, 2, 3')")
+        page.click("#pick-all")
+        page.wait_for_selector("#drone-title:text-is('No drone selected')")
+        page.wait_for_timeout(400)  # several snapshots: the operator's empty selection stays empty
+        assert page.locator("#drone-title").text_content() == "No drone selected"
+        assert page.locator("#sp-apply").is_disabled()
         page.click('#fleet-table tbody tr[data-drone-id="1"]')  # a plain click selects one again
         page.wait_for_selector("#drone-title:has-text('Drone 1')")
     finally:
