@@ -126,7 +126,8 @@ function alertFor(event, who) {
   } else if (event.kind === "rejoined" && state.lostWhileAirborne.delete(event.drone)) {
     alerts.raise("warn", `${who} is back, on the ground: its watchdog landed it while it was lost`);
   } else if (event.kind === "low_battery") {
-    alerts.raise("warn", `${who} low battery (${event.detail}): it lands and takes no setpoint`, `battery-${event.drone}`);
+    const text = `${who} low battery (${event.detail}): it lands and takes no setpoint`;
+    alerts.raise("warn", text, `battery-${event.drone}`);
   } else if (event.kind === "landed" && event.detail.startsWith("emergency")) {
     alerts.raise("warn", `${who} landed on low battery`);
   } else if (event.kind === "rejected") {

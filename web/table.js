@@ -26,7 +26,9 @@ export class FleetTable {
       <td class="num loss"></td><td class="num rtt"></td><td class="num seen"></td>`;
     const box = tr.querySelector("input");
     box.addEventListener("click", (clicked) => { clicked.stopPropagation(); this.selection.toggle(id); });
-    tr.addEventListener("click", (clicked) => this.selection.click(id, clicked.ctrlKey || clicked.metaKey || clicked.shiftKey));
+    tr.addEventListener("click", (clicked) => {
+      this.selection.click(id, clicked.ctrlKey || clicked.metaKey || clicked.shiftKey);
+    });
     return tr;
   }
 
