@@ -6,6 +6,7 @@ kept as one. Each test starts its own server (with the 3D view where it needs it
 from __future__ import annotations
 
 import signal
+import socket
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from protocol import SensorReport, encode
 from tests.e2e.support import ConsoleStack, get_json, launch_chromium, stop, wait_for
 from tests.e2e.viser_peer import ViserPeer
 
@@ -166,3 +168,31 @@ def test_the_3d_view_and_the_table_keep_one_selection(browser: Any, tmp_path: Pa
             view.wait_value("drone 1", 20.0)
     finally:
         stack.stop()
+
+
+def test_low_battery_and_a_refused_registration_raise_alerts(browser: Any, tmp_path: Path) -> None:
+    stack = ConsoleStack(tmp_path, drones=0, view=False)
+    try:
+        stack.start_server()
+        page = _open_empty(browser, stack)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as drone:
+            drone.connect(("127.0.0.1", stack.udp_port))
+            drone.send(b"N/3")  # a version this server does not speak: refused
+            page.wait_for_selector("#alerts .alert:has-text('Registration refused')")
+            drone.send(b"N/2/quad/4")
+            wait_for("the drone registered", lambda: len(get_json(f"{stack.url}/api/drones")) == 1, 10.0)
+            report = SensorReport(position_m=(0.0, 0.05, 0.0), rotation_rad=(0.0, 0.0, 0.0),
+                                  gyro_rad_s=(0.0, 0.0, 0.0), seq=1, battery_pct=5)
+            drone.send(encode(report))
+            page.wait_for_selector("#alerts .alert-warn:has-text('Drone 1 low battery')")
+        page.wait_for_selector("#alert-count:has-text('2 alerts')")
+    finally:
+        stack.stop()
+
+
+def _open_empty(browser: Any, stack: ConsoleStack) -> Any:
+    page = browser.new_page(viewport=VIEWPORT)
+    page.set_default_timeout(20_000)
+    page.goto(stack.url + "/")
+    page.wait_for_selector("#connection:has-text('live')")
+    return page
