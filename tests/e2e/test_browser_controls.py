@@ -112,6 +112,8 @@ def test_a_group_setpoint_reaches_every_selected_drone_and_no_other(browser: Any
         page.click('#fleet-table tbody tr[data-drone-id="3"] td.pick input')
         page.wait_for_selector("#drone-title:has-text('2 drones: 2, 3')")
         assert page.locator("#sp-apply").inner_text() == "Apply to 2"
+        assert page.evaluate("document.scrollingElement.scrollWidth") <= DESK["width"]
+        assert _off_screen(page) == []
         untouched = stack.drone(1)["setpoint"]["altitude_m"]
         page.fill("#sp-altitude", "1.5")
         page.click("#sp-apply")
