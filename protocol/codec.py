@@ -71,7 +71,7 @@ _FIELDS_RE = re.compile(_FIELD + rb"(?::" + _FIELD + rb")*\Z")
 _MOTOR = rb"[0-9]{1,3}(?:\.[0-9]{1,4})?"
 _MOTORS_RE = re.compile(rb"M(" + _MOTOR + rb"(?:/" + _MOTOR + rb")*)(?::q([0-9]+))?\Z")
 _REGISTER_RE = re.compile(rb"N/([0-9]{1,3})(/[\x21-\x7e]*)?\Z")
-_REGISTER_V2_RE = re.compile(rb"/([\x21-\x2e\x30-\x7e]{1,16})/([0-9]{1,2})\Z")
+_REGISTER_V2_RE = re.compile(rb"/([\x21-\x2e\x30-\x7e]{1,16})/([0-9]{1,2})(?:/([0-9]{1,10}))?\Z")
 _ACCEPT_RE = re.compile(rb"OK/([0-9]{1,3})/([0-9]+)\Z")
 _REJECT_RE = re.compile(rb"NO/([a-z]{1,16})\Z")
 _META_LETTERS = frozenset("qeb")
@@ -267,10 +267,11 @@ def _decode_n(data: bytes) -> Register | Reject:
     rest = _REGISTER_V2_RE.match(match.group(2) or b"")
     if rest is None:
         raise DecodeError("version-2 registration needs /<airframe>/<motors>")
-    return _register_v2(rest.group(1), rest.group(2))
+    drone_id = _uint([rest.group(3)], "id", MAX_SEQ) if rest.group(3) is not None else None
+    return _register_v2(rest.group(1), rest.group(2), drone_id)
 
 
-def _register_v2(airframe_raw: bytes, motors_raw: bytes) -> Register:
+def _register_v2(airframe_raw: bytes, motors_raw: bytes, drone_id: int | None) -> Register:
     try:
         airframe = Airframe(airframe_raw.decode())
     except ValueError:
@@ -280,7 +281,7 @@ def _register_v2(airframe_raw: bytes, motors_raw: bytes) -> Register:
         raise DecodeError(
             f"airframe {airframe.value} has {airframe.motor_count} motors, registration says {motors}"
         )
-    return Register(version=PROTOCOL_V2, airframe=airframe, motor_count=motors)
+    return Register(version=PROTOCOL_V2, airframe=airframe, motor_count=motors, drone_id=drone_id)
 
 
 def _decode_accept(data: bytes) -> Accept:

@@ -180,8 +180,8 @@ def _motors(msg: MotorCommand) -> str:
 def _register(msg: Register) -> str:
     version = _check_version(msg.version, "registration")
     if version == PROTOCOL_V1 or version > PROTOCOL_V2:
-        if msg.airframe != Airframe.QUAD or msg.motor_count != 4:
-            raise EncodeError(f"a version-{version} registration carries no airframe or motor count")
+        if msg.airframe != Airframe.QUAD or msg.motor_count != 4 or msg.drone_id is not None:
+            raise EncodeError(f"a version-{version} registration carries no airframe, motor count or id")
         return "N" if version == PROTOCOL_V1 else f"N/{version}"
     try:
         airframe = Airframe(msg.airframe)
@@ -189,7 +189,10 @@ def _register(msg: Register) -> str:
         raise EncodeError(f"unknown airframe {msg.airframe!r}") from None
     if msg.motor_count != airframe.motor_count:
         raise EncodeError(f"{airframe.value} has {airframe.motor_count} motors, not {msg.motor_count}")
-    return f"N/{version}/{airframe.value}/{msg.motor_count}"
+    text = f"N/{version}/{airframe.value}/{msg.motor_count}"
+    if msg.drone_id is None:
+        return text
+    return f"{text}/{_check_uint(msg.drone_id, 'drone_id', MAX_SEQ)}"
 
 
 def _accept(msg: Accept) -> str:

@@ -48,6 +48,8 @@ class Register:
     version: int = PROTOCOL_V1
     airframe: Airframe = Airframe.QUAD
     motor_count: int = 4
+    #: Version 2: the id the drone had, asked for again (``N/2/<airframe>/<motors>/<id>``, §2.3.5).
+    drone_id: int | None = None
 
 
 @dataclass(frozen=True, slots=True)

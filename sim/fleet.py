@@ -83,7 +83,8 @@ class Fleet:
             config.sensors, noise, config.drones, config.seed, config.origin, config.gps_hz
         )
         firmware_config = config.firmware_config()
-        self.firmwares = [Firmware(firmware_config) for _ in range(config.drones)]
+        # Drone k of the fleet asks for id k + 1 (SPEC §2.3.5): a restarted simulation keeps its ids.
+        self.firmwares = [Firmware(firmware_config, drone_id=index + 1) for index in range(config.drones)]
         ratio = config.steps_per_sensor
         phases = np.arange(config.drones) % ratio if config.stagger_sensors else np.zeros(config.drones)
         self._groups = [np.flatnonzero(phases == phase) for phase in range(ratio)]

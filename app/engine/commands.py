@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from app.fleet.drone import DroneRecord, Setpoint
 from app.fleet.modes import CONTROLLED, Event, Mode, next_mode
+from protocol import Register
 
 if TYPE_CHECKING:
     from app.engine.group import ControlGroup
@@ -129,6 +130,14 @@ class CommandMixin:
         if self.recorder is not None and drone.flight_id is not None and drone.mode is Mode.LOST:
             self.recorder.end_flight(drone.flight_id, now_s, "forgotten")  # a disconnect ended it already
         self.emit("forgotten", drone, now_s)
+
+    def free_claimed_id(self, msg: Register, now_s: float) -> None:
+        """A drone registering from a new address asks for the id it had (SPEC §2.3.5): a lost or
+        disconnected drone holding it leaves the fleet, so the id can be given back; a live one
+        keeps it (the registry then gives the newcomer a new id)."""
+        holder = self.registry.get(msg.drone_id) if msg.drone_id is not None else None
+        if holder is not None and holder.mode in (Mode.LOST, Mode.DISCONNECTED):
+            self.forget(holder.drone_id, now_s)
 
     def hold_here(self, drone: DroneRecord, altitude_m: float) -> None:
         """Hold the drone's current horizontal position and yaw at ``altitude_m``."""

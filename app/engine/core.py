@@ -206,6 +206,8 @@ class Engine(CommandMixin):
 
     def _on_register(self, msg: Register, address: Address, now_s: float) -> None:
         known = self.registry.by_address(address)
+        if known is None:
+            self.free_claimed_id(msg, now_s)
         group = self.groups.get(msg.airframe)
         slot = -1
         if known is None:

@@ -36,7 +36,8 @@ class RegistryCounters:
 
 
 class Registry:
-    """Ids are unique and never reused within a run; a known address that registers again keeps its id."""
+    """Ids are unique; a known address that registers again keeps its id, and a drone that asks for
+    the id it had gets it when no drone holds it (SPEC §2.3.5); no other id is reused in a run."""
 
     def __init__(self, max_drones: int, supported_airframes: frozenset[str] | None = None) -> None:
         self._max_drones = max_drones
@@ -54,6 +55,9 @@ class Registry:
 
     def by_address(self, address: Address) -> DroneRecord | None:
         return self._by_address.get(address)
+
+    def get(self, drone_id: int) -> DroneRecord | None:
+        return self._by_id.get(drone_id)
 
     def by_id(self, drone_id: int) -> DroneRecord:
         try:
@@ -75,7 +79,7 @@ class Registry:
             self.counters.rejected += 1
             return Registration(None, rejected=reason)
         drone = DroneRecord(
-            drone_id=self._next_id,
+            drone_id=self._new_id(msg.drone_id),
             address=address,
             version=min(msg.version, PROTOCOL_V2),
             airframe=msg.airframe,
@@ -84,11 +88,20 @@ class Registry:
             registered_s=now_s,
             last_seen_s=now_s,
         )
-        self._next_id += 1
         self._by_address[address] = drone
         self._by_id[drone.drone_id] = drone
         self.counters.registrations += 1
         return Registration(drone, is_new=True)
+
+    def _new_id(self, claimed: int | None) -> int:
+        """The id a drone asked for (SPEC §2.3.5) if no drone holds it, else the next unused one."""
+        if claimed is not None and claimed >= 1 and claimed not in self._by_id:
+            self._next_id = max(self._next_id, claimed + 1)
+            return claimed
+        while self._next_id in self._by_id:
+            self._next_id += 1
+        self._next_id += 1
+        return self._next_id - 1
 
     def _refusal(self, msg: Register) -> RejectReason | None:
         if msg.version > PROTOCOL_V2:

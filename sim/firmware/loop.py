@@ -106,11 +106,13 @@ class FirmwareCounters:
 class Firmware:
     """One drone's firmware. Call :meth:`receive` per datagram and :meth:`tick` at the sensor rate."""
 
-    def __init__(self, config: FirmwareConfig = FirmwareConfig()) -> None:
+    def __init__(self, config: FirmwareConfig = FirmwareConfig(), drone_id: int | None = None) -> None:
+        """``drone_id``: the id this drone asks for when it registers (v2; SPEC §2.3.5), as a real
+        drone would keep it across restarts; the server's ``OK/2/<id>`` replaces it."""
         self.config = config
         self.motor_count = Airframe(config.airframe).motor_count
         self.counters = FirmwareCounters()
-        self.drone_id: int | None = None
+        self.drone_id: int | None = drone_id
         self._version = config.protocol_version
         self._registered = False
         self._last_register_s: float | None = None
@@ -274,7 +276,8 @@ class Firmware:
         if self._version == PROTOCOL_V1:
             return encode(Register())
         airframe = Airframe(self.config.airframe)
-        return encode(Register(version=PROTOCOL_V2, airframe=airframe, motor_count=airframe.motor_count))
+        return encode(Register(version=PROTOCOL_V2, airframe=airframe, motor_count=airframe.motor_count,
+                               drone_id=self.drone_id))
 
     def _next_seq(self) -> int:
         seq = self._seq

@@ -134,3 +134,23 @@ def test_websocket_group_commands_and_forget(harness: Harness) -> None:
         harness.datagram(b"D", harness.addresses[first])
         assert ask({"id": 5, "op": "forget", "drone": first}) == {"ack": 5, "op": "forget", "drones": [first]}
     assert [drone.drone_id for drone in harness.runtime.engine.registry.drones()] == [second]
+
+
+def test_a_drone_that_says_its_id_keeps_it_unless_a_live_drone_holds_it(harness: Harness) -> None:
+    registry = harness.runtime.engine.registry
+    first = harness.join()
+    harness.datagram(b"D", harness.addresses[first])  # it leaves (its process stops)
+    restarted = ("127.0.0.1", 47999)
+    harness.datagram(f"N/2/quad/4/{first}".encode(), restarted)  # back from a new port, saying its id
+    again = registry.by_address(restarted)
+    assert again is not None and again.drone_id == first and len(registry) == 1
+    assert registry.by_address(harness.addresses[first]) is None
+    other = ("127.0.0.1", 47998)
+    harness.datagram(f"N/2/quad/4/{first}".encode(), other)  # the id is held by a live drone: not taken
+    newcomer = registry.by_address(other)
+    assert newcomer is not None and newcomer.drone_id != first
+    assert registry.by_id(first) is again
+    harness.datagram(b"N/2/quad/4/40", ("127.0.0.1", 47997))  # a free id is given as asked
+    assert registry.by_id(40).address == ("127.0.0.1", 47997)
+    harness.datagram(b"N/2/quad/4", ("127.0.0.1", 47996))
+    assert registry.by_address(("127.0.0.1", 47996)).drone_id == 41  # type: ignore[union-attr]

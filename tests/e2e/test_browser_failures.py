@@ -196,3 +196,19 @@ def _open_empty(browser: Any, stack: ConsoleStack) -> Any:
     page.goto(stack.url + "/")
     page.wait_for_selector("#connection:has-text('live')")
     return page
+
+
+def test_a_restarted_simulator_keeps_its_drones_ids(browser: Any, tmp_path: Path) -> None:
+    stack = _stack(tmp_path, drones=2, view=False)
+    try:
+        page = _open(browser, stack)
+        assert stack.sim is not None
+        stop(stack.sim, signal.SIGKILL)
+        page.wait_for_selector("#fleet-table tbody tr[data-drone-id='2'] .mode:has-text('lost')")
+        stack.start_sim()  # new processes, new ports: each drone says the id it had
+        found = stack.wait_reporting()
+        assert sorted(drone["id"] for drone in found) == [1, 2]
+        page.wait_for_selector("#fleet-table tbody tr[data-drone-id='2']:not(.stale)")
+        assert page.locator("#fleet-table tbody tr").count() == 2
+    finally:
+        stack.stop()

@@ -139,7 +139,7 @@ def test_real_sim_process_registers_and_reports_at_20_hz(tmp_path: Path) -> None
     finally:
         responder.close()
     assert result.returncode == 0, result.stderr
-    assert responder.registrations == [b"N/2/quad/4"]
+    assert responder.registrations == [b"N/2/quad/4/1"]
     times = responder.report_times
     assert 34 <= len(times) <= 41
     rate_hz = (len(times) - 1) / (times[-1] - times[0])
@@ -162,7 +162,7 @@ def test_runner_speaks_to_an_ipv6_server_and_survives_an_unreachable_one(tmp_pat
         runner.close()
     finally:
         responder.close()
-    assert sorted(responder.registrations) == [b"N/2/quad/4", b"N/2/quad/4"]
+    assert sorted(responder.registrations) == [b"N/2/quad/4/1", b"N/2/quad/4/2"]
     assert len(responder.report_times) >= 12
     closed = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     closed.bind(("127.0.0.1", 0))

@@ -42,6 +42,7 @@ def test_registration_is_retried_every_half_second_until_accepted() -> None:
 
 def test_hexa_and_v1_registrations() -> None:
     assert Firmware(FirmwareConfig(airframe=Airframe.HEXA)).tick(0.0, None, 100.0) == [b"N/2/hexa/6"]
+    assert Firmware(drone_id=3).tick(0.0, None, 100.0) == [b"N/2/quad/4/3"]  # the id it keeps
     assert Firmware(FirmwareConfig(protocol_version=1)).tick(0.0, None, 100.0) == [b"N"]
     with pytest.raises(ValueError, match="quadcopters"):
         FirmwareConfig(protocol_version=1, airframe=Airframe.OCTO)
@@ -150,7 +151,7 @@ def test_silence_after_registration_means_register_again() -> None:
     firmware = _registered(watchdog_ramp_pct_s=20.0)
     firmware.receive(M + b":q100", 1.0)
     assert firmware.tick(2.9, READINGS, 90.0)[0].startswith(b"S")
-    assert firmware.tick(3.0, READINGS, 90.0) == [b"N/2/quad/4"]
+    assert firmware.tick(3.0, READINGS, 90.0) == [b"N/2/quad/4/7"]  # asks for the id it had
     assert firmware.mode(3.0) == FirmwareMode.REGISTERING and firmware.counters.lost_links == 1
     assert firmware.motors_pct(3.0) == pytest.approx((55.0 - 20.0 * 1.8,) * 4)  # still ramping down
     firmware.receive(b"OK/2/8", 3.1)
@@ -161,7 +162,7 @@ def test_silence_after_registration_means_register_again() -> None:
 def test_accepted_but_never_commanded_also_registers_again() -> None:
     firmware = _registered()
     assert firmware.mode(0.5) == FirmwareMode.AWAITING_COMMANDS
-    assert firmware.tick(2.0, READINGS, 90.0) == [b"N/2/quad/4"]
+    assert firmware.tick(2.0, READINGS, 90.0) == [b"N/2/quad/4/7"]
 
 
 def test_garbage_is_counted_and_ignored() -> None:

@@ -81,7 +81,7 @@ def test_hexa_and_octo_fleets_fly_with_their_motor_counts() -> None:
         with LockstepSim(SimConfig(airframe=airframe, noise=False)) as sim:
             server = ScriptedServer(sim, (100.0,) * motors)
             server.run(0.8)
-            assert server.sent[0].datagram == f"N/2/{airframe}/{motors}".encode()
+            assert server.sent[0].datagram == f"N/2/{airframe}/{motors}/1".encode()
             assert sim.truth(0).position_m[1] > 0.3
             assert len(sim.truth(0).motors_pct) == motors
 
