@@ -79,9 +79,11 @@ function onRestart() {
   const flying = state.airborneAtLoss;
   state.airborneAtLoss = [];
   state.lostWhileAirborne.clear();
+  const many = flying.length > 1;
   const text = flying.length
-    ? `The server restarted: drone${flying.length > 1 ? "s" : ""} ${flying.join(", ")} had no commands ` +
-      "while it was down and were landed by their watchdogs; the fleet registers afresh"
+    ? `The server restarted: drone${many ? "s" : ""} ${flying.join(", ")} had no commands while it was ` +
+      `down and ${many ? "were" : "was"} landed by ${many ? "their watchdogs" : "its watchdog"}; ` +
+      "the fleet registers afresh"
     : "The server restarted: its uptime and the fleet start afresh";
   alerts.raise(flying.length ? "bad" : "warn", text, "server-restarted");
   state.drones = new Map();
