@@ -87,6 +87,12 @@ class _Client:
     follow: FollowState
 
 
+def _show_choice(client: _Client) -> None:
+    """The Follow menu names the drone followed, whoever chose it (free camera or none otherwise)."""
+    follow = client.follow
+    client.panel.show_choice(follow.chosen or follow.target is not None, follow.target)
+
+
 class FleetView:
     """The 3D view of the fleet. Build it on the server's event loop; :meth:`start` its updates."""
 
@@ -110,6 +116,7 @@ class FleetView:
         self._options: tuple[int, ...] = ()
         self._clients: dict[int, _Client] = {}
         self._server_target: int | None = None
+        self._follow_listeners: list[Callable[[int | None], None]] = []
         self._history = WatchHistory()
         self._snapshots: dict[int, DroneSnapshot] = {}
         self._task: asyncio.Task[None] | None = None
@@ -130,14 +137,20 @@ class FleetView:
         self._task = self._loop.create_task(self._run(), name="fleet-view")
 
     def follow(self, drone_id: int | None) -> None:
-        """Point every client that has not chosen its own target at ``drone_id`` (None: free camera).
+        """Point every client at ``drone_id`` (None: free camera): the one selection of the console
+        and of every 3D view (a client's own earlier choice gives way to it).
 
         Raises :class:`~app.fleet.registry.UnknownDrone` for an id the registry does not know."""
         if drone_id is not None:
             self._engine.registry.by_id(drone_id)
         self._server_target = drone_id
         for client in self._clients.values():
-            client.follow.adopt_server_choice(drone_id)
+            client.follow.follow_server(drone_id)
+            _show_choice(client)
+
+    def add_follow_listener(self, listener: Callable[[int | None], None]) -> None:
+        """``listener(drone_id)`` runs (on the event loop) when a 3D view picks a drone to follow."""
+        self._follow_listeners.append(listener)
 
     @property
     def following(self) -> int | None:
@@ -207,7 +220,7 @@ class FleetView:
             client.panel.set_options(options)
             if client.follow.chosen and client.follow.target is not None and client.follow.target not in ids:
                 client.follow.follow_server(self._server_target)
-            client.panel.show_choice(client.follow.chosen, client.follow.target)
+            _show_choice(client)
 
     def _sample_watched(self, now_s: float) -> None:
         watched = {c.follow.target for c in self._clients.values() if c.follow.target is not None}
@@ -261,11 +274,8 @@ class FleetView:
         client.overlay.show_ghost(ghost_m, wxyz)
 
     def _refresh_panel(self, client: _Client, snapshot: DroneSnapshot | None, now_s: float) -> None:
-        follow = client.follow
-        if follow.target is None:
-            heading = "Free camera"
-        else:
-            heading = f"Drone {follow.target}" + ("" if follow.chosen else " (server's choice)")
+        target = client.follow.target
+        heading = "Free camera" if target is None else f"Drone {target}"
         client.panel.show(snapshot, heading)
         if snapshot is not None:
             client.panel.plot_errors(self._history.errors(snapshot.id, now_s))
@@ -280,11 +290,12 @@ class FleetView:
 
     def _add_client(self, handle: viser.ClientHandle) -> None:
         options = [drone_option(drone_id) for drone_id in self._options]
-        follow = FollowState(target=self._server_target)
-        follow.camera_moved(handle.camera.position, handle.camera.look_at)
+        follow = FollowState(target=self._server_target)  # seen from the default offset at first
         client = _Client(handle, ClientPanel(handle, self, options), ClientOverlay(handle.scene), follow)
         self._clients[handle.client_id] = client
+        _show_choice(client)
         handle.camera.on_update(partial(self._camera_update, handle.client_id))
+        handle.gui.main_panel.minimize()  # the console embeds the view: the scene first
 
     def _drop_client(self, client_id: int) -> None:
         self._clients.pop(client_id, None)
@@ -330,11 +341,16 @@ class FleetView:
         client = self._clients.get(client_id)
         if client is None:
             return
+        if chosen and target is not None:
+            self.follow(target)
+            for listener in self._follow_listeners:
+                listener(target)
+            return
         if chosen:
-            client.follow.choose(target)
+            client.follow.choose(None)
         else:
             client.follow.follow_server(self._server_target)
-        client.panel.show_choice(client.follow.chosen, client.follow.target)
+        _show_choice(client)
 
     def _command(self, client_id: int, name: str, apply: Callable[[int, float], object]) -> None:
         client = self._clients.get(client_id)
