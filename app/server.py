@@ -4,14 +4,16 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 
 import web
 from app.api import drone_routes, network_routes, status_routes, ws
-from app.api.deps import AuthorizedDep
 from app.api.errors import install_error_handlers
+from app.api.guard import GuardPolicy, RequestGuard
 from app.api.hub import FleetHub
+from app.api.schemas import ErrorOut
 from app.api.snapshot_frames import snapshot_frame, snapshot_frame_steps
 from app.api.static import ConsoleFiles
 from app.api.status_routes import runtime_stats
@@ -19,6 +21,18 @@ from app.runtime import Runtime, start_runtime, stop_runtime
 from app.settings import ServerSettings
 
 __all__ = ["create_app", "fleet_hub", "runtime_stats"]
+
+#: The refusals any route may answer (app.api.guard's and the validation's), as the schema says.
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    status: {"model": ErrorOut, "description": description} for status, description in (
+        (400, "a malformed request: unknown Host, a body that is not JSON"),
+        (401, "a mutating call without the operator token (when the server has one)"),
+        (403, "a mutating call from another origin"),
+        (413, "a body over the server's limit"),
+        (415, "a body that is not application/json"),
+        (422, "a bad value, named, with a short excerpt of it"),
+    )
+}
 
 
 def create_app(
@@ -47,8 +61,10 @@ def create_app(
                   description="Operator API of the dumbdrone control server. The websocket "
                               "`/api/ws` (fleet snapshots, events and commands) is described in docs/API.md.")
     install_error_handlers(app)
-    for router in (status_routes.router, drone_routes.router, network_routes.router, ws.router):
-        app.include_router(router, dependencies=[AuthorizedDep])
+    app.add_middleware(RequestGuard, policy=GuardPolicy.of(settings))
+    for router in (status_routes.router, drone_routes.router, network_routes.router):
+        app.include_router(router, responses=ERROR_RESPONSES)
+    app.include_router(ws.router)
     app.mount("/", ConsoleFiles(directory=web.static_dir(), html=True), name="console")
     return app
 

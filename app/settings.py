@@ -55,6 +55,12 @@ class ServerSettings(BaseSettings):
     drone_keys: Path | None = None
     allow_unauthenticated: bool = False
     api_token: str | None = Field(None, min_length=16, max_length=256)
+    #: The largest request body the API reads (413 beyond it, refused before it is read).
+    http_body_limit_bytes: int = Field(64 * 1024, ge=1024, le=16 * 1024 * 1024)
+    #: Host names the API answers besides its bind address and loopback's (``localhost``,
+    #: ``127.0.0.1``, ``[::1]``), e.g. a name the operator gives the machine; without a token every
+    #: other ``Host`` is refused (what a DNS-rebinding page sends).
+    allowed_hosts: tuple[str, ...] = ()
     #: Who this server is, new at every start unless given (`dumbdrone up` gives the server it
     #: starts one, and commands it only once ``GET /api/health`` answers with it).
     instance_id: str = Field(default_factory=lambda: secrets.token_hex(8), min_length=1, max_length=64)

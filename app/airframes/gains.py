@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -21,13 +22,28 @@ class GainsError(ValueError):
     """A gain or limit is missing, unknown, not a number or out of its bounds."""
 
 
+def _shown(value: object) -> str:
+    """``value`` as its message shows it: a bounded excerpt, however large the input."""
+    return reprlib.repr(value)
+
+
+def _as_float(path: str, value: object) -> float:
+    """A JSON number as a float; booleans, strings and numbers beyond a float's range refused."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise GainsError(f"{path}: must be a number, got {_shown(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise GainsError(f"{path}: must be a finite number, got {_shown(value)}") from None
+
+
 def check_number(path: str, value: object, low: float, high: float) -> float:
     """``value`` as a float if it is a finite number in [low, high], else :class:`GainsError`."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise GainsError(f"{path}: must be a number in [{low:g}, {high:g}], got {value!r}")
-    number = float(value)
+        raise GainsError(f"{path}: must be a number in [{low:g}, {high:g}], got {_shown(value)}")
+    number = _as_float(path, value)
     if not math.isfinite(number) or not low <= number <= high:
-        raise GainsError(f"{path}: must be a finite number in [{low:g}, {high:g}], got {value!r}")
+        raise GainsError(f"{path}: must be a finite number in [{low:g}, {high:g}], got {_shown(value)}")
     return number
 
 
@@ -149,7 +165,7 @@ class Gains:
     def loop(self, name: str) -> LoopGains:
         """The loop called ``name`` (one of :data:`LOOP_NAMES`)."""
         if name not in _LOOPS:
-            raise GainsError(f"gains: unknown loop {name!r}")
+            raise GainsError(f"gains: unknown loop {_shown(name)}")
         value: LoopGains = getattr(self, name)
         return value
 
@@ -194,7 +210,7 @@ def _known_fields(path: str, kind: type[Any], data: object
     fields = {field.name: field for field in dataclasses.fields(kind)}
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
-        raise GainsError(f"{path}: unknown field {unknown[0]!r} (known: {', '.join(fields)})")
+        raise GainsError(f"{path}: unknown field {_shown(unknown[0])} (known: {', '.join(fields)})")
     return data, fields
 
 
@@ -207,10 +223,7 @@ def _section_from(path: str, kind: type[Any], data: object, current: object) -> 
     merged: dict[str, Any] = {}
     for name, field in fields.items():
         if name in data:
-            value = data[name]
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise GainsError(f"{path}.{name}: must be a number, got {value!r}")
-            merged[name] = float(value)
+            merged[name] = _as_float(f"{path}.{name}", data[name])
         elif current is not None:
             merged[name] = getattr(current, name)
         elif field.default is not dataclasses.MISSING:

@@ -29,6 +29,12 @@ def _finite_vector(values: tuple[float, ...] | None) -> Vector3 | None:
     return (values[0], values[1], values[2])
 
 
+class ErrorOut(BaseModel):
+    """Every error answer: one message, naming the field at fault (input shown as a short excerpt)."""
+
+    detail: str
+
+
 class SetpointOut(BaseModel):
     """Where the operator wants the drone; ``hold_position`` is x/z control (else pitch/roll)."""
 
@@ -95,7 +101,7 @@ class DroneOut(BaseModel):
 class SetpointIn(BaseModel):
     """Any of the setpoints; those left out keep their value. Radians and metres."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     altitude_m: float | None = _bounded("altitude_m", "altitude (world y), m")
     yaw_rad: float | None = _bounded("yaw_rad", "heading, rad, positive turns the nose left")
@@ -115,7 +121,7 @@ class SetpointIn(BaseModel):
 
 
 class TakeoffIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     altitude_m: float | None = _bounded("altitude_m", "altitude to climb to (default: the server's)")
 
@@ -133,7 +139,7 @@ LossPct = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
 class LinkImpairmentIn(BaseModel):
     """One direction of a link; fields left out keep their value."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     latency_ms: Latency | None = None
     jitter_ms: Latency | None = None
@@ -154,7 +160,7 @@ class NetworkIn(BaseModel):
     Fields left out keep their current value.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     latency_ms: Latency | None = None
     jitter_ms: Latency | None = None
@@ -216,6 +222,6 @@ class ViewOut(BaseModel):
 
 
 class FollowIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     drone_id: int | None = Field(description="the drone the 3D view follows, or null to stop")

@@ -18,6 +18,10 @@ from app.settings import ServerSettings
 from protocol import SensorReport, encode
 
 _ports = itertools.count(47001)
+#: The API as a client on this machine reaches it (the ``Host`` the server answers).
+BASE_URL = "http://127.0.0.1"
+WS_ROOT = "ws://127.0.0.1"
+WS_URL = f"{WS_ROOT}/api/ws"
 
 
 @dataclass
@@ -75,7 +79,7 @@ def settings(db: Path | None, **overrides: object) -> ServerSettings:
 @pytest.fixture
 def harness(tmp_path: Path) -> Iterator[Harness]:
     app = create_app(settings(tmp_path / "f.db"))
-    with TestClient(app) as client:
+    with TestClient(app, base_url=BASE_URL) as client:
         yield Harness(client, app)
 
 
@@ -83,5 +87,5 @@ def harness(tmp_path: Path) -> Iterator[Harness]:
 def bare(tmp_path: Path) -> Iterator[Harness]:
     """No recorder."""
     app = create_app(settings(None))
-    with TestClient(app) as client:
+    with TestClient(app, base_url=BASE_URL) as client:
         yield Harness(client, app)

@@ -12,7 +12,7 @@ from starlette.websockets import WebSocketDisconnect
 from app.server import create_app
 from protocol import SensorReport, encode
 from protocol.auth import Authenticator, Direction, KeyStore
-from tests.api.conftest import Harness, settings
+from tests.api.conftest import BASE_URL, WS_ROOT, WS_URL, Harness, settings
 
 TOKEN = "correct-horse-battery-staple"
 GOOD = {"Authorization": f"Bearer {TOKEN}"}
@@ -24,7 +24,7 @@ def guarded(tmp_path: Path) -> Iterator[tuple[Harness, KeyStore]]:
     store = KeyStore.generate(2)
     store.save(tmp_path / "keys.json")
     app = create_app(settings(None, api_token=TOKEN, drone_keys=tmp_path / "keys.json"))
-    with TestClient(app) as client:
+    with TestClient(app, base_url=BASE_URL) as client:
         yield Harness(client, app), store
 
 
@@ -63,26 +63,29 @@ def test_with_the_token_commands_work_and_reads_need_none(guarded: tuple[Harness
     assert harness.client.get("/api/health").json()["api_token_required"] is True
 
 
+def refused_code(harness: Harness, path: str, headers: dict[str, str]) -> int:
+    """The close code of a websocket the server accepts only to close at once."""
+    with (pytest.raises(WebSocketDisconnect) as excinfo,
+          harness.client.websocket_connect(WS_ROOT + path, headers=headers) as ws):
+        ws.receive_text()
+    return excinfo.value.code
+
+
 def test_websocket_needs_the_token_as_header_or_query(guarded: tuple[Harness, KeyStore]) -> None:
     harness, _ = guarded
     for path, headers in [("/api/ws", {}), ("/api/ws?token=nope", {})]:
-        with (pytest.raises(WebSocketDisconnect) as excinfo,
-              harness.client.websocket_connect(path, headers=headers)):
-            pass
-        assert excinfo.value.code == 1008
+        assert refused_code(harness, path, headers) == 1008
     for path, headers in [(f"/api/ws?token={TOKEN}", {}), ("/api/ws", GOOD)]:
-        with harness.client.websocket_connect(path, headers=headers) as ws:
+        with harness.client.websocket_connect(WS_ROOT + path, headers=headers) as ws:
             assert ws.receive_json()["type"] == "hello"
 
 
 def test_websocket_from_another_origin_is_refused(guarded: tuple[Harness, KeyStore]) -> None:
     harness, _ = guarded
     evil = {"origin": "http://evil.example", "host": "127.0.0.1:8000"}
-    with pytest.raises(WebSocketDisconnect), harness.client.websocket_connect(f"/api/ws?token={TOKEN}",
-                                                                              headers=evil):
-        pass
+    assert refused_code(harness, f"/api/ws?token={TOKEN}", evil) == 1008
     own = {"origin": "http://127.0.0.1:8000", "host": "127.0.0.1:8000"}
-    with harness.client.websocket_connect(f"/api/ws?token={TOKEN}", headers=own) as ws:
+    with harness.client.websocket_connect(f"{WS_ROOT}/api/ws?token={TOKEN}", headers=own) as ws:
         assert ws.receive_json()["type"] == "hello"
 
 
@@ -111,5 +114,5 @@ def test_stats_count_rejections_by_reason_and_per_drone(guarded: tuple[Harness, 
 def test_open_server_needs_no_token(harness: Harness) -> None:
     assert harness.client.post("/api/fleet/land").status_code == 200
     assert harness.client.get("/api/stats").json()["auth"] == {"enabled": False}
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         assert ws.receive_json()["type"] == "hello"

@@ -9,7 +9,7 @@ import pytest
 from starlette.testclient import WebSocketTestSession
 
 from app.api.snapshot_frames import FleetColumns
-from tests.api.conftest import Harness
+from tests.api.conftest import WS_URL, Harness
 
 
 def _next(ws: WebSocketTestSession, kind: str | None = None, ack: object = None) -> dict[str, Any]:
@@ -25,7 +25,7 @@ def _next(ws: WebSocketTestSession, kind: str | None = None, ack: object = None)
 
 def test_hello_then_a_snapshot_of_the_registry(harness: Harness) -> None:
     drone_id = harness.join(altitude_m=1.23456)
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         hello = json.loads(ws.receive_text())
         assert hello["type"] == "hello" and "setpoint" in hello["ops"]
         frame = _next(ws, "snapshot")
@@ -40,7 +40,7 @@ def test_hello_then_a_snapshot_of_the_registry(harness: Harness) -> None:
 
 
 def test_events_reach_connected_clients(harness: Harness) -> None:
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         drone_id = harness.join()
         event = _next(ws, "event")
     assert event == {"type": "event", "kind": "joined", "drone": drone_id, "t_s": event["t_s"], "detail": ""}
@@ -48,7 +48,7 @@ def test_events_reach_connected_clients(harness: Harness) -> None:
 
 def test_setpoint_command_is_acked_and_applied(harness: Harness) -> None:
     drone_id = harness.join()
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         ws.send_text(json.dumps({"id": 7, "op": "setpoint", "drone": drone_id, "altitude_m": 5}))
         answer = _next(ws, ack=7)
     assert answer == {"ack": 7, "op": "setpoint", "drones": [drone_id]}
@@ -57,7 +57,7 @@ def test_setpoint_command_is_acked_and_applied(harness: Harness) -> None:
 
 def test_fleet_commands_over_the_socket(harness: Harness) -> None:
     ids = [harness.join(), harness.join()]
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         ws.send_text(json.dumps({"id": 1, "op": "takeoff", "drone": "all", "altitude_m": 3}))
         assert _next(ws, ack=1)["drones"] == ids
         ws.send_text(json.dumps({"id": 2, "op": "land", "drone": "all"}))
@@ -68,7 +68,7 @@ def test_fleet_commands_over_the_socket(harness: Harness) -> None:
 
 def test_network_and_gains_over_the_socket(harness: Harness) -> None:
     drone_id = harness.join()
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         ws.send_text(json.dumps({"id": "n", "op": "network", "latency_ms": 25}))
         network = _next(ws, ack="n")["network"]
         assert network["global"]["to_drone"]["latency_ms"] == 25.0
@@ -102,7 +102,7 @@ def test_bad_commands_are_answered_with_an_error(harness: Harness, command: dict
                                                  message: str) -> None:
     harness.join()
     harness.join(battery_pct=3)
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         ws.send_text(json.dumps(command))
         answer = _next(ws, ack=1)
     assert answer["status"] == status and message in answer["error"], answer
@@ -110,7 +110,7 @@ def test_bad_commands_are_answered_with_an_error(harness: Harness, command: dict
 
 def test_garbage_is_answered_and_the_socket_stays_up(harness: Harness) -> None:
     drone_id = harness.join()
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         for text in ("not json", "[1, 2]", '{"op": "land", "drone": 1, "id": [1]}'):
             ws.send_text(text)
         ws.send_bytes(b"\x00\x01")
@@ -128,7 +128,7 @@ def test_garbage_is_answered_and_the_socket_stays_up(harness: Harness) -> None:
 
 def test_disconnect_removes_the_client(harness: Harness) -> None:
     hub = harness.app.state.hub
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         _next(ws, "snapshot")
         assert hub.client_count == 1
     harness.client.get("/api/health")

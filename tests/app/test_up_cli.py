@@ -139,7 +139,7 @@ def test_the_instance_check_passes_only_the_id_handed_out(stub: Stub) -> None:
 
 def test_the_server_says_who_it_is_new_at_every_start(monkeypatch: pytest.MonkeyPatch) -> None:
     def instance(settings: ServerSettings) -> object:
-        with TestClient(create_app(settings)) as client:
+        with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
             return client.get("/api/health").json()["instance_id"]
 
     first = instance(ServerSettings(udp_port=0, console=False, view=False))
