@@ -7,7 +7,11 @@ import contextlib
 import gc
 import logging
 import secrets
+import signal
 import sys
+import threading
+from collections.abc import Callable, Iterator
+from types import FrameType
 from typing import TYPE_CHECKING
 
 from pydantic import ValidationError
@@ -145,6 +149,21 @@ def quiet_garbage_collector() -> None:
     gc.set_threshold(GC_YOUNG_THRESHOLD, middle, old)
 
 
+@contextlib.contextmanager
+def exit_on_signals(handle_exit: Callable[[int, FrameType | None], None]) -> Iterator[None]:
+    """SIGINT and SIGTERM ask ``handle_exit`` for the clean shutdown, and that shutdown is the exit:
+    uvicorn's own handlers raise the signal again once it is done (exit 143 after a clean SIGTERM)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, handle_exit) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def serve(settings: ServerSettings, log_level: str = "warning") -> int:
     import uvicorn
 
@@ -165,7 +184,14 @@ def serve(settings: ServerSettings, log_level: str = "warning") -> int:
     app = create_app(settings, request_shutdown, on_ready=ready)
     config = uvicorn.Config(app, host=settings.http_host, port=settings.http_port, log_level=log_level,
                             loop="uvloop", lifespan="on")
-    server = uvicorn.Server(config)
+
+    class Server(uvicorn.Server):
+        @contextlib.contextmanager
+        def capture_signals(self) -> Iterator[None]:
+            with exit_on_signals(self.handle_exit):
+                yield
+
+    server = Server(config)
     holder.append(server)
     with contextlib.suppress(KeyboardInterrupt):
         server.run()
