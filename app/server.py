@@ -62,10 +62,12 @@ def create_app(
                               "`/api/ws` (fleet snapshots, events and commands) is described in docs/API.md.")
     install_error_handlers(app)
     app.add_middleware(RequestGuard, policy=GuardPolicy.of(settings))
-    for router in (status_routes.router, drone_routes.router, network_routes.router):
+    routers = (status_routes.router, drone_routes.router, network_routes.router)
+    for router in routers:
         app.include_router(router, responses=ERROR_RESPONSES)
     app.include_router(ws.router)
-    app.mount("/", ConsoleFiles(directory=web.static_dir(), html=True), name="console")
+    api_routes = [route for router in routers for route in router.routes]
+    app.mount("/", ConsoleFiles(directory=web.static_dir(), html=True, api_routes=api_routes), name="console")
     return app
 
 

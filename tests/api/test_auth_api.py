@@ -73,7 +73,8 @@ def refused_code(harness: Harness, path: str, headers: dict[str, str]) -> int:
 
 def test_websocket_needs_the_token_as_header_or_query(guarded: tuple[Harness, KeyStore]) -> None:
     harness, _ = guarded
-    for path, headers in [("/api/ws", {}), ("/api/ws?token=nope", {})]:
+    nothing: dict[str, str] = {}
+    for path, headers in [("/api/ws", nothing), ("/api/ws?token=nope", nothing)]:
         assert refused_code(harness, path, headers) == 1008
     for path, headers in [(f"/api/ws?token={TOKEN}", {}), ("/api/ws", GOOD)]:
         with harness.client.websocket_connect(WS_ROOT + path, headers=headers) as ws:
