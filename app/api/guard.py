@@ -12,7 +12,8 @@ its body is read (docs/SECURITY.md).
   with close code 1008 after its handshake (a refusal before it reaches a browser as a bare 403).
 - Every body is bounded (``http_body_limit_bytes``, 413): a ``Content-Length`` beyond it is refused
   unread, a chunked body is counted as it arrives and refused once past it; the bounded body is
-  then handed to the routes whole, so parsing one costs the event loop a bounded time.
+  then handed to the routes whole, so parsing one costs the event loop a bounded time. A refused
+  request's connection is closed after the answer, so the rest of its body is never read.
 """
 
 from __future__ import annotations
@@ -214,6 +215,9 @@ async def read_body(receive: Receive, limit_bytes: int) -> Message:
 
 
 async def refuse(refused: Refused, scope: Scope, receive: Receive, send: Send) -> None:
-    headers = {"WWW-Authenticate": "Bearer"} if refused.status_code == 401 else None
+    """The refusal, and the connection closed after it: the rest of a refused body is never read."""
+    headers = {"Connection": "close"}
+    if refused.status_code == 401:
+        headers["WWW-Authenticate"] = "Bearer"
     response = JSONResponse({"detail": refused.detail}, status_code=refused.status_code, headers=headers)
     await response(scope, receive, send)

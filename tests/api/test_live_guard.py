@@ -94,3 +94,34 @@ def test_sigterm_exits_0_after_the_clean_shutdown() -> None:
     with live_server() as running:
         running.process.send_signal(signal.SIGTERM)
         assert running.process.wait(timeout=EXIT_TIMEOUT_S) == 0, running.log()
+
+
+def _missed_ticks(server: LiveServer) -> int:
+    status, body = raw_request(server, f"GET /api/stats HTTP/1.1\r\nHost: 127.0.0.1:{server.http_port}")
+    assert status == 200
+    missed: int = json.loads(body)["missed_ticks"]
+    return missed
+
+
+def test_large_bodies_cost_the_control_loop_no_tick(server: LiveServer) -> None:
+    before = _missed_ticks(server)
+    head = (f"PUT /api/network HTTP/1.1\r\nHost: 127.0.0.1:{server.http_port}\r\n"
+            "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n").encode()
+    chunk = b"%x\r\n%s\r\n" % (1024 * 1024, b" " * 1024 * 1024)
+    sent = 0
+    with socket.create_connection(("127.0.0.1", server.http_port), timeout=5.0) as connection:
+        connection.sendall(head)
+        try:
+            for _ in range(100):
+                connection.sendall(chunk)
+                sent += len(chunk)
+        except OSError:
+            pass
+    at_limit = b'{"loss_pct": 0' + b" " * (64 * 1024 - 20) + b"}"
+    for _ in range(20):
+        status, _ = raw_request(server, f"PUT /api/network HTTP/1.1\r\nHost: 127.0.0.1:{server.http_port}\r\n"
+                                        f"Content-Type: application/json\r\nContent-Length: {len(at_limit)}",
+                                at_limit)
+        assert status == 200
+    assert sent < 100 * len(chunk)
+    assert _missed_ticks(server) - before <= 1
