@@ -191,7 +191,8 @@ def free_port(kind: int) -> int:
 
 
 def http_json(url: str, method: str = "GET", timeout_s: float = 5.0) -> dict[str, Any]:
-    request = urllib.request.Request(url, method=method, data=b"" if method == "POST" else None)
+    data, headers = (b"", {"Content-Type": "application/json"}) if method == "POST" else (None, {})
+    request = urllib.request.Request(url, method=method, data=data, headers=headers)
     with urllib.request.urlopen(request, timeout=timeout_s) as response:
         body: dict[str, Any] = json.loads(response.read())
     return body
