@@ -9,7 +9,7 @@ import pytest
 
 from app.api.hub import FleetHub
 from app.fleet.modes import Mode
-from tests.api.conftest import Harness
+from tests.api.conftest import WS_URL, Harness
 
 
 def test_group_setpoint_reaches_each_listed_drone_and_no_other(harness: Harness) -> None:
@@ -99,7 +99,7 @@ def test_forget_a_lost_drone_frees_its_slot_and_emits_an_event(harness: Harness)
 
 
 def test_hello_says_when_the_server_started(harness: Harness) -> None:
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         hello = json.loads(ws.receive_text())
     assert hello["started_s"] == pytest.approx(harness.runtime.started_s, abs=1e-3)
     assert hello["following"] is None
@@ -108,7 +108,7 @@ def test_hello_says_when_the_server_started(harness: Harness) -> None:
 
 def test_a_pick_in_the_3d_view_is_sent_to_every_console(harness: Harness) -> None:
     hub: FleetHub = harness.app.state.hub
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         assert json.loads(ws.receive_text())["type"] == "hello"
         harness.call(hub.on_follow, 3)
         while (message := json.loads(ws.receive_text()))["type"] == "snapshot":
@@ -118,7 +118,7 @@ def test_a_pick_in_the_3d_view_is_sent_to_every_console(harness: Harness) -> Non
 
 def test_websocket_group_commands_and_forget(harness: Harness) -> None:
     first, second = harness.join(), harness.join()
-    with harness.client.websocket_connect("/api/ws") as ws:
+    with harness.client.websocket_connect(WS_URL) as ws:
         def ask(command: dict[str, object]) -> dict[str, object]:
             ws.send_text(json.dumps(command))
             while "ack" not in (answer := json.loads(ws.receive_text())):

@@ -50,6 +50,9 @@ def served_schema() -> BaseSchema:
 
 
 schema = served_schema()
+#: A body over the limit is refused before it is read (413): as much a rejection of bad input as a
+#: 422, and what a long generated list of drone ids gets.
+schema.config.checks.negative_data_rejection.expected_statuses.append("413")
 
 
 @pytest.mark.slow

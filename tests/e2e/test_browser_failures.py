@@ -63,7 +63,8 @@ def _fly(stack: ConsoleStack) -> None:
 
 
 def _post(stack: ConsoleStack, path: str) -> None:
-    request = urllib.request.Request(stack.url + path, method="POST", data=b"")
+    request = urllib.request.Request(stack.url + path, method="POST", data=b"{}",
+                                     headers={"Content-Type": "application/json"})
     with urllib.request.urlopen(request, timeout=5.0) as answer:
         assert answer.status == 200
 
