@@ -56,6 +56,7 @@ def runtime_stats(runtime: Runtime, hub: FleetHub | None = None) -> dict[str, ob
         "latency": asdict(latency),
         "engine": asdict(engine.counters),
         "registry": asdict(engine.registry.counters),
+        "dropped": dict(engine.dropped),
         "udp": asdict(runtime.endpoint.counters),
         "recorder_dropped": runtime.recorder.dropped if runtime.recorder is not None else 0,
     }

@@ -25,9 +25,11 @@ from app.engine.outbox import EngineCounters, Outbox, Transport
 from app.engine.recording import record_tick
 from app.engine.shedding import LoadShedder
 from app.engine.snapshot import DroneSnapshot, drone_snapshot
+from app.engine.upkeep import UpkeepMixin
 from app.fleet.drone import Address, DroneRecord, format_address
-from app.fleet.modes import Event, Mode, TransitionError, next_mode
+from app.fleet.modes import Event, Mode, next_mode
 from app.fleet.registry import Registry
+from app.ratelog import Throttle
 from app.recorder import Recorder
 from app.settings import ServerSettings
 from protocol import (
@@ -56,7 +58,7 @@ class _OneDatagram(Protocol):
                  refusal: AuthReason | None) -> None: ...
 
 
-class Engine(CommandMixin):
+class Engine(UpkeepMixin, CommandMixin):
     """The server's brain, shared by the real-time server and the evaluation."""
 
     def __init__(
@@ -92,6 +94,9 @@ class Engine(CommandMixin):
                 log.warning("UNAUTHENTICATED MODE: drones without a key may register and be commanded; "
                             "anyone who can reach the UDP port can pose as such a drone")
         self._outbox = Outbox(transport, self.auth, recorder, self.counters)
+        self._init_upkeep()
+        #: Refusals a peer can cause reach the fleet's events at most once a second per reason.
+        self._refusals = Throttle(1.0)
 
     def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
         self._listeners.append(listener)
@@ -182,7 +187,8 @@ class Engine(CommandMixin):
         try:
             self._one(batch, index, data, address, now_s, refusal)
         except Exception:
-            log.exception("engine failed on a datagram from %s", address)
+            self._drop("engine error")
+            self.peer_log.exception("engine error", "engine failed on a datagram from %s", address)
 
     def _one(self, batch: ReportBatch, index: int, data: bytes, address: Address, now_s: float,
              refusal: AuthReason | None) -> None:
@@ -202,7 +208,7 @@ class Engine(CommandMixin):
             self.counters.malformed += 1
             if drone is not None:
                 drone.link.malformed += 1
-            log.debug("malformed datagram from %s: %s", address, exc)
+            self.peer_log.debug("malformed", "malformed datagram from %s: %s", address, exc)
             return
         if type(msg) is SensorReport and drone is not None:
             self._intake.rewrite(batch, index, msg)
@@ -222,8 +228,15 @@ class Engine(CommandMixin):
     def _refused(self, data: bytes, address: Address, reason: AuthReason, now_s: float) -> None:
         """A datagram that failed to open; a v2 drone registering without a key hears ``NO/auth``."""
         if reason is AuthReason.MISSING and data.startswith(b"N/"):
-            self.emit("rejected", None, now_s, f"{format_address(address)}: unauthenticated registration")
+            self._rejected(address, "unauthenticated registration", now_s)
             self.transport.send(encode(Reject(RejectReason.AUTH)), address, None, now_s)
+
+    def _rejected(self, address: Address, why: str, now_s: float) -> None:
+        """A refused registration, as a fleet event (at most one a second per reason)."""
+        held_back = self._refusals.allow(why)
+        if held_back is not None:
+            more = f" (and {held_back} more in the last second)" if held_back else ""
+            self.emit("rejected", None, now_s, f"{format_address(address)}: {why}{more}")
 
     def _record(self, batch: ReportBatch, start: int, stop: int, now_s: float) -> None:
         """Hand the recorder the reports from ``start`` to ``stop`` applied as fresh, as numbers."""
@@ -238,10 +251,12 @@ class Engine(CommandMixin):
 
     def _on_register(self, msg: Register, address: Address, now_s: float) -> None:
         known = self.registry.by_address(address)
+        if not self._admit(address, known is not None, now_s):
+            return
         group = self.groups.get(msg.airframe)
         slot = -1
         if known is None:
-            allocated = group.allocate() if group is not None else None
+            allocated = self._allocate(group, now_s) if group is not None else None
             if allocated is None:
                 reason = RejectReason.AIRFRAME if group is None else RejectReason.FULL
                 self._refuse(msg, address, reason, now_s)
@@ -259,9 +274,21 @@ class Engine(CommandMixin):
         reply = Accept() if drone.version == PROTOCOL_V1 else Accept(drone.version, drone.drone_id)
         self._send(encode(reply), address, drone.drone_id, now_s)
 
+    def _allocate(self, group: ControlGroup, now_s: float) -> int | None:
+        """A slot of ``group`` for a newcomer, a silent drone evicted for it if the fleet is full."""
+        for _ in range(2):
+            if len(self.registry) < self.settings.max_drones:
+                slot = group.allocate()
+                if slot is not None:
+                    return slot
+            if not self._make_room(now_s):
+                return None
+        return None
+
     def _refuse(self, msg: Register, address: Address, reason: RejectReason, now_s: float) -> None:
         """v2 drones hear why; v1 drones hear nothing, as in the dissertation."""
-        self.emit("rejected", None, now_s, f"{format_address(address)}: {reason.value}")
+        self._drop(f"registration refused ({reason.value})")
+        self._rejected(address, reason.value, now_s)
         if msg.version != PROTOCOL_V1:
             self._send(encode(Reject(reason)), address, None, now_s)
 
@@ -325,7 +352,7 @@ class Engine(CommandMixin):
             Mode.LANDED,
         ):
             self.hold_here(drone, altitude)
-            self._event(drone, Event.AIRBORNE, now_s)
+            self._peer_event(drone, Event.AIRBORNE, now_s)
         elif altitude == altitude:
             drone.ground_altitude_m = altitude
             self.group(drone).sync_mode(drone)
@@ -337,15 +364,13 @@ class Engine(CommandMixin):
         self.emit("low_battery", drone, now_s, detail)
         if drone.mode in (Mode.FLYING, Mode.LANDING):
             self.hold_here(drone, self.group(drone).target_altitude_m(drone.slot))
-        try:
-            self._event(drone, Event.LOW_BATTERY, now_s)
-        except TransitionError:
-            log.debug("low battery while %s", drone.mode.value)
+        self._peer_event(drone, Event.LOW_BATTERY, now_s)
 
     def _disconnect(self, drone: DroneRecord, now_s: float) -> None:
-        self._event(drone, Event.DISCONNECT, now_s)
-        if self.recorder is not None and drone.flight_id is not None:
+        if self._peer_event(drone, Event.DISCONNECT, now_s) and self.recorder is not None \
+                and drone.flight_id is not None:
             self.recorder.end_flight(drone.flight_id, now_s, "disconnected")
+            drone.flight_id = None
 
     def tick(self, now_s: float) -> None:
         """One control period: expire silent drones, control every group, send every command.
@@ -358,6 +383,7 @@ class Engine(CommandMixin):
         if not now_s - self._heard_since_s <= self.settings.lost_after_s:
             self._heard_since_s = min((self._expire(group, now_s) for group in self.groups.values()),
                                       default=math.inf)
+        self._forget_silent(now_s)
         for group in self.groups.values():
             group.shed = self.shedder.next_tick_sheds
             self._tick_group(group, now_s, skip_answered=self.settings.control_on_report)

@@ -164,6 +164,10 @@ class ReportIntake:
         """Reports from ``address`` go to ``slot`` of the ``group``-th group."""
         self._routes[address] = group << _GROUP_SHIFT | slot
 
+    def unroute(self, address: Address) -> None:
+        """Reports from ``address`` go nowhere (its drone was forgotten)."""
+        self._routes.pop(address, None)
+
     def parse(self, datagrams: list[bytes], senders: list[Address]) -> ReportBatch:
         """The batch's numbers, in one call of the C parser, and its senders' routes."""
         count = len(datagrams)

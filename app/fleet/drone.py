@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from app.fleet import state as st
-from app.fleet.modes import Mode
+from app.fleet.modes import CONTROLLED, Mode
 from app.fleet.outbound import OutboundLog
 from app.fleet.state import FleetState, store_readings
 from protocol import SENSORS, Airframe, SensorReport
@@ -156,7 +156,7 @@ class DroneRecord:
 
     __slots__ = ("drone_id", "address", "version", "airframe", "motor_count", "slot", "registered_s",
                  "mode_before_lost", "setpoint", "ground_altitude_m", "flight_id", "outbound", "_table",
-                 "_row")
+                 "_row", "flown")
 
     def __init__(self, drone_id: int, address: Address, version: int, airframe: Airframe, motor_count: int,
                  slot: int, registered_s: float, mode: Mode = Mode.REGISTERED,
@@ -173,6 +173,9 @@ class DroneRecord:
         #: The table the hot fields live in, and the drone's row there.
         self._table = FleetState(1)
         self._row = 0
+        #: Whether the drone was ever under control (flying, landing …): it keeps its slot before
+        #: any newcomer (:meth:`~app.fleet.registry.Registry.evictable`).
+        self.flown = False
         self.mode = mode
         self.last_seen_s = last_seen_s
 
@@ -200,6 +203,8 @@ class DroneRecord:
     @mode.setter
     def mode(self, mode: Mode) -> None:
         self._table.ints[self._row, st.MODE] = MODE_CODE[mode]
+        if mode in CONTROLLED:
+            self.flown = True
 
     @property
     def last_seen_s(self) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 from app.fleet.drone import Address, DroneRecord
@@ -32,6 +33,9 @@ class RegistryCounters:
     rejected: int = 0
     unregistered_dropped: int = 0
     lost: int = 0
+    #: Drones whose slot went back (silent too long, or evicted for a newcomer).
+    forgotten: int = 0
+    evicted: int = 0
 
 
 class Registry:
@@ -43,6 +47,9 @@ class Registry:
         self._by_address: dict[Address, DroneRecord] = {}
         self._by_id: dict[int, DroneRecord] = {}
         self._next_id = 1
+        #: The drones registered, oldest first, that had sent no report when registered: the
+        #: candidates for eviction (:meth:`evictable`); compacted past twice ``max_drones``.
+        self._unproven: deque[DroneRecord] = deque()
         self.counters = RegistryCounters()
 
     def __len__(self) -> int:
@@ -86,6 +93,7 @@ class Registry:
         self._next_id += 1
         self._by_address[address] = drone
         self._by_id[drone.drone_id] = drone
+        self._queue_unproven(drone)
         self.counters.registrations += 1
         return Registration(drone, is_new=True)
 
@@ -98,6 +106,35 @@ class Registry:
             return RejectReason.FULL
         return None
 
+    def remove(self, drone: DroneRecord) -> None:
+        """Forget ``drone``: its address may register again, as a new drone with a new id."""
+        if self._by_id.pop(drone.drone_id, None) is not None:
+            del self._by_address[drone.address]
+            self.counters.forgotten += 1
+
+    def evictable(self) -> DroneRecord | None:
+        """The drone that may give its slot to a newcomer when the fleet is full: of those that
+        never flew and never sent a report since they registered, the longest silent (None: none).
+        A drone that reports or has flown is never taken."""
+        unproven = self._unproven
+        while unproven:
+            drone = unproven[0]
+            if self._unproven_still(drone):
+                return drone
+            unproven.popleft()
+        return None
+
+    def _unproven_still(self, drone: DroneRecord) -> bool:
+        return self._by_id.get(drone.drone_id) is drone and not drone.flown and drone.reports == 0
+
+    def _queue_unproven(self, drone: DroneRecord) -> None:
+        unproven = self._unproven
+        unproven.append(drone)
+        if len(unproven) > 2 * self._max_drones:
+            kept = [drone for drone in unproven if self._unproven_still(drone)]
+            unproven.clear()
+            unproven.extend(kept)
+
     def _reregister(self, drone: DroneRecord, msg: Register, now_s: float) -> None:
         drone.mode = next_mode(drone.mode, Event.REREGISTER)
         drone.mode_before_lost = None
@@ -107,6 +144,8 @@ class Registry:
         drone.reports = 0
         drone.low_battery = False
         drone.inbound_seq.reset()
+        if not drone.flown:
+            self._queue_unproven(drone)
         self.counters.reregistrations += 1
 
     def expire(self, now_s: float, lost_after_s: float) -> list[DroneRecord]:

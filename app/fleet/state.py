@@ -100,6 +100,15 @@ class FleetState:
         heard_s = seen_s[live & ~silent]
         return np.flatnonzero(silent).tolist(), float(heard_s.min()) if heard_s.size else math.inf
 
+    def forgettable(self, attached: NDArray[np.bool_], now_s: float, forget_after_s: float) -> list[int]:
+        """The slots of drones (``attached``) that may give their slot back: lost or gone and silent
+        for longer than ``forget_after_s``, or lost without a report since they registered."""
+        count = attached.shape[0]
+        modes, seen_s = self.ints[:count, MODE], self.floats[:count, LAST_SEEN_S]
+        lost = modes == _LOST
+        idle = (lost | (modes == _GONE)) & (now_s - seen_s > forget_after_s)
+        return np.flatnonzero(attached & (idle | (lost & (self.ints[:count, REPORTS] == 0)))).tolist()
+
     def copy_row(self, source: FleetState, source_slot: int, slot: int) -> None:
         """Row ``slot`` becomes ``source``'s row ``source_slot`` (a record moving into a group's table)."""
         self.ints[slot] = source.ints[source_slot]

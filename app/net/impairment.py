@@ -28,6 +28,10 @@ class Direction(enum.StrEnum):
     TO_SERVER = "to_server"
 
 
+#: The most links (direction, drone id) whose last delivery time is kept for in-order delivery.
+MAX_QUEUES = 16384
+
+
 @dataclass(frozen=True, slots=True)
 class LinkImpairment:
     """One direction of one link."""
@@ -154,6 +158,9 @@ class Impairment:
         deliver_s = now_s + max(0.0, delay_ms) / 1000.0
         if not link.reorder:
             queue = (direction, drone_id)
-            deliver_s = max(deliver_s, self._last_delivery_s.get(queue, deliver_s))
-            self._last_delivery_s[queue] = deliver_s
+            last = self._last_delivery_s
+            deliver_s = max(deliver_s, last.get(queue, deliver_s))
+            if len(last) >= MAX_QUEUES and queue not in last:
+                last.clear()  # a bound: the ids of forgotten drones never come back
+            last[queue] = deliver_s
         return deliver_s

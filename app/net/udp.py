@@ -32,9 +32,12 @@ from app.net.batchsend import BatchSender, SendTally, open_batch_sender
 from app.net.impairment import Direction, Impairment
 from app.net.latency import LatencyWindow
 from app.net.sockettransport import SocketTransport, bind_socket
+from app.ratelog import PeerLog
 from app.ticktime import SERVER_CLOCK
 
 log = logging.getLogger(__name__)
+#: Lines a peer's datagrams can cause, at most one per reason per interval.
+peer_log = PeerLog(log)
 
 SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 LATENCY_SAMPLE_EVERY = 8
@@ -50,6 +53,9 @@ DRAIN_CLOCK_MASK = 31
 #: Read size of a drain without ``recvmmsg``: far above the protocol's 180 bytes, so a longer
 #: datagram is still seen (and refused) as too long rather than cut to a valid length.
 DRAIN_READ_BYTES = 4096
+#: The most senders with an arrival stamp waiting for a command (latency samples): past it the
+#: stamps are dropped, all at once (a sample lost, never memory per forged sender).
+MAX_ARRIVALS = 8192
 
 DatagramHandler = Callable[[bytes, Address, float], None]
 DroneLookup = Callable[[Address], int | None]
@@ -137,7 +143,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             try:
                 self._after_batch(self._clock())
             except Exception:
-                log.exception("after-batch step failed")
+                peer_log.exception("step", "after-batch step failed")
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = cast(asyncio.DatagramTransport, transport)  # SocketTransport is not a subclass
@@ -160,7 +166,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         self._until_sample -= 1
         if not self._until_sample:
             self._until_sample = self._sample_every
-            self._arrivals[address] = time.perf_counter()
+            self._stamp(address, time.perf_counter())
         if self._impairment.all_clear:
             self._deliver(data, address, now_s)
             return
@@ -171,6 +177,13 @@ class DroneEndpoint(asyncio.DatagramProtocol):
             self._deliver(data, address, now_s)
         else:
             self._loop.call_later(deliver_s - now_s, self._deliver_later, data, address)
+
+    def _stamp(self, address: Address, stamp: float) -> None:
+        """A latency sample's arrival, kept until a command goes to ``address`` (bounded)."""
+        arrivals = self._arrivals
+        if len(arrivals) >= MAX_ARRIVALS:
+            arrivals.clear()
+        arrivals[address] = stamp
 
     def _received_batch(self, datagrams: list[bytes], senders: list[Address], now_s: float) -> None:
         """:meth:`_received` for a drained batch: with nothing impaired, the handler is called
@@ -185,19 +198,19 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         if until <= count:
             stamp = time.perf_counter()
             for row in range(until - 1, count, every):
-                self._arrivals[senders[row]] = stamp
+                self._stamp(senders[row], stamp)
         self._until_sample = (until - count - 1) % every + 1
         if self._batch_handler is not None:
             try:
                 self._batch_handler(datagrams, senders, now_s)
             except Exception:
-                log.exception("engine failed on a batch of %d datagrams", count)
+                peer_log.exception("batch", "engine failed on a batch of %d datagrams", count)
         else:
             for data, address in zip(datagrams, senders, strict=True):
                 try:
                     handler(data, address, now_s)
                 except Exception:
-                    log.exception("engine failed on a datagram from %s", address)
+                    peer_log.exception("datagram", "engine failed on a datagram from %s", address)
         if self._after_batch is not None and not self._batch_scheduled:
             self._schedule_after_batch()
 
@@ -210,7 +223,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
         try:
             self._handler(data, address, now_s)
         except Exception:
-            log.exception("engine failed on a datagram from %s", address)
+            peer_log.exception("datagram", "engine failed on a datagram from %s", address)
         if self._after_batch is not None and not self._batch_scheduled:
             self._schedule_after_batch()
 
@@ -295,7 +308,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         self.counters.receive_errors += 1
-        log.debug("UDP error: %s", exc)
+        peer_log.debug("receive", "UDP error: %s", exc)
 
     def send(self, datagram: bytes, address: Address, drone_id: int | None, now_s: float) -> None:
         """The engine's transport: impair, then send (now or when the delay is over)."""
@@ -358,7 +371,7 @@ class DroneEndpoint(asyncio.DatagramProtocol):
                 self.latency.add((time.perf_counter() - arrived) * 1000.0)
         except OSError as exc:
             self.counters.send_errors += 1
-            log.debug("send to %s failed: %s", address, exc)
+            peer_log.debug("send", "send to %s failed: %s", address, exc)
 
     @property
     def batch_sends(self) -> SendTally | None:
