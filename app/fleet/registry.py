@@ -47,9 +47,9 @@ class Registry:
         self._by_address: dict[Address, DroneRecord] = {}
         self._by_id: dict[int, DroneRecord] = {}
         self._next_id = 1
-        #: The drones registered, oldest first, that had sent no report when registered: the
-        #: candidates for eviction (:meth:`evictable`); compacted past twice ``max_drones``.
-        self._unproven: deque[DroneRecord] = deque()
+        #: The ids of the drones registered, oldest first, that had sent no report then: the
+        #: candidates for eviction (:meth:`evictable`); compacted past twice the registered drones.
+        self._unproven: deque[int] = deque()
         self.counters = RegistryCounters()
 
     def __len__(self) -> int:
@@ -111,6 +111,7 @@ class Registry:
         if self._by_id.pop(drone.drone_id, None) is not None:
             del self._by_address[drone.address]
             self.counters.forgotten += 1
+            self._compact()
 
     def evictable(self) -> DroneRecord | None:
         """The drone that may give its slot to a newcomer when the fleet is full: of those that
@@ -118,20 +119,25 @@ class Registry:
         A drone that reports or has flown is never taken."""
         unproven = self._unproven
         while unproven:
-            drone = unproven[0]
-            if self._unproven_still(drone):
+            drone = self._unproven_still(unproven[0])
+            if drone is not None:
                 return drone
             unproven.popleft()
         return None
 
-    def _unproven_still(self, drone: DroneRecord) -> bool:
-        return self._by_id.get(drone.drone_id) is drone and not drone.flown and drone.reports == 0
+    def _unproven_still(self, drone_id: int) -> DroneRecord | None:
+        drone = self._by_id.get(drone_id)
+        return drone if drone is not None and not drone.flown and drone.reports == 0 else None
 
     def _queue_unproven(self, drone: DroneRecord) -> None:
+        self._unproven.append(drone.drone_id)
+        self._compact()
+
+    def _compact(self) -> None:
+        """Keep the eviction candidates' queue within twice the registered drones (and a margin)."""
         unproven = self._unproven
-        unproven.append(drone)
-        if len(unproven) > 2 * self._max_drones:
-            kept = [drone for drone in unproven if self._unproven_still(drone)]
+        if len(unproven) > 2 * len(self._by_id) + 64:
+            kept = [drone_id for drone_id in unproven if self._unproven_still(drone_id) is not None]
             unproven.clear()
             unproven.extend(kept)
 
