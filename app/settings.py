@@ -46,14 +46,14 @@ class ServerSettings(BaseSettings):
     seed: int = 0
     db: Path | None = None
     lost_after_s: float = Field(1.0, gt=0.0, le=60.0)
-    #: A lost or disconnected drone gives its slot back (and its flight is closed) after this long
-    #: without a datagram; one that never sent a report, as soon as it is lost. Its id is not reused.
+    #: A drone lost or disconnected this long gives its slot back (and its flight is closed); one
+    #: that never sent a report, as soon as it is lost. Its id is not reused.
     forget_after_s: float = Field(10.0, gt=0.0, le=86_400.0)
     #: Registrations a second from new addresses, all hosts together (a burst of as many).
-    register_rate_hz: float = Field(4000.0, gt=0.0, le=1_000_000.0)
+    register_rate_hz: float = Field(1000.0, gt=0.0, le=1_000_000.0)
     #: Registrations a second from new addresses of one host (a burst of as many): less than
     #: ``register_rate_hz``, so one flooding host leaves the rest to the others.
-    register_per_source_hz: float = Field(2000.0, gt=0.0, le=1_000_000.0)
+    register_per_source_hz: float = Field(500.0, gt=0.0, le=1_000_000.0)
     #: Registrations a second from addresses already registered (a budget newcomers cannot spend).
     reregister_rate_hz: float = Field(1000.0, gt=0.0, le=1_000_000.0)
     takeoff_altitude_m: float = Field(2.0, gt=0.0, le=500.0)

@@ -300,6 +300,7 @@ class Engine(UpkeepMixin, CommandMixin):
         else:
             group.reset(drone.slot)
         group.sync_mode(drone)
+        group.idle[drone.slot] = False  # no idle commands before its first report: junk costs none
         if self.recorder is not None:
             if drone.flight_id is not None:
                 self.recorder.end_flight(drone.flight_id, now_s, "reregistered")
@@ -353,8 +354,9 @@ class Engine(UpkeepMixin, CommandMixin):
         ):
             self.hold_here(drone, altitude)
             self._peer_event(drone, Event.AIRBORNE, now_s)
-        elif altitude == altitude:
-            drone.ground_altitude_m = altitude
+        else:
+            if altitude == altitude:
+                drone.ground_altitude_m = altitude
             self.group(drone).sync_mode(drone)
 
     def _low_battery(self, drone: DroneRecord, now_s: float, detail: str) -> None:
@@ -367,8 +369,10 @@ class Engine(UpkeepMixin, CommandMixin):
         self._peer_event(drone, Event.LOW_BATTERY, now_s)
 
     def _disconnect(self, drone: DroneRecord, now_s: float) -> None:
-        if self._peer_event(drone, Event.DISCONNECT, now_s) and self.recorder is not None \
-                and drone.flight_id is not None:
+        if not self._peer_event(drone, Event.DISCONNECT, now_s):
+            return
+        drone.gone_s = now_s
+        if self.recorder is not None and drone.flight_id is not None:
             self.recorder.end_flight(drone.flight_id, now_s, "disconnected")
             drone.flight_id = None
 
@@ -396,6 +400,7 @@ class Engine(UpkeepMixin, CommandMixin):
         for slot in silent:
             drone = cast(DroneRecord, group.drones[slot])
             self.registry.lose(drone)
+            drone.gone_s = now_s
             group.sync_mode(drone)
             self.emit("lost", drone, now_s)
         return heard_s

@@ -115,9 +115,12 @@ class UpkeepMixin:
             attached = np.array(group.drone_ids, dtype=np.int64) >= 0
             for slot in group.state.forgettable(attached, now_s, self.settings.forget_after_s):
                 drone = group.drones[slot]
-                if drone is not None:
-                    never = drone.mode is Mode.LOST and drone.reports == 0
-                    self._forget(drone, now_s, NEVER_REPORTED if never else drone.mode.value)
+                if drone is None:
+                    continue
+                if drone.mode is Mode.LOST and drone.reports == 0:
+                    self._forget(drone, now_s, NEVER_REPORTED)
+                elif not now_s - drone.gone_s <= self.settings.forget_after_s:
+                    self._forget(drone, now_s, drone.mode.value)
 
     def _forget(self, drone: DroneRecord, now_s: float, reason: str) -> None:
         """Remove ``drone`` from the fleet: its slot back to its group, its flight closed."""

@@ -156,7 +156,7 @@ class DroneRecord:
 
     __slots__ = ("drone_id", "address", "version", "airframe", "motor_count", "slot", "registered_s",
                  "mode_before_lost", "setpoint", "ground_altitude_m", "flight_id", "outbound", "_table",
-                 "_row", "flown")
+                 "_row", "flown", "gone_s")
 
     def __init__(self, drone_id: int, address: Address, version: int, airframe: Airframe, motor_count: int,
                  slot: int, registered_s: float, mode: Mode = Mode.REGISTERED,
@@ -176,6 +176,8 @@ class DroneRecord:
         #: Whether the drone was ever under control (flying, landing …): it keeps its slot before
         #: any newcomer (:meth:`~app.fleet.registry.Registry.evictable`).
         self.flown = False
+        #: When the drone was declared lost or it disconnected (its slot goes back some time after).
+        self.gone_s = math.nan
         self.mode = mode
         self.last_seen_s = last_seen_s
 

@@ -70,12 +70,12 @@ def test_a_lost_drone_is_forgotten_after_the_setting_and_its_flight_closed(tmp_p
         _flying(engine, DRONE, 0.0)
         engine.tick(1.5)
         assert engine.registry.by_id(1).mode is Mode.LOST
-        engine.tick(4.9)
+        engine.tick(6.4)
         assert len(engine.registry) == 1
-        engine.tick(5.2)
+        engine.tick(6.7)
         assert len(engine.registry) == 0
     flight = list_flights(tmp_path / "r.db")[0]
-    assert flight.end_reason == "lost" and flight.ended_s == pytest.approx(5.2)
+    assert flight.end_reason == "lost" and flight.ended_s == pytest.approx(6.7)
 
 
 def test_a_full_fleet_of_silent_registrations_takes_a_newcomer() -> None:
