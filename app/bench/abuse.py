@@ -202,7 +202,8 @@ def _quiet(stage: Stage, server: tuple[str, int], duration_s: float, sample: Any
 
 
 @contextlib.contextmanager
-def staged(logs: Path, drones: int = 2, windows: int = len(WINDOWS), window_s: float = 3.0) -> Iterator[Stage]:
+def staged(logs: Path, drones: int = 2, windows: int = len(WINDOWS),
+           window_s: float = 3.0) -> Iterator[Stage]:
     """A :class:`Stage` whose simulator lasts long enough for ``windows`` windows."""
     duration_s = 90.0 + windows * (window_s + SETTLE_S + 2.0)
     with Stage(logs, drones, duration_s) as stage:

@@ -36,6 +36,15 @@ def _udp(host: str) -> socket.socket:
     return sock
 
 
+def _send(sock: socket.socket, data: bytes, server: tuple[str, int]) -> int:
+    """1 if sent, 0 if the system refused it now (a full buffer)."""
+    try:
+        sock.sendto(data, server)
+    except OSError:
+        return 0
+    return 1
+
+
 class _DisconnectFlood:
     """Registers its own drone, then sends ``D`` again and again."""
 
@@ -44,8 +53,8 @@ class _DisconnectFlood:
         self._sock = _udp(ATTACKER_HOST)
         self._sock.sendto(b"N/2/quad/4", server)
 
-    def send(self) -> None:
-        self._sock.sendto(b"D", self._server)
+    def send(self) -> int:
+        return _send(self._sock, b"D", self._server)
 
     def close(self) -> None:
         self._sock.close()
@@ -58,12 +67,12 @@ class _RegisterFlood:
         self._server = server
         self._open: deque[socket.socket] = deque()
 
-    def send(self) -> None:
+    def send(self) -> int:
         sock = _udp(ATTACKER_HOST)
-        sock.sendto(b"N/2/quad/4", self._server)
         self._open.append(sock)
         if len(self._open) > OPEN_SOCKETS:
             self._open.popleft().close()
+        return _send(sock, b"N/2/quad/4", self._server)
 
     def close(self) -> None:
         while self._open:
@@ -78,14 +87,14 @@ class _Garbage:
         self._rng = random.Random(seed)
         self._next = 0
 
-    def send(self) -> None:
+    def send(self) -> int:
         host = self._next % 65_000 + 1
         self._next += 1
         rng = self._rng
         data = b"N" if rng.random() < 0.1 else rng.randbytes(rng.randrange(1, 60))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.bind((f"{GARBAGE_NET}.{host >> 8}.{host & 255}", 0))
-            sock.sendto(data, self._server)
+            return _send(sock, data, self._server)
 
     def close(self) -> None:
         pass
@@ -159,11 +168,7 @@ def flood(server: tuple[str, int], attacks: tuple[str, ...], duration_s: float, 
                 tick()
             for _ in range(PACE_EVERY):
                 for sender in senders:
-                    try:
-                        sender.send()
-                    except OSError:
-                        pass
-                sent += len(senders)
+                    sent += sender.send()
             if rate_hz > 0.0:
                 ahead_s = start_s + sent / rate_hz - time.monotonic()
                 if ahead_s > 0.0:

@@ -251,7 +251,7 @@ class Engine(UpkeepMixin, CommandMixin):
 
     def _on_register(self, msg: Register, address: Address, now_s: float) -> None:
         known = self.registry.by_address(address)
-        if not self._admit(address, known is not None, now_s):
+        if not self._admit(address, known, msg.version == PROTOCOL_V1, now_s):
             return
         group = self.groups.get(msg.airframe)
         slot = -1

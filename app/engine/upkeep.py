@@ -26,6 +26,7 @@ from app.fleet.modes import Event, Mode, TransitionError, next_mode
 from app.fleet.state import FleetState
 from app.ratelog import PeerLog
 from protocol import Airframe
+from protocol.link import REGISTER_RETRY_S
 
 if TYPE_CHECKING:
     from app.engine.group import ControlGroup
@@ -35,14 +36,19 @@ if TYPE_CHECKING:
     from app.settings import ServerSettings
 
 log = logging.getLogger("app.engine.core")
-#: The silent drones are looked for at most once per this many seconds.
-FORGET_SCAN_S = 0.25
+#: The silent drones are looked for at most once per this many seconds, and at most this many
+#: forgotten at a time (the rest at the next scan): a flood's junk goes back a little at a time.
+FORGET_SCAN_S = 0.05
+FORGET_PER_SCAN = 128
 #: A drone that never reported may be evicted for a newcomer once silent this long (longer than
 #: a report period, shorter than the registration retry: a retrying newcomer gets in next time).
 EVICT_SILENT_S = 0.2
 #: Why a flight ended when its drone was forgotten (the recorder's end reason).
 NEVER_REPORTED = "never reported"
 EVICTED = "evicted"
+#: A registered address registers again at most this often (SPEC.md §4.3: every 0.5 s).
+REREGISTER_SPACING_S = REGISTER_RETRY_S / 2
+RATE_ADDRESS = "registration rate (address)"
 
 
 class UpkeepMixin:
@@ -58,14 +64,14 @@ class UpkeepMixin:
     def emit(self, kind: str, drone: DroneRecord | None, now_s: float, detail: str = "") -> None:
         raise NotImplementedError
 
-    def _init_upkeep(self, now_s: float = 0.0) -> None:
+    def _init_upkeep(self) -> None:
         settings = self.settings
         #: Datagrams (and the events they carried) dropped, by reason.
         self.dropped: dict[str, int] = {}
         self.peer_log = PeerLog(log)
         rates = AdmissionRates(settings.register_rate_hz, settings.register_per_source_hz,
-                               settings.reregister_rate_hz)
-        self.gate = RegistrationGate(rates, now_s)
+                               settings.reregister_rate_hz, settings.max_drones)
+        self.gate = RegistrationGate(rates)
         self._next_forget_scan_s = -math.inf
 
     def _drop(self, reason: str) -> None:
@@ -88,9 +94,13 @@ class UpkeepMixin:
             self.emit(drone.mode.value, drone, now_s, f"{before.value} -> {drone.mode.value}")
         return True
 
-    def _admit(self, address: Address, known: bool, now_s: float) -> bool:
-        """Whether a registration from ``address`` is within the rates (else dropped, counted)."""
-        refusal = self.gate.admit(address, known, now_s)
+    def _admit(self, address: Address, known: DroneRecord | None, v1: bool, now_s: float) -> bool:
+        """Whether a registration from ``address`` is within the rates (else dropped, counted): a
+        known address at most once per half a retry period (a drone repeats it every period)."""
+        if known is not None and now_s - known.registered_s < REREGISTER_SPACING_S:
+            refusal: str | None = RATE_ADDRESS
+        else:
+            refusal = self.gate.admit(address, known is not None, v1, now_s)
         if refusal is None:
             return True
         self._drop(refusal)
@@ -111,16 +121,21 @@ class UpkeepMixin:
         if now_s < self._next_forget_scan_s:
             return
         self._next_forget_scan_s = now_s + FORGET_SCAN_S
+        forget_after_s, budget = self.settings.forget_after_s, FORGET_PER_SCAN
         for group in self.groups.values():
             attached = np.array(group.drone_ids, dtype=np.int64) >= 0
-            for slot in group.state.forgettable(attached, now_s, self.settings.forget_after_s):
+            for slot in group.state.forgettable(attached, now_s, forget_after_s):
                 drone = group.drones[slot]
-                if drone is None:
+                if drone is None or budget == 0:
                     continue
                 if drone.mode is Mode.LOST and drone.reports == 0:
-                    self._forget(drone, now_s, NEVER_REPORTED)
-                elif not now_s - drone.gone_s <= self.settings.forget_after_s:
-                    self._forget(drone, now_s, drone.mode.value)
+                    reason = NEVER_REPORTED
+                elif not now_s - drone.gone_s <= forget_after_s:
+                    reason = drone.mode.value
+                else:
+                    continue
+                self._forget(drone, now_s, reason)
+                budget -= 1
 
     def _forget(self, drone: DroneRecord, now_s: float, reason: str) -> None:
         """Remove ``drone`` from the fleet: its slot back to its group, its flight closed."""

@@ -102,16 +102,49 @@ def test_a_drone_that_flew_or_reports_is_never_evicted() -> None:
     assert engine.dropped["registration refused (full)"] == 1
 
 
+#: After the startup (when a whole fleet may register at once), the buckets hold their bursts.
+LATER_S = 10.0
+
+
+def _after_startup(**overrides: object) -> tuple[Engine, FakeTransport]:
+    engine, transport = _engine(**overrides)
+    engine.on_datagram(b"N/2/quad/4", ("10.9.9.9", 1), 0.0)
+    engine.tick(LATER_S - 1.0)
+    assert len(engine.registry) == 0
+    return engine, transport
+
+
+def test_a_fleet_registers_at_once_at_startup() -> None:
+    engine, _ = _engine(max_drones=2000)
+    for port in range(2000):
+        engine.on_datagram(b"N/2/quad/4", ("127.0.0.1", 20000 + port), 0.0)
+    assert len(engine.registry) == 2000 and not engine.dropped
+
+
 def test_registrations_are_rate_limited_per_host_and_leave_room_for_others() -> None:
-    engine, transport = _engine(register_per_source_hz=10.0, register_rate_hz=30.0, reregister_rate_hz=5.0)
-    for port in range(100):
-        engine.on_datagram(b"N/2/quad/4", ("10.0.0.9", port), 0.0)
+    engine, transport = _after_startup(register_per_source_hz=200.0, register_rate_hz=600.0,
+                                       reregister_rate_hz=100.0)
+    for port in range(100):  # bursts of 0.05 s of each rate: 10 per host, 30 in all
+        engine.on_datagram(b"N/2/quad/4", ("10.0.0.9", port), LATER_S)
     assert len(engine.registry) == 10
     assert engine.dropped["registration rate (source)"] == 90
-    engine.on_datagram(b"N/2/quad/4", DRONE, 0.0)
+    engine.on_datagram(b"N/2/quad/4", DRONE, LATER_S)
     assert transport.to(DRONE)[-1].startswith(b"OK/2/")
-    for _ in range(10):  # a registered address re-registers on its own budget
-        engine.on_datagram(b"N/2/quad/4", DRONE, 0.0)
-    assert engine.dropped["registration rate (known)"] == 5
-    engine.on_datagram(b"N/2/quad/4", ("10.0.0.9", 999), 0.5)  # the bucket refills
+    engine.on_datagram(b"N/2/quad/4", DRONE, LATER_S + 0.1)  # too soon (a drone retries every 0.5 s)
+    assert engine.dropped["registration rate (address)"] == 1
+    engine.on_datagram(b"N/2/quad/4", DRONE, LATER_S + 0.5)
+    assert transport.to(DRONE)[-1].startswith(b"OK/2/") and len(transport.to(DRONE)) == 2
+    engine.on_datagram(b"N/2/quad/4", ("10.0.0.9", 999), LATER_S + 0.5)  # the host's bucket refilled
     assert engine.registry.by_address(("10.0.0.9", 999)) is not None
+
+
+def test_bare_n_garbage_cannot_starve_version_2_newcomers() -> None:
+    engine, transport = _after_startup(register_rate_hz=200.0)
+    for host in range(1000):
+        engine.on_datagram(b"N", (f"10.1.{host >> 8}.{host & 255}", 1), LATER_S)
+    assert len(engine.registry) == 10
+    assert engine.dropped["registration rate (v1 newcomers)"] == 990
+    engine.on_datagram(b"N/2/quad/4", DRONE, LATER_S)
+    assert transport.to(DRONE)[-1].startswith(b"OK/2/")
+    engine.tick(LATER_S + 1.1)  # lost before a report: forgotten at once
+    assert len(engine.registry) == 0

@@ -47,19 +47,24 @@ def _flood(endpoint: DroneEndpoint, engine: Engine, senders: list[Address], rng:
     return now_s
 
 
+def _settle(engine: Engine, start_s: float, duration_s: float = 5.0) -> float:
+    """Tick at 50 Hz for ``duration_s`` with nothing arriving (the junk is forgotten)."""
+    for step in range(int(duration_s / 0.02)):
+        engine.tick(start_s + step * 0.02)
+    return start_s + duration_s
+
+
 async def _run() -> tuple[int, int, Engine, DroneEndpoint]:
     rng = random.Random(24)
     settings = ServerSettings(console=False, view=False)
     endpoint = DroneEndpoint(Impairment(), lambda: 0.0, lambda address: None, latency_sample_every=1)
     engine = Engine(settings, endpoint)
     endpoint.set_handler(engine.on_datagram, batch_handler=engine.on_datagrams)
-    now_s = _flood(endpoint, engine, _senders(0, SENDERS, rng), rng, 0.0)
-    engine.tick(now_s + 2.0)
+    now_s = _settle(engine, _flood(endpoint, engine, _senders(0, SENDERS, rng), rng, 0.0))
     senders = _senders(SENDERS, SENDERS, rng)
     tracemalloc.start()
     before = tracemalloc.get_traced_memory()[0]
-    now_s = _flood(endpoint, engine, senders, rng, now_s + 2.0)
-    engine.tick(now_s + 2.0)
+    _settle(engine, _flood(endpoint, engine, senders, rng, now_s))
     after = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     return before, after, engine, endpoint
