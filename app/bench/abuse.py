@@ -1,7 +1,8 @@
 """`dumbdrone bench abuse`: a real server with real simulated drones, under each datagram attack.
 
 One ``dumbdrone serve`` (default settings, loopback) and one ``dumbdrone sim`` with a few drones
-hovering at :data:`HOVER_M`; then, one after the other, a window with no attack and a window of
+hovering at :data:`HOVER_M`, past the registrations' startup credit
+(:data:`app.fleet.admission.STARTUP_S`); then, one after the other, a window with no attack and a window of
 each attack of :mod:`app.bench.abuse_attacks`, and one of all of them at once. Per window: the
 server's missed and shed ticks (``GET /api/stats``), the real drones' worst altitude error (each
 polled through ``GET /api/drones/{id}``), the growth of the server's resident memory, and whether
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from app.bench.abuse_attacks import ATTACKS, Newcomer, flood
+from app.fleet.admission import STARTUP_S
 
 HOVER_M = 2.0
 #: How often the real drones' altitude is polled during a window.
@@ -110,9 +112,10 @@ class Stage:
         self._start(["sim", "--drones", str(self.drones), "--server", f"127.0.0.1:{self.udp}",
                      "--duration", str(self._duration_s)], "sim.log")
         self._wait("the drones reporting", lambda: len(self.positions()) == self.drones, 60.0)
+        settled_s = time.monotonic() + STARTUP_S + 1.0
         _post(f"{self.api}/api/fleet/takeoff", {"altitude_m": HOVER_M})
         self._wait("the drones hovering", lambda: self.worst_error_m() < 0.1, 60.0)
-        time.sleep(2.0)
+        time.sleep(max(2.0, settled_s - time.monotonic()))
         return self
 
     def __exit__(self, *exc: object) -> None:
