@@ -8,7 +8,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: up token test lint typecheck unit sanitize
+.PHONY: up token test lint typecheck unit sanitize fuzz
 
 $(STAMP): pyproject.toml setup.py $(wildcard protocol/*.[ch] app/*.h app/*/*.[ch])
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -36,3 +36,11 @@ sanitize: $(STAMP)
 	PYTHON=$(BIN)/python .ci/sanitize
 
 test: lint typecheck unit sanitize
+
+# The C report parser against the Python reference, coverage-guided (atheris; docs/SECURITY.md).
+# `make fuzz FUZZ_S=600` runs longer; new finds go to build/fuzz-corpus, the seeds stay as they are.
+FUZZ_S ?= 60
+fuzz: $(STAMP)
+	mkdir -p build/fuzz-corpus
+	$(BIN)/python -m protocol.fuzz build/fuzz-corpus tests/protocol/fuzz_corpus \
+		-dict=tests/protocol/fuzz.dict -max_total_time=$(FUZZ_S)

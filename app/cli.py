@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from app import commands
-from app.bench import control_cli, report_cli, startup_cli
+from app.bench import abuse_cli, control_cli, report_cli, startup_cli
 from app.cliutil import CliParser, Handler
 from sim import cli as sim_cli
 
@@ -24,6 +24,7 @@ def build_parser() -> CliParser:
     control_cli.register(bench_targets)
     startup_cli.register(bench_targets)
     report_cli.register(bench_targets)
+    abuse_cli.register(bench_targets)
     return parser
 
 

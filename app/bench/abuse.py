@@ -53,10 +53,12 @@ class Window:
     newcomer_during_s: float | None = None
     newcomer_after_s: float | None = None
     dropped: dict[str, int] = field(default_factory=dict)
+    #: What the table calls the window (default: its attacks joined by "+", or "none").
+    label: str = ""
 
     @property
     def name(self) -> str:
-        return "+".join(self.attacks) if self.attacks else "none"
+        return self.label or ("+".join(self.attacks) if self.attacks else "none")
 
 
 def _free_port(kind: int) -> int:
@@ -213,7 +215,26 @@ def staged(logs: Path, drones: int = 2, windows: int = len(WINDOWS),
         yield stage
 
 
-def run_abuse(logs: Path, drones: int = 2, window_s: float = 3.0, rate_hz: float = 0.0) -> list[Window]:
-    """Every window of :data:`WINDOWS` on one stage."""
-    with staged(logs, drones, len(WINDOWS), window_s) as stage:
-        return [run_window(stage, attacks, window_s, rate_hz) for attacks in WINDOWS]
+def run_abuse(logs: Path, drones: int = 2, window_s: float = 3.0, rate_hz: float = 10_000.0) -> list[Window]:
+    """Every window of :data:`WINDOWS` on one stage, each attack at ``rate_hz`` (0: as fast as this
+    process sends), and last all of them at once as fast as this process sends."""
+    with staged(logs, drones, len(WINDOWS) + 1, window_s) as stage:
+        windows = [run_window(stage, attacks, window_s, rate_hz * max(1, len(attacks)))
+                   for attacks in WINDOWS]
+        windows.append(run_window(stage, ATTACKS, window_s, 0.0))
+        windows[-1].label = "all, flat out"
+        return windows
+
+
+def table(windows: list[Window]) -> list[str]:
+    """The figures as a table, a line a window."""
+    head = (f"{'attack':<28} {'rate/s':>8} {'sent':>8} {'missed':>6} {'shed':>5} {'worst m':>7} "
+            f"{'RSS +MB':>7} {'new drone OK s (during/after)':>30}")
+    rows = [head, "-" * len(head)]
+    for window in windows:
+        during, after = (f"{s:.2f}" if s is not None else "never"
+                         for s in (window.newcomer_during_s, window.newcomer_after_s))
+        rows.append(f"{window.name:<28} {window.rate_hz:>8.0f} {window.sent:>8} {window.missed_ticks:>6} "
+                    f"{window.shed_ticks:>5} {window.worst_error_m:>7.3f} {window.rss_growth_mb:>7.1f} "
+                    f"{during + ' / ' + after:>30}")
+    return rows
