@@ -157,7 +157,7 @@ class Stage:
         drones = self.positions()
         if len(drones) < self.drones:
             return math.inf
-        return max(abs(d["altitude_m"] - d["setpoint"]["altitude_m"]) for d in drones.values())
+        return max(abs(float(d["altitude_m"]) - float(d["setpoint"]["altitude_m"])) for d in drones.values())
 
     def stats(self) -> dict[str, Any]:
         answer: dict[str, Any] = _get(f"{self.api}/api/stats")

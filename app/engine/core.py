@@ -29,7 +29,6 @@ from app.engine.upkeep import UpkeepMixin
 from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, next_mode
 from app.fleet.registry import Registry
-from app.ratelog import Throttle
 from app.recorder import Recorder
 from app.settings import ServerSettings
 from protocol import (
@@ -95,8 +94,6 @@ class Engine(UpkeepMixin, CommandMixin):
                             "anyone who can reach the UDP port can pose as such a drone")
         self._outbox = Outbox(transport, self.auth, recorder, self.counters)
         self._init_upkeep()
-        #: Refusals a peer can cause reach the fleet's events at most once a second per reason.
-        self._refusals = Throttle(1.0)
 
     def add_listener(self, listener: Callable[[FleetEvent], None]) -> None:
         self._listeners.append(listener)
@@ -231,13 +228,6 @@ class Engine(UpkeepMixin, CommandMixin):
             self._rejected(address, "unauthenticated registration", now_s)
             self.transport.send(encode(Reject(RejectReason.AUTH)), address, None, now_s)
 
-    def _rejected(self, address: Address, why: str, now_s: float) -> None:
-        """A refused registration, as a fleet event (at most one a second per reason)."""
-        held_back = self._refusals.allow(why)
-        if held_back is not None:
-            more = f" (and {held_back} more in the last second)" if held_back else ""
-            self.emit("rejected", None, now_s, f"{format_address(address)}: {why}{more}")
-
     def _record(self, batch: ReportBatch, start: int, stop: int, now_s: float) -> None:
         """Hand the recorder the reports from ``start`` to ``stop`` applied as fresh, as numbers."""
         rows, flights = self._intake.fresh_flights(batch, start, stop)
@@ -273,17 +263,6 @@ class Engine(UpkeepMixin, CommandMixin):
         self._start_flight(drone, now_s, rejoined=known is not None)
         reply = Accept() if drone.version == PROTOCOL_V1 else Accept(drone.version, drone.drone_id)
         self._send(encode(reply), address, drone.drone_id, now_s)
-
-    def _allocate(self, group: ControlGroup, now_s: float) -> int | None:
-        """A slot of ``group`` for a newcomer, a silent drone evicted for it if the fleet is full."""
-        for _ in range(2):
-            if len(self.registry) < self.settings.max_drones:
-                slot = group.allocate()
-                if slot is not None:
-                    return slot
-            if not self._make_room(now_s):
-                return None
-        return None
 
     def _refuse(self, msg: Register, address: Address, reason: RejectReason, now_s: float) -> None:
         """v2 drones hear why; v1 drones hear nothing, as in the dissertation."""

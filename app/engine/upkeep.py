@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from app.fleet.admission import AdmissionRates, RegistrationGate
-from app.fleet.drone import Address, DroneRecord
+from app.fleet.drone import Address, DroneRecord, format_address
 from app.fleet.modes import Event, Mode, TransitionError, next_mode
 from app.fleet.state import FleetState
-from app.ratelog import PeerLog
+from app.ratelog import PeerLog, Throttle
 from protocol import Airframe
 from protocol.link import REGISTER_RETRY_S
 
@@ -73,6 +73,8 @@ class UpkeepMixin:
                                settings.reregister_rate_hz, settings.max_drones)
         self.gate = RegistrationGate(rates)
         self._next_forget_scan_s = -math.inf
+        #: Refusals a peer can cause reach the fleet's events at most once a second per reason.
+        self._refusals = Throttle(1.0)
 
     def _drop(self, reason: str) -> None:
         self.dropped[reason] = self.dropped.get(reason, 0) + 1
@@ -106,6 +108,24 @@ class UpkeepMixin:
         self._drop(refusal)
         self.peer_log.warning(refusal, "registrations dropped: over the %s", refusal)
         return False
+
+    def _allocate(self, group: ControlGroup, now_s: float) -> int | None:
+        """A slot of ``group`` for a newcomer, a silent drone evicted for it if the fleet is full."""
+        for _ in range(2):
+            if len(self.registry) < self.settings.max_drones:
+                slot = group.allocate()
+                if slot is not None:
+                    return slot
+            if not self._make_room(now_s):
+                return None
+        return None
+
+    def _rejected(self, address: Address, why: str, now_s: float) -> None:
+        """A refused registration, as a fleet event (at most one a second per reason)."""
+        held_back = self._refusals.allow(why)
+        if held_back is not None:
+            more = f" (and {held_back} more in the last second)" if held_back else ""
+            self.emit("rejected", None, now_s, f"{format_address(address)}: {why}{more}")
 
     def _make_room(self, now_s: float) -> bool:
         """Evict the longest silent drone that never reported nor flew, if silent long enough."""
