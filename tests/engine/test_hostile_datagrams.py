@@ -106,8 +106,8 @@ def test_a_drone_that_flew_or_reports_is_never_evicted() -> None:
 LATER_S = 10.0
 
 
-def _after_startup(**overrides: object) -> tuple[Engine, FakeTransport]:
-    engine, transport = _engine(**overrides)
+def _after_startup(**rates: float) -> tuple[Engine, FakeTransport]:
+    engine, transport = _engine(None, **rates)
     engine.on_datagram(b"N/2/quad/4", ("10.9.9.9", 1), 0.0)
     engine.tick(LATER_S - 1.0)
     assert len(engine.registry) == 0

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from protocol.errors import DecodeError
 from protocol.fuzz import Mismatch, check, seeds
 
 CORPUS = Path(__file__).parent / "fuzz_corpus"
@@ -30,7 +31,7 @@ def test_the_oracle_catches_a_parser_that_reads_a_refused_datagram(monkeypatch: 
     import protocol.fuzz as fuzz
 
     def refuse(data: bytes) -> object:
-        raise fuzz.DecodeError("refused")
+        raise DecodeError("refused")
 
     monkeypatch.setattr(fuzz, "decode_general", refuse)
     with pytest.raises(Mismatch):
