@@ -52,6 +52,9 @@ class CommandMixin:
     def emit(self, kind: str, drone: DroneRecord | None, now_s: float, detail: str = "") -> None:
         raise NotImplementedError
 
+    def _forget(self, drone: DroneRecord, now_s: float, reason: str) -> None:
+        raise NotImplementedError
+
     def _targets(self, target: int | None) -> list[DroneRecord]:
         if target is not None:
             return [self.registry.by_id(target)]
@@ -124,12 +127,7 @@ class CommandMixin:
         if drone.mode not in (Mode.LOST, Mode.DISCONNECTED):
             raise CommandRejected(f"drone {drone_id} is {drone.mode.value}: only a lost or disconnected "
                                   "drone can be forgotten")
-        self.registry.forget(drone)
-        self._intake.unroute(drone.address)
-        self.group(drone).release(drone.slot)
-        if self.recorder is not None and drone.flight_id is not None and drone.mode is Mode.LOST:
-            self.recorder.end_flight(drone.flight_id, now_s, "forgotten")  # a disconnect ended it already
-        self.emit("forgotten", drone, now_s)
+        self._forget(drone, now_s, "forgotten")
 
     def free_claimed_id(self, msg: Register, now_s: float) -> None:
         """A drone registering from a new address asks for the id it had (SPEC §2.3.5): a lost or

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 from app.fleet.drone import Address, DroneRecord
@@ -32,7 +33,9 @@ class RegistryCounters:
     rejected: int = 0
     unregistered_dropped: int = 0
     lost: int = 0
+    #: Drones whose slot went back (silent too long, or evicted for a newcomer).
     forgotten: int = 0
+    evicted: int = 0
 
 
 class Registry:
@@ -45,6 +48,9 @@ class Registry:
         self._by_address: dict[Address, DroneRecord] = {}
         self._by_id: dict[int, DroneRecord] = {}
         self._next_id = 1
+        #: The ids of the drones registered, oldest first, that had sent no report then: the
+        #: candidates for eviction (:meth:`evictable`); compacted past twice the registered drones.
+        self._unproven: deque[int] = deque()
         self.counters = RegistryCounters()
 
     def __len__(self) -> int:
@@ -90,6 +96,7 @@ class Registry:
         )
         self._by_address[address] = drone
         self._by_id[drone.drone_id] = drone
+        self._queue_unproven(drone)
         self.counters.registrations += 1
         return Registration(drone, is_new=True)
 
@@ -112,6 +119,41 @@ class Registry:
             return RejectReason.FULL
         return None
 
+    def remove(self, drone: DroneRecord) -> None:
+        """Forget ``drone``: its address may register again, as a new drone with a new id."""
+        if self._by_id.pop(drone.drone_id, None) is not None:
+            del self._by_address[drone.address]
+            self.counters.forgotten += 1
+            self._compact()
+
+    def evictable(self) -> DroneRecord | None:
+        """The drone that may give its slot to a newcomer when the fleet is full: of those that
+        never flew and never sent a report since they registered, the longest silent (None: none).
+        A drone that reports or has flown is never taken."""
+        unproven = self._unproven
+        while unproven:
+            drone = self._unproven_still(unproven[0])
+            if drone is not None:
+                return drone
+            unproven.popleft()
+        return None
+
+    def _unproven_still(self, drone_id: int) -> DroneRecord | None:
+        drone = self._by_id.get(drone_id)
+        return drone if drone is not None and not drone.flown and drone.reports == 0 else None
+
+    def _queue_unproven(self, drone: DroneRecord) -> None:
+        self._unproven.append(drone.drone_id)
+        self._compact()
+
+    def _compact(self) -> None:
+        """Keep the eviction candidates' queue within twice the registered drones (and a margin)."""
+        unproven = self._unproven
+        if len(unproven) > 2 * len(self._by_id) + 64:
+            kept = [drone_id for drone_id in unproven if self._unproven_still(drone_id) is not None]
+            unproven.clear()
+            unproven.extend(kept)
+
     def _reregister(self, drone: DroneRecord, msg: Register, now_s: float) -> None:
         drone.mode = next_mode(drone.mode, Event.REREGISTER)
         drone.mode_before_lost = None
@@ -121,6 +163,8 @@ class Registry:
         drone.reports = 0
         drone.low_battery = False
         drone.inbound_seq.reset()
+        if not drone.flown:
+            self._queue_unproven(drone)
         self.counters.reregistrations += 1
 
     def expire(self, now_s: float, lost_after_s: float) -> list[DroneRecord]:
@@ -133,13 +177,6 @@ class Registry:
                 self.lose(drone)
                 newly_lost.append(drone)
         return newly_lost
-
-    def forget(self, drone: DroneRecord) -> None:
-        """Remove ``drone``: its address may register again (as a new drone); its id is not reused."""
-        self._by_id.pop(drone.drone_id, None)
-        if self._by_address.get(drone.address) is drone:
-            del self._by_address[drone.address]
-        self.counters.forgotten += 1
 
     def lose(self, drone: DroneRecord) -> None:
         """Declare a live drone lost (it stayed silent too long)."""
