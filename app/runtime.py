@@ -147,4 +147,5 @@ async def stop_runtime(runtime: Runtime) -> None:
             await runtime.task
     runtime.endpoint.close()
     if runtime.recorder is not None:
+        runtime.engine.end_flights(runtime.clock())
         runtime.recorder.close()

@@ -46,6 +46,7 @@ EVICT_SILENT_S = 0.2
 #: Why a flight ended when its drone was forgotten (the recorder's end reason).
 NEVER_REPORTED = "never reported"
 EVICTED = "evicted"
+SERVER_STOPPED = "server stopped"
 #: A registered address registers again at most this often (SPEC.md §4.3: every 0.5 s).
 REREGISTER_SPACING_S = REGISTER_RETRY_S / 2
 RATE_ADDRESS = "registration rate (address)"
@@ -168,3 +169,14 @@ class UpkeepMixin:
         if self.recorder is not None and drone.flight_id is not None:
             self.recorder.end_flight(drone.flight_id, now_s, reason)
             drone.flight_id = None
+
+    def end_flights(self, now_s: float, reason: str = SERVER_STOPPED) -> int:
+        """Close every drone's open flight in the recorder with ``reason`` (the server stopping):
+        the drones stay registered, without a flight. How many flights were closed."""
+        closed = 0
+        for drone in self.registry.drones():
+            if self.recorder is not None and drone.flight_id is not None:
+                self.recorder.end_flight(drone.flight_id, now_s, reason)
+                drone.flight_id = None
+                closed += 1
+        return closed
