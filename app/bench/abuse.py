@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from app.bench.abuse_attacks import ATTACKS, Newcomer, flood
+from app.bench.abuse_http import HTTP_ATTACKS, HttpAttacks
 from app.fleet.admission import STARTUP_S
 
 HOVER_M = 2.0
@@ -37,6 +38,9 @@ POLL_S = 0.1
 SETTLE_S = 1.5
 #: Every window: the attacks named, or no attack.
 WINDOWS: tuple[tuple[str, ...], ...] = ((), *((name,) for name in ATTACKS), ATTACKS)
+#: Every attack, datagrams and HTTP; the bench's windows: :data:`WINDOWS`, each HTTP attack, all.
+ALL_ATTACKS = (*ATTACKS, *HTTP_ATTACKS)
+BENCH_WINDOWS: tuple[tuple[str, ...], ...] = (*WINDOWS, *((name,) for name in HTTP_ATTACKS), ALL_ATTACKS)
 
 
 @dataclass(slots=True)
@@ -53,6 +57,9 @@ class Window:
     newcomer_during_s: float | None = None
     newcomer_after_s: float | None = None
     dropped: dict[str, int] = field(default_factory=dict)
+    #: HTTP requests sent, and how they were answered (by ``attack:result``, see :mod:`app.bench.abuse_http`).
+    requests: int = 0
+    answers: dict[str, int] = field(default_factory=dict)
     #: What the table calls the window (default: its attacks joined by "+", or "none").
     label: str = ""
 
@@ -176,11 +183,18 @@ def run_window(stage: Stage, attacks: tuple[str, ...], duration_s: float, rate_h
             window.worst_error_m = max(window.worst_error_m, stage.worst_error_m())
 
     server = ("127.0.0.1", stage.udp)
-    if attacks:
-        sent = flood(server, attacks, duration_s, rate_hz, tick=sample)
+    datagrams = tuple(name for name in attacks if name in ATTACKS)
+    requests = HttpAttacks(stage.http, tuple(name for name in attacks if name in HTTP_ATTACKS), duration_s)
+    requests.start()
+    if datagrams:
+        sent = flood(server, datagrams, duration_s, rate_hz, tick=sample)
         window.sent, window.rate_hz, window.newcomer_during_s = sent.sent, sent.rate_hz, sent.newcomer_s
     else:
         window.newcomer_during_s = _quiet(stage, server, duration_s, sample)
+    tally = requests.join()
+    window.requests, window.answers = tally.sent, dict(tally.outcomes)
+    if tally.sent and not datagrams:
+        window.sent, window.rate_hz = tally.sent, tally.sent / duration_s
     window.newcomer_after_s = _quiet(stage, server, SETTLE_S, sample)
     after = stage.stats()
     window.missed_ticks = after["missed_ticks"] - before["missed_ticks"]
@@ -216,12 +230,12 @@ def staged(logs: Path, drones: int = 2, windows: int = len(WINDOWS),
 
 
 def run_abuse(logs: Path, drones: int = 2, window_s: float = 3.0, rate_hz: float = 10_000.0) -> list[Window]:
-    """Every window of :data:`WINDOWS` on one stage, each attack at ``rate_hz`` (0: as fast as this
+    """Every window of :data:`BENCH_WINDOWS` on one stage, each attack at ``rate_hz`` (0: as fast as this
     process sends), and last all of them at once as fast as this process sends."""
-    with staged(logs, drones, len(WINDOWS) + 1, window_s) as stage:
-        windows = [run_window(stage, attacks, window_s, rate_hz * max(1, len(attacks)))
-                   for attacks in WINDOWS]
-        windows.append(run_window(stage, ATTACKS, window_s, 0.0))
+    with staged(logs, drones, len(BENCH_WINDOWS) + 1, window_s) as stage:
+        windows = [run_window(stage, attacks, window_s, rate_hz * max(1, len(set(attacks) & set(ATTACKS))))
+                   for attacks in BENCH_WINDOWS]
+        windows.append(run_window(stage, ALL_ATTACKS, window_s, 0.0))
         windows[-1].label = "all, flat out"
         return windows
 
@@ -229,12 +243,24 @@ def run_abuse(logs: Path, drones: int = 2, window_s: float = 3.0, rate_hz: float
 def table(windows: list[Window]) -> list[str]:
     """The figures as a table, a line a window."""
     head = (f"{'attack':<28} {'rate/s':>8} {'sent':>8} {'missed':>6} {'shed':>5} {'worst m':>7} "
-            f"{'RSS +MB':>7} {'new drone OK s (during/after)':>30}")
+            f"{'RSS +MB':>7} {'new drone OK s (during/after)':>30} {'HTTP refused/accepted/other':>27}")
     rows = [head, "-" * len(head)]
     for window in windows:
         during, after = (f"{s:.2f}" if s is not None else "never"
                          for s in (window.newcomer_during_s, window.newcomer_after_s))
         rows.append(f"{window.name:<28} {window.rate_hz:>8.0f} {window.sent:>8} {window.missed_ticks:>6} "
                     f"{window.shed_ticks:>5} {window.worst_error_m:>7.3f} {window.rss_growth_mb:>7.1f} "
-                    f"{during + ' / ' + after:>30}")
+                    f"{during + ' / ' + after:>30} {_answered(window):>27}")
     return rows
+
+
+def _answered(window: Window) -> str:
+    """HTTP requests refused / accepted / neither (reset, another status), or "-" without any."""
+    if not window.requests:
+        return "-"
+    by_result: dict[str, int] = {}
+    for key, count in window.answers.items():
+        result = key.rpartition(":")[2]
+        by_result[result] = by_result.get(result, 0) + count
+    refused, accepted = by_result.pop("refused", 0), by_result.pop("accepted", 0)
+    return f"{refused} / {accepted} / {sum(by_result.values())}"

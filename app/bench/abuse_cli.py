@@ -1,4 +1,4 @@
-"""`dumbdrone bench abuse`: the datagram attacks against a real server with simulated drones."""
+"""`dumbdrone bench abuse`: the datagram and HTTP attacks against a real server with simulated drones."""
 
 from __future__ import annotations
 
@@ -14,11 +14,13 @@ from app.cliutil import Subparsers, non_negative_float, positive_float, positive
 
 def register(bench_targets: Subparsers) -> None:
     abuse = bench_targets.add_parser(
-        "abuse", help="a real server's missed ticks, drones' altitude error and memory under UDP attacks",
+        "abuse", help="a real server's missed ticks, drones' altitude error and memory under attacks",
         description="Start `dumbdrone serve` and `dumbdrone sim` on free loopback ports, hover the drones, "
                     "then run a window with no attack, one per datagram attack (a repeated D, a "
-                    "registration flood from new sockets, garbage from new senders) and one of all "
-                    "of them at once as fast as this process sends; print each window's figures.")
+                    "registration flood from new sockets, garbage from new senders), one per HTTP "
+                    "attack (100 MB bodies, cross-origin POSTs, a foreign Host, websockets from a "
+                    "foreign origin) and one of all of them at once as fast as this process sends; "
+                    "print each window's figures, with how the HTTP requests were answered.")
     abuse.add_argument("--drones", type=positive_int, default=2, help="simulated drones (default 2)")
     abuse.add_argument("--window", type=positive_float, default=3.0, metavar="S",
                        help="seconds of each attack (default 3)")
