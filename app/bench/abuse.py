@@ -1,13 +1,14 @@
-"""`dumbdrone bench abuse`: a real server with real simulated drones, under each datagram attack.
+"""`dumbdrone bench abuse`: a real server with real simulated drones, under each datagram and HTTP attack.
 
 One ``dumbdrone serve`` (default settings, loopback) and one ``dumbdrone sim`` with a few drones
 hovering at :data:`HOVER_M`, past the registrations' startup credit
 (:data:`app.fleet.admission.STARTUP_S`); then, one after the other, a window with no attack and a window of
-each attack of :mod:`app.bench.abuse_attacks`, and one of all of them at once. Per window: the
+each attack of :mod:`app.bench.abuse_attacks` and of :mod:`app.bench.abuse_http`, and one of all of
+them at once (the HTTP requests' answers tallied: refused, accepted, or neither). Per window: the
 server's missed and shed ticks (``GET /api/stats``), the real drones' worst altitude error (each
 polled through ``GET /api/drones/{id}``), the growth of the server's resident memory, and whether
 a new drone registered during the attack and after it. The hostile-input suite
-(tests/security/test_hostile_udp.py) runs the same windows with thresholds.
+(tests/security/test_hostile_udp.py) runs the datagram windows with thresholds.
 """
 
 from __future__ import annotations
@@ -235,6 +236,7 @@ def run_abuse(logs: Path, drones: int = 2, window_s: float = 3.0, rate_hz: float
     with staged(logs, drones, len(BENCH_WINDOWS) + 1, window_s) as stage:
         windows = [run_window(stage, attacks, window_s, rate_hz * max(1, len(set(attacks) & set(ATTACKS))))
                    for attacks in BENCH_WINDOWS]
+        windows[-1].label = "all, UDP and HTTP"
         windows.append(run_window(stage, ALL_ATTACKS, window_s, 0.0))
         windows[-1].label = "all, flat out"
         return windows

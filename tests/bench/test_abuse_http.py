@@ -81,4 +81,7 @@ def server() -> Iterator[LiveServer]:
 
 @pytest.mark.parametrize("attack", HTTP_ATTACKS)
 def test_the_server_refuses_every_attack(server: LiveServer, attack: str) -> None:
-    assert [outcome(attack, server.http_port) for _ in range(3)] == ["refused"] * 3
+    """A huge body may also come back as a reset: the server closed the connection with the body
+    unread, and the kernel's reset can discard the 413 before the client reads it."""
+    results = {outcome(attack, server.http_port) for _ in range(5)}
+    assert results <= ({"refused", "reset"} if attack.startswith("huge") else {"refused"})
