@@ -281,7 +281,6 @@ class Engine(UpkeepMixin, CommandMixin):
         else:
             group.reset(drone.slot)
         group.sync_mode(drone)
-        group.idle[drone.slot] = False  # no idle commands before its first report: junk costs none
         if self.recorder is not None:
             if drone.flight_id is not None:
                 self.recorder.end_flight(drone.flight_id, now_s, "reregistered")
