@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -90,6 +90,22 @@ def launch_chromium(playwright: Any) -> Any:
     if not CHROMIUM.exists():
         raise AssertionError(f"no browser at {CHROMIUM}: install it with `apt-get install -y chromium`")
     return playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+
+
+@contextlib.contextmanager
+def chromium() -> Iterator[Any]:
+    """:func:`launch_chromium` under Playwright, closed after (a missing package fails the test)."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        raise AssertionError("the playwright package is missing: `pip install playwright` "
+                             "(no `playwright install`)") from exc
+    with sync_playwright() as playwright:
+        browser = launch_chromium(playwright)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 class ConsoleStack:

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.support import ConsoleStack, launch_chromium, wait_for
+from tests.e2e.support import ConsoleStack, chromium, wait_for
 
 PHONE = {"width": 390, "height": 844}
 DESK = {"width": 1400, "height": 900}
@@ -34,16 +34,8 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleStack]:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.fail("the playwright package is missing: `pip install playwright` (no `playwright install`)")
-    with sync_playwright() as playwright:
-        found = launch_chromium(playwright)
-        try:
-            yield found
-        finally:
-            found.close()
+    with chromium() as found:
+        yield found
 
 
 def _open(browser: Any, stack: ConsoleStack, viewport: dict[str, int]) -> Any:

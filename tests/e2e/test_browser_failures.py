@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from protocol import SensorReport, encode
-from tests.e2e.support import ConsoleStack, get_json, launch_chromium, stop, wait_for
+from tests.e2e.support import ConsoleStack, chromium, get_json, stop, wait_for
 from tests.e2e.viser_peer import ViserPeer
 
 VIEWPORT = {"width": 1400, "height": 900}
@@ -24,16 +24,8 @@ FLYING_M = 0.6
 
 @pytest.fixture
 def browser() -> Iterator[Any]:
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.fail("the playwright package is missing: `pip install playwright` (no `playwright install`)")
-    with sync_playwright() as playwright:
-        found = launch_chromium(playwright)
-        try:
-            yield found
-        finally:
-            found.close()
+    with chromium() as found:
+        yield found
 
 
 def _stack(tmp_path: Path, drones: int, view: bool) -> ConsoleStack:
