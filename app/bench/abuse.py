@@ -30,6 +30,7 @@ from typing import Any
 
 from app.bench.abuse_attacks import ATTACKS, Newcomer, flood
 from app.bench.abuse_http import HTTP_ATTACKS, HttpAttacks
+from app.bench.server_bench import free_port, http_json
 from app.fleet.admission import STARTUP_S
 
 HOVER_M = 2.0
@@ -69,17 +70,6 @@ class Window:
         return self.label or ("+".join(self.attacks) if self.attacks else "none")
 
 
-def _free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def _get(url: str) -> Any:
-    with urllib.request.urlopen(url, timeout=5.0) as answer:
-        return json.loads(answer.read())
-
-
 def _post(url: str, body: dict[str, Any]) -> Any:
     request = urllib.request.Request(url, data=json.dumps(body).encode(), method="POST",
                                      headers={"Content-Type": "application/json"})
@@ -98,7 +88,7 @@ class Stage:
     """``dumbdrone serve`` and ``dumbdrone sim --drones N`` on free loopback ports, stopped on exit."""
 
     def __init__(self, logs: Path, drones: int, duration_s: float) -> None:
-        self.udp, self.http = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
+        self.udp, self.http = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_STREAM)
         self.api = f"http://127.0.0.1:{self.http}"
         self.drones = drones
         self._logs, self._duration_s = logs, duration_s
@@ -118,7 +108,7 @@ class Stage:
     def __enter__(self) -> Stage:
         self._start(["serve", "--udp-port", str(self.udp), "--http-port", str(self.http), "--no-view"],
                     "serve.log")
-        self._wait("the server", lambda: _get(f"{self.api}/api/health")["status"] == "ok", 60.0)
+        self._wait("the server", lambda: http_json(f"{self.api}/api/health")["status"] == "ok", 60.0)
         self._start(["sim", "--drones", str(self.drones), "--server", f"127.0.0.1:{self.udp}",
                      "--duration", str(self._duration_s)], "sim.log")
         self._wait("the drones reporting", lambda: len(self.positions()) == self.drones, 60.0)
@@ -155,7 +145,7 @@ class Stage:
         """The real drones (ids 1 … N) that report a position, by id."""
         found = {}
         for drone_id in range(1, self.drones + 1):
-            drone = _get(f"{self.api}/api/drones/{drone_id}")
+            drone = http_json(f"{self.api}/api/drones/{drone_id}")
             if drone.get("position_m"):
                 found[drone_id] = drone
         return found
@@ -168,7 +158,7 @@ class Stage:
         return max(abs(float(d["altitude_m"]) - float(d["setpoint"]["altitude_m"])) for d in drones.values())
 
     def stats(self) -> dict[str, Any]:
-        answer: dict[str, Any] = _get(f"{self.api}/api/stats")
+        answer: dict[str, Any] = http_json(f"{self.api}/api/stats")
         return answer
 
 
