@@ -21,6 +21,7 @@ export class View3D {
   constructor() {
     this.url = null;
     this.following = null;
+    this.wanted = null;  // the console's drone, kept while the view is still loading
     const holder = $("view-frame");
     new ResizeObserver(() => fit(holder)).observe(holder);
   }
@@ -43,6 +44,7 @@ export class View3D {
     link.href = this.url;
     link.hidden = false;
     this.state("");
+    if (this.wanted !== null) this.follow(this.wanted);  // chosen before the view was known
   }
 
   // Called when the console's link is up again: a fresh iframe reaches the (new) viser server,
@@ -58,6 +60,7 @@ export class View3D {
   }
 
   follow(droneId) {
+    this.wanted = droneId;
     if (!this.url || droneId === this.following) return;
     this.following = droneId;
     api("PUT", "/api/view/follow", { drone_id: droneId }).catch((error) => {
